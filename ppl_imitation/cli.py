@@ -1,0 +1,127 @@
+"""The `ppl-imitation` command line: list, reproduce, tune, render.
+
+Bad names or values print one line (`ppl-imitation: error: ...`) and exit with status 2.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from ppl_imitation.experiments import EXPERIMENTS, agent_settings, get_experiment
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ppl-imitation",
+        description="Bayesian imitation in RL (Price & Boutilier 2003): experiments.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="experiments, agents and their settings")
+
+    rep = sub.add_parser("reproduce", help="run an experiment; write netCDF, PNG and summary")
+    rep.add_argument("experiment", help="experiment id (see `ppl-imitation list`)")
+    rep.add_argument("--runs", type=_positive, help="independent runs per agent (default 50)")
+    rep.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
+    rep.add_argument("--agents", nargs="+", help="agents to run (default: all seven)")
+    rep.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    rep.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    rep.add_argument("--testing", action="store_true", help="use the tiny testing preset")
+
+    tune = sub.add_parser("tune", help="tune ε of the ε-greedy agents (SPEC 4)")
+    tune.add_argument("experiment")
+    tune.add_argument("--runs", type=_positive, default=10, help="tuning runs (default 10)")
+    tune.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
+    tune.add_argument("--agents", nargs="+", help="agents to tune (default: the ε-greedy ones)")
+    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--testing", action="store_true", help="tiny preset; nothing written")
+
+    ren = sub.add_parser("render", help="print a text map of a grid domain")
+    ren.add_argument("domain")
+    return parser
+
+
+def _list() -> None:
+    from ppl_imitation import agents, domains
+
+    print("experiments (ppl-imitation reproduce NAME):")
+    for e in EXPERIMENTS.values():
+        print(
+            f"  {e.name:<22} domain {e.domain:<22} default {e.default.runs} runs x "
+            f"{e.default.steps} steps; testing {e.testing.runs} x {e.testing.steps}"
+        )
+        print(f"  {'':<22} paper: {e.finding}")
+    print("agents:")
+    for name in agents.AGENT_NAMES:
+        print(f"  {name:<8} {agents.describe_agent(name)}")
+    print("tuned ε per experiment:")
+    for e in EXPERIMENTS.values():
+        shown = {
+            n: agent_settings(e, n)["epsilon"]
+            for n in e.agents
+            if "epsilon" in agent_settings(e, n)
+        }
+        print(f"  {e.name:<22} " + ", ".join(f"{n}={v}" for n, v in shown.items()))
+    print("domains (ppl-imitation render NAME): " + ", ".join(domains.DOMAIN_NAMES))
+
+
+def _run(args: argparse.Namespace) -> None:
+    from ppl_imitation import domains, reproduce
+
+    if args.command == "list":
+        _list()
+    elif args.command == "render":
+        print(domains.render(domains.make_domain(args.domain)))
+    else:
+        experiment = get_experiment(args.experiment)
+        preset = experiment.testing if args.testing else experiment.default
+        steps = args.steps or preset.steps
+        if args.command == "reproduce":
+            agent_names = tuple(args.agents or experiment.agents)
+            reproduce.check_agents(agent_names)
+            runs = args.runs or preset.runs
+            print(f"{experiment.name}: {len(agent_names)} agents, {runs} runs x {steps} steps")
+            paths = reproduce.reproduce(
+                experiment,
+                runs=runs,
+                steps=steps,
+                agent_names=agent_names,
+                seed=args.seed,
+                out=args.out,
+            )
+            for what, path in paths.items():
+                print(f"{what}: {path}")
+        else:
+            agent_names = tuple(args.agents or experiment.agents)
+            reproduce.check_agents(agent_names)
+            runs = preset.runs if args.testing else args.runs
+            reproduce.tune(
+                experiment,
+                runs=runs,
+                steps=steps,
+                agent_names=agent_names,
+                seed=args.seed,
+                write=not args.testing,
+            )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of `ppl-imitation`; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        _run(args)
+    except ValueError as error:
+        print(f"ppl-imitation: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

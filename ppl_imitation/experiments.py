@@ -1,0 +1,129 @@
+"""The experiments of SPEC section 4, as data.
+
+One registry drives the command line, the tests and the notebooks. Each experiment names its
+learner domain (the mentor acts in `domains.mentor_domain(domain)`), the default horizon
+(**reconstructed**: SPEC 4), the number of runs, the agents with their settings, and a tiny
+`testing` preset that runs in seconds. Tuned ε values (SPEC 4) live in `tuned_epsilons.json`
+beside this file, written by `ppl-imitation tune`.
+"""
+
+import json
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+
+PAPER_AGENTS = ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
+EPSILON_GREEDY_AGENTS = ("EGBS", "EGPS", "EGBI", "EGNBI")
+EPSILON_GRID = (0.01, 0.02, 0.05, 0.1, 0.2)
+DEFAULT_EPSILON = 0.1
+TUNED_EPSILONS_PATH = Path(__file__).with_name("tuned_epsilons.json")
+
+
+class Preset(NamedTuple):
+    """Size of one reproduction: independent runs per agent and steps per run."""
+
+    runs: int
+    steps: int
+
+
+class Experiment(NamedTuple):
+    """One experiment of SPEC 4.
+
+    Fields:
+      name: registry id (the CLI's EXPERIMENT).
+      domain: learner domain id (`domains.make_domain`).
+      default: the paper's protocol (50 runs, the reconstructed horizon).
+      testing: a tiny preset for CI and notebooks.
+      agents: agent names run by default, in plotting order.
+      settings: per-agent keyword settings passed to `agents.make_agent`.
+      finding: what the seed reports, to compare against.
+    """
+
+    name: str
+    domain: str
+    default: Preset
+    testing: Preset
+    agents: tuple[str, ...]
+    settings: dict[str, dict]
+    finding: str
+
+
+def _paper(name: str, steps: int, finding: str, domain: str | None = None) -> Experiment:
+    return Experiment(
+        name=name,
+        domain=domain or name,
+        default=Preset(runs=50, steps=steps),
+        testing=Preset(runs=4, steps=400),
+        agents=PAPER_AGENTS,
+        settings={},
+        finding=finding,
+    )
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        _paper("loop", 2000, "The imitators perform about as well as the Oracle."),
+        _paper("chain", 2000, "The imitators perform about as well as the Oracle."),
+        _paper(
+            "flagworld",
+            5000,
+            "BEBI converges fastest, then EGBI; EGNBI beats the unassisted agents early but "
+            "misses the optimum; BE beats EGBS and EGPS.",
+        ),
+        _paper(
+            "flagworld-moved-goal",
+            5000,
+            "Imitation still helps the learner reach its own goal (G2) while the mentor "
+            "goes to G1.",
+        ),
+        _paper(
+            "tutoring",
+            5000,
+            "BEBI and EGBI beat EGNBI, which settles on a sub-optimal policy; BE is "
+            "sub-optimal too.",
+        ),
+        _paper(
+            "nosouth",
+            3000,
+            "The imitators are clearly ahead of BE and the unassisted agents early, BEBI "
+            "the most.",
+        ),
+    )
+}
+
+
+def get_experiment(name: str) -> Experiment:
+    """The registered experiment `name`; ValueError listing the valid names otherwise."""
+    if name not in EXPERIMENTS:
+        raise ValueError(
+            f"experiment: unknown name {name!r}; expected one of {', '.join(EXPERIMENTS)}"
+        )
+    return EXPERIMENTS[name]
+
+
+def tuned_epsilons() -> dict[str, dict[str, float]]:
+    """Tuned ε per experiment and ε-greedy agent (empty before `ppl-imitation tune`)."""
+    if not TUNED_EPSILONS_PATH.exists():
+        return {}
+    return json.loads(TUNED_EPSILONS_PATH.read_text())["epsilons"]
+
+
+def agent_settings(experiment: Experiment, agent: str) -> dict:
+    """Keyword settings for `agents.make_agent`: the experiment's, plus the tuned ε."""
+    settings = dict(experiment.settings.get(agent, {}))
+    if agent in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
+        tuned = tuned_epsilons().get(experiment.name, {})
+        settings["epsilon"] = tuned.get(agent, DEFAULT_EPSILON)
+    return settings
+
+
+def evaluation_key(seed: int) -> jax.Array:
+    """Base key of the evaluation runs; shared by all agents (paired seeds)."""
+    return jax.random.fold_in(jax.random.key(seed), 0)
+
+
+def tuning_key(seed: int) -> jax.Array:
+    """Base key of the ε-tuning runs: a stream disjoint from `evaluation_key(seed)`."""
+    return jax.random.fold_in(jax.random.key(seed), 1)

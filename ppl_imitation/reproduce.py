@@ -1,0 +1,166 @@
+"""Run an experiment of the registry: all agents on paired seeds, results, figure, summary.
+
+`reproduce` is what `ppl-imitation reproduce` calls; `tune` is `ppl-imitation tune`.
+"""
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from ppl_imitation import agents, domains, harness, plots, results
+from ppl_imitation.experiments import (
+    EPSILON_GREEDY_AGENTS,
+    EPSILON_GRID,
+    TUNED_EPSILONS_PATH,
+    Experiment,
+    agent_settings,
+    evaluation_key,
+    tuned_epsilons,
+    tuning_key,
+)
+
+TUNING_RUNS = 10
+
+
+def check_agents(names: tuple[str, ...]) -> None:
+    """ValueError naming the valid agents if any of `names` is unknown."""
+    unknown = [n for n in names if n not in agents.AGENT_NAMES]
+    if unknown:
+        raise ValueError(
+            f"agents: unknown {', '.join(unknown)}; expected some of "
+            f"{', '.join(agents.AGENT_NAMES)}"
+        )
+
+
+def run_agents(
+    experiment: Experiment,
+    key: jax.Array,
+    *,
+    runs: int,
+    steps: int,
+    agent_names: tuple[str, ...],
+    overrides: dict[str, dict] | None = None,
+    progress: Callable[[str], None] = print,
+) -> dict[str, np.ndarray]:
+    """Rewards `[runs, steps]` per agent; every agent gets the same run keys (paired seeds)."""
+    check_agents(agent_names)
+    if runs < 1 or steps < 1:
+        raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
+    learner = domains.make_domain(experiment.domain)
+    mentor = domains.make_domain(domains.mentor_domain(experiment.domain))
+    rewards = {}
+    for i, name in enumerate(agent_names, 1):
+        settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
+        agent = agents.make_agent(name, learner, **settings)
+        start = time.perf_counter()
+        rewards[name] = harness.run_many(
+            key, agent, learner, mentor, num_runs=runs, num_steps=steps
+        )
+        elapsed = time.perf_counter() - start
+        shown = ", ".join(f"{k}={v}" for k, v in settings.items())
+        progress(
+            f"[{i}/{len(agent_names)}] {name:<6} {runs} runs x {steps} steps in {elapsed:6.1f} s"
+            + (f" ({shown})" if shown else "")
+        )
+    return rewards
+
+
+def reproduce(
+    experiment: Experiment,
+    *,
+    runs: int,
+    steps: int,
+    agent_names: tuple[str, ...],
+    seed: int,
+    out: Path,
+    progress: Callable[[str], None] = print,
+) -> dict[str, Path]:
+    """Run, then write `results.nc`, `curves.png` and `summary.txt` under `out/<experiment>`."""
+    rewards = run_agents(
+        experiment,
+        evaluation_key(seed),
+        runs=runs,
+        steps=steps,
+        agent_names=agent_names,
+        progress=progress,
+    )
+    config = {
+        "experiment": experiment.name,
+        "domain": experiment.domain,
+        "mentor_domain": domains.mentor_domain(experiment.domain),
+        "runs": runs,
+        "steps": steps,
+        "agents": {name: agent_settings(experiment, name) for name in agent_names},
+    }
+    ds = results.make_dataset(
+        rewards, experiment=experiment.name, domain=experiment.domain, seed=seed, config=config
+    )
+    folder = Path(out) / experiment.name
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "results": folder / "results.nc",
+        "figure": folder / "curves.png",
+        "summary": folder / "summary.txt",
+    }
+    ds.to_netcdf(paths["results"], engine="h5netcdf")
+    plots.plot_learning_curves(ds, paths["figure"])
+    table = results.format_summary(results.summarize(ds))
+    paths["summary"].write_text(
+        f"{experiment.name}: {runs} runs x {steps} steps, seed {seed}\n{table}\n"
+    )
+    progress(table)
+    return paths
+
+
+def tune(
+    experiment: Experiment,
+    *,
+    runs: int = TUNING_RUNS,
+    steps: int,
+    agent_names: tuple[str, ...],
+    seed: int,
+    write: bool = True,
+    progress: Callable[[str], None] = print,
+) -> dict[str, float]:
+    """Pick each ε-greedy agent's ε from SPEC 4's grid by mean reward over the horizon.
+
+    Uses `tuning_key(seed)`, disjoint from the evaluation seeds. When `write`, stores the
+    result in `tuned_epsilons.json` with the command that produced it.
+    """
+    key = tuning_key(seed)
+    chosen = {}
+    for name in agent_names:
+        if name not in EPSILON_GREEDY_AGENTS:
+            continue
+        scores = {}
+        for epsilon in EPSILON_GRID:
+            rewards = run_agents(
+                experiment,
+                key,
+                runs=runs,
+                steps=steps,
+                agent_names=(name,),
+                overrides={name: {"epsilon": epsilon}},
+                progress=progress,
+            )
+            scores[epsilon] = float(rewards[name].mean())
+        chosen[name] = max(scores, key=scores.get)
+        progress(
+            f"{name}: ε = {chosen[name]} (mean reward per step "
+            + ", ".join(f"{e}: {s:.4f}" for e, s in scores.items())
+            + ")"
+        )
+    if write:
+        stored = {"epsilons": tuned_epsilons(), "commands": {}}
+        if TUNED_EPSILONS_PATH.exists():
+            stored["commands"] = json.loads(TUNED_EPSILONS_PATH.read_text())["commands"]
+        stored["epsilons"][experiment.name] = chosen
+        stored["commands"][experiment.name] = (
+            f"ppl-imitation tune {experiment.name} --runs {runs} --steps {steps} --seed {seed}"
+        )
+        TUNED_EPSILONS_PATH.write_text(json.dumps(stored, indent=2, sort_keys=True) + "\n")
+    return chosen

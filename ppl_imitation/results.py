@@ -1,0 +1,126 @@
+"""Experiment results: an `xarray.Dataset` with dims (agent, run, step), netCDF I/O, summary.
+
+Variables:
+  reward    [agent, run, step]  reward collected at each step of each run.
+  windowed  [agent, run, step]  total reward over the last `window` steps (SPEC 4's curve).
+Attributes: experiment, domain, seed, window, the JSON configuration and package versions.
+"""
+
+import importlib.metadata
+import json
+from typing import NamedTuple
+
+import numpy as np
+import xarray as xr
+
+WINDOW = 200
+Z95 = 1.959963984540054
+PACKAGES = ("ppl-imitation", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz")
+
+
+def windowed(rewards: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Total reward over the last `window` steps at every step (fewer at the start).
+
+    Args:
+      rewards: [..., steps].
+    Returns:
+      [..., steps]; entry i sums rewards[..., max(0, i - window + 1) : i + 1].
+    """
+    cumulative = np.cumsum(rewards, axis=-1)
+    lagged = np.zeros_like(cumulative)
+    lagged[..., window:] = cumulative[..., :-window]
+    return cumulative - lagged
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of the packages that determine the numbers."""
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def make_dataset(
+    rewards: dict[str, np.ndarray], *, experiment: str, domain: str, seed: int, config: dict
+) -> xr.Dataset:
+    """Bundle per-agent rewards `[runs, steps]` with their configuration."""
+    agents = list(rewards)
+    reward = np.stack([np.asarray(rewards[a], dtype=np.float32) for a in agents])
+    runs, steps = reward.shape[1:]
+    coords = {"agent": agents, "run": np.arange(runs), "step": np.arange(steps)}
+    dims = ("agent", "run", "step")
+    return xr.Dataset(
+        {
+            "reward": (dims, reward),
+            "windowed": (dims, windowed(reward).astype(np.float32)),
+        },
+        coords=coords,
+        attrs={
+            "experiment": experiment,
+            "domain": domain,
+            "seed": seed,
+            "window": WINDOW,
+            "config": json.dumps(config, sort_keys=True),
+            "versions": json.dumps(package_versions(), sort_keys=True),
+        },
+    )
+
+
+class SummaryRow(NamedTuple):
+    """One agent's line of the summary table.
+
+    final_mean, final_ci: mean and 95% half-width over runs of the reward in the last window.
+    auc: mean over runs of the total reward over the whole horizon.
+    steps_to_90: first step at which the mean curve reaches 90% of the Oracle's final
+      window mean (None if never, or if no Oracle was run).
+    """
+
+    agent: str
+    final_mean: float
+    final_ci: float
+    auc: float
+    steps_to_90: int | None
+
+
+def summarize(ds: xr.Dataset, reference: str = "Oracle") -> list[SummaryRow]:
+    """The summary table of SPEC 4 for every agent in `ds`."""
+    final = ds["windowed"].isel(step=-1)
+    runs = ds.sizes["run"]
+    target = None
+    if reference in ds["agent"].values:
+        target = 0.9 * float(final.sel(agent=reference).mean())
+    rows = []
+    for agent in ds["agent"].values:
+        per_run = final.sel(agent=agent).values
+        sem = per_run.std(ddof=1) / np.sqrt(runs) if runs > 1 else float("nan")
+        curve = ds["windowed"].sel(agent=agent).mean("run").values
+        reached = np.flatnonzero(curve >= target) if target is not None and target > 0 else []
+        rows.append(
+            SummaryRow(
+                agent=str(agent),
+                final_mean=float(per_run.mean()),
+                final_ci=float(Z95 * sem),
+                auc=float(ds["reward"].sel(agent=agent).sum("step").mean()),
+                steps_to_90=int(reached[0]) if len(reached) else None,
+            )
+        )
+    return rows
+
+
+def format_summary(rows: list[SummaryRow], window: int = WINDOW) -> str:
+    """A plain-text table of `summarize` rows."""
+    header = (
+        f"{'agent':<10} {f'last-{window} mean ± 95% CI':>26} {'total reward':>13} "
+        f"{'step to 90% Oracle':>19}"
+    )
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        reach = "never" if r.steps_to_90 is None else str(r.steps_to_90)
+        lines.append(
+            f"{r.agent:<10} {f'{r.final_mean:9.2f} ± {r.final_ci:6.2f}':>26} "
+            f"{r.auc:13.1f} {reach:>19}"
+        )
+    return "\n".join(lines)
