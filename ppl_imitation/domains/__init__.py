@@ -1,0 +1,61 @@
+"""The domains of SPEC section 2, by name.
+
+`make_domain(name, **params)` builds a `Domain` (see `base.py` for the slot conventions);
+every reconstructed value is a keyword parameter with the SPEC value as default.
+"""
+
+import inspect
+from collections.abc import Callable
+
+from ppl_imitation.domains.base import Domain, GridLayout, dense_transitions
+from ppl_imitation.domains.chain import make_chain
+from ppl_imitation.domains.flagworld import make_flagworld, make_flagworld_moved_goal
+from ppl_imitation.domains.grid import render
+from ppl_imitation.domains.loop import make_loop
+from ppl_imitation.domains.nosouth import make_nosouth
+from ppl_imitation.domains.tutoring import make_tutoring
+
+__all__ = [
+    "DOMAIN_NAMES",
+    "Domain",
+    "GridLayout",
+    "dense_transitions",
+    "make_domain",
+    "mentor_domain",
+    "render",
+]
+
+_MAKERS: dict[str, Callable[..., Domain]] = {
+    "loop": make_loop,
+    "chain": make_chain,
+    "flagworld": make_flagworld,
+    "flagworld-moved-goal": make_flagworld_moved_goal,
+    "tutoring": make_tutoring,
+    "nosouth": make_nosouth,
+}
+
+DOMAIN_NAMES: tuple[str, ...] = tuple(_MAKERS)
+
+
+def _check_name(name: str) -> None:
+    if name not in _MAKERS:
+        raise ValueError(f"unknown domain {name!r}; valid choices: {', '.join(DOMAIN_NAMES)}")
+
+
+def make_domain(name: str, **params) -> Domain:
+    """Build the domain `name` with its keyword parameters (ValueError on unknown ones)."""
+    _check_name(name)
+    maker = _MAKERS[name]
+    valid = tuple(inspect.signature(maker).parameters)
+    for key in params:
+        if key not in valid:
+            raise ValueError(
+                f"unknown parameter {key!r} for domain {name!r}; valid choices: {', '.join(valid)}"
+            )
+    return maker(**params)
+
+
+def mentor_domain(name: str) -> str:
+    """The domain the mentor acts in for the learner's domain `name`."""
+    _check_name(name)
+    return {"flagworld-moved-goal": "flagworld"}.get(name, name)

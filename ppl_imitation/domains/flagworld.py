@@ -1,0 +1,118 @@
+"""FlagWorld (Dearden, Friedman & Andre 1999), and its moved-goal variant (SPEC section 2).
+
+The map (x = 0..6 left to right, y = 0..5 top to bottom) is `MAP`: start S (0, 0), flags
+F1 (0, 5), F2 (2, 0), F3 (6, 4) (bits 0, 1, 2), walls `#`. State `s = f · C + c` for free
+cell `c` (numbered row by row, `C = 33`) and flag set `f` (bit mask), so `S = 264` and the
+start (S, no flags) is state 0. Entering a flag cell sets its bit. In the goal cell every
+action gives reward = number of flags held and resets to the start. The prior of `(c, f)`
+supports `(c', f | bit(c'))` for the free cells `c'` of the 3×3 block around `c` (`T = 9`).
+
+`flagworld` has the goal G1 = (6, 0); `flagworld-moved-goal` the learner's goal G2
+(reconstructed: (3, 5)), where G1 is an ordinary cell. Both share the state indexing, so
+the mentor's transitions in `flagworld` are transitions between the learner's states.
+"""
+
+import numpy as np
+
+from ppl_imitation.domains.base import (
+    Domain,
+    GridLayout,
+    check_probability,
+    slot_domain,
+)
+from ppl_imitation.domains.grid import block_neighbours, cell_moves, free_cells, slip_dynamics
+
+MAP = [
+    "S#F.#.G",
+    ".#..#..",
+    ".......",
+    "##...##",
+    "......F",
+    "F.....#",
+]
+START = (0, 0)
+GOAL = (6, 0)  # G1
+MOVED_GOAL = (3, 5)  # G2 (reconstructed)
+FLAGS = ((0, 5), (2, 0), (6, 4))  # F1, F2, F3
+
+
+def make_flagworld(
+    *,
+    goal: tuple[int, int] = GOAL,
+    slip: float = 0.05,
+    gamma: float = 0.99,
+    prior_strength: float = 1.0,
+) -> Domain:
+    """FlagWorld: S = 264, A = 4, T = 9.
+
+    Args:
+        goal: the goal cell `(x, y)`, a free cell other than the start and the flags.
+        slip: probability of each perpendicular move.
+    """
+    return _flagworld("flagworld", goal, slip, gamma, prior_strength)
+
+
+def make_flagworld_moved_goal(
+    *,
+    goal: tuple[int, int] = MOVED_GOAL,
+    slip: float = 0.05,
+    gamma: float = 0.99,
+    prior_strength: float = 1.0,
+) -> Domain:
+    """FlagWorld with the learner's goal moved to G2 (the mentor acts in `flagworld`)."""
+    return _flagworld("flagworld-moved-goal", goal, slip, gamma, prior_strength)
+
+
+def _flagworld(name, goal, slip, gamma, prior_strength) -> Domain:
+    """FlagWorld on `MAP` with its goal at `goal`, named `name`."""
+    walls = np.array([[ch == "#" for ch in row] for row in MAP])
+    cells = free_cells(walls)
+    cell_of = {(int(x), int(y)): c for c, (x, y) in enumerate(cells)}
+    goal = tuple(int(v) for v in goal)
+    if goal not in cell_of or goal == START or goal in FLAGS:
+        valid = sorted(set(cell_of) - {START, *FLAGS})
+        raise ValueError(f"goal must be a free cell other than the start and flags: {valid}")
+    slip = check_probability("slip", slip, upper=0.5)
+
+    num_cells, num_subsets = len(cells), 2 ** len(FLAGS)
+    bit = np.zeros(num_cells, dtype=np.int64)  # [C] the flag bit set by entering each cell
+    for i, flag in enumerate(FLAGS):
+        bit[cell_of[flag]] = 1 << i
+    f, c = np.divmod(np.arange(num_subsets * num_cells), num_cells)  # [S] flags, cell
+    reached_flags = f[:, None] | bit[None, :]  # [S, C] flags after entering each cell
+    state_after = reached_flags * num_cells + np.arange(num_cells)[None, :]  # [S, C]
+
+    cell_dynamics = slip_dynamics(cell_moves(walls), slip)  # [C, A, C]
+    num_states = len(f)
+    dense_probs = np.zeros((num_states, 4, num_states))
+    s = np.arange(num_states)[:, None, None]
+    a = np.arange(4)[None, :, None]
+    np.add.at(dense_probs, (s, a, state_after[:, None, :]), cell_dynamics[c])
+
+    reset = c == cell_of[goal]
+    dense_reward = np.zeros((num_states, num_states))
+    start = cell_of[START]  # (S, no flags)
+    dense_reward[reset, start] = [bin(flags).count("1") for flags in f[reset]]
+    neighbours = block_neighbours(walls)
+    support = [state_after[state, neighbours[c[state]]] for state in range(num_states)]
+
+    marks = {"S": START, "G": goal} | {f"F{i + 1}": flag for i, flag in enumerate(FLAGS)}
+    grid = GridLayout(
+        width=walls.shape[1],
+        height=walls.shape[0],
+        walls=walls,
+        cell=cells[c].astype(np.int32),
+        flags=f.astype(np.int32),
+        marks=marks,
+    )
+    return slot_domain(
+        name,
+        support=support,
+        dense_probs=dense_probs,
+        dense_reward=dense_reward,
+        reset=reset,
+        start=start,
+        gamma=gamma,
+        prior_strength=prior_strength,
+        grid=grid,
+    )

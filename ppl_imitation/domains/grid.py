@@ -1,0 +1,105 @@
+"""Grid moves shared by FlagWorld and No-South, and the text rendering of grid domains.
+
+Conventions: cells are `(x, y)` with `y = 0` the top row; the free cells of a map are
+numbered row by row (`y`, then `x`), `C` of them. Actions N, E, S, W are `0, 1, 2, 3`; the
+intended move happens with probability `1 − 2 slip`, each perpendicular one with `slip`.
+"""
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from ppl_imitation.domains.base import Domain
+
+MOVES = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]])  # [A, 2] (dx, dy) of N, E, S, W
+ARROWS = "^>v<"
+
+
+def free_cells(walls: np.ndarray) -> np.ndarray:
+    """int [C, 2] the `(x, y)` of the free cells of `walls [H, W]`, row by row."""
+    y, x = np.nonzero(~walls)
+    return np.stack([x, y], axis=1)
+
+
+def cell_moves(walls: np.ndarray, blocked: np.ndarray | None = None) -> np.ndarray:
+    """int [C, 4] the free cell reached by each direction from each free cell.
+
+    A move into a wall or off the grid, or one marked in `blocked` (bool [C, 4]), leaves
+    the cell unchanged.
+    """
+    height, width = walls.shape
+    cells = free_cells(walls)
+    index = np.full((height, width), -1)
+    index[cells[:, 1], cells[:, 0]] = np.arange(len(cells))
+    target = cells[:, None, :] + MOVES[None]  # [C, 4, 2]
+    inside = (
+        (target[..., 0] >= 0)
+        & (target[..., 0] < width)
+        & (target[..., 1] >= 0)
+        & (target[..., 1] < height)
+    )
+    clipped = np.clip(target, 0, [width - 1, height - 1])
+    reached = np.where(inside, index[clipped[..., 1], clipped[..., 0]], -1)
+    if blocked is not None:
+        reached = np.where(blocked, -1, reached)
+    return np.where(reached >= 0, reached, np.arange(len(cells))[:, None])
+
+
+def slip_dynamics(moves: np.ndarray, slip: float) -> np.ndarray:
+    """float [C, 4, C] cell dynamics: intended move w.p. `1 − 2 slip`, each perpendicular `slip`.
+
+    Args:
+        moves: int [C, 4] from `cell_moves`.
+    """
+    num_cells = moves.shape[0]
+    c = np.arange(num_cells)[:, None]
+    dynamics = np.zeros((num_cells, 4, num_cells))
+    for a in range(4):
+        for d, weight in ((a, 1 - 2 * slip), ((a + 1) % 4, slip), ((a - 1) % 4, slip)):
+            np.add.at(dynamics, (c[:, 0], a, moves[:, d]), weight)
+    return dynamics
+
+
+def block_neighbours(walls: np.ndarray) -> list[list[int]]:
+    """For each free cell, the free cells of the 3×3 block around it (itself included)."""
+    cells = free_cells(walls)
+    near = (np.abs(cells[:, None, :] - cells[None, :, :]) <= 1).all(axis=-1)  # [C, C]
+    return [np.flatnonzero(row).tolist() for row in near]
+
+
+def render(
+    domain: Domain,
+    values: np.ndarray | None = None,
+    marks: Mapping[str, tuple[int, int]] | None = None,
+    *,
+    policy: np.ndarray | None = None,
+    flags: int = 0,
+) -> str:
+    """A text map of a grid domain.
+
+    Each cell shows `#` for a wall, else its mark names (`S`, `G`, `F1`.., plus `marks`),
+    the action's arrow and the value, or `.` when it has none of these.
+    Values and arrows are those of the states holding the flag set `flags` (bit mask).
+
+    Args:
+        values: [S] optional values to print.
+        marks: optional extra named cells, e.g. `{"M": (3, 2)}` (the name is printed).
+        policy: int [S] optional actions, printed as `^ > v <` for N E S W.
+        flags: which flag subset's states to show.
+    """
+    grid = domain.grid
+    if grid is None:
+        raise ValueError(f"render: domain {domain.name!r} is not a grid domain")
+    tokens = [["#" if wall else "" for wall in row] for row in grid.walls]
+    named = {**grid.marks, **(marks or {})}
+    for name, (x, y) in named.items():
+        tokens[y][x] += name
+    for s in np.flatnonzero(grid.flags == flags):
+        x, y = grid.cell[s]
+        if policy is not None:
+            tokens[y][x] += ARROWS[int(policy[s])]
+        if values is not None:
+            tokens[y][x] += f"{float(values[s]):.2f}"
+    width = max(len(token) for row in tokens for token in row)
+    lines = [" ".join((token or ".").rjust(width) for token in row) for row in tokens]
+    return "\n".join(lines)

@@ -1,0 +1,204 @@
+"""Planners over the successor-slot form: value iteration, Bellman sweeps, prioritized sweeping.
+
+Conventions: `probs [S, A, T]` dynamics over slots, `reward [S, T]` the reward
+`r(s, succ[s, j])`, `succ [S, T]` the state of each slot, `values [S]`. The JAX functions are
+pure and jittable and compute in the dtype of their inputs (float32 unless
+`JAX_ENABLE_X64=1`). `predecessors` and `average_reward_per_step` are NumPy, run once per
+domain or in checks. Greedy ties go to the lowest action index (`argmax`).
+"""
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from ppl_imitation.domains.base import Domain, dense_transitions
+
+
+def q_values(probs, reward, succ, values, gamma) -> jax.Array:
+    """Q [S, A]: `Q[s, a] = Σ_j probs[s, a, j] (reward[s, j] + γ values[succ[s, j]])`."""
+    return jnp.einsum("sat,st->sa", probs, reward + gamma * values[succ])
+
+
+def state_q_values(probs, reward, succ, values, gamma, s) -> jax.Array:
+    """Q [A] of the single state `s` (the row `s` of `q_values`)."""
+    probs, reward, succ = jnp.asarray(probs), jnp.asarray(reward), jnp.asarray(succ)
+    return probs[s] @ (reward[s] + gamma * values[succ[s]])
+
+
+def greedy_backup(probs, reward, succ, gamma) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    """The standard backup `backup(values, s) = max_a Q(s, a)`, for `prioritized_sweeping`."""
+
+    def backup(values, s):
+        return jnp.max(state_q_values(probs, reward, succ, values, gamma, s))
+
+    return backup
+
+
+def bellman_sweep(probs, reward, succ, values, gamma) -> jax.Array:
+    """One synchronous Bellman optimality sweep: V' [S] = max_a Q(s, a)."""
+    return jnp.max(q_values(probs, reward, succ, values, gamma), axis=-1)
+
+
+def value_iteration(
+    probs, reward, succ, gamma, *, tol: float = 1e-6, max_iters: int = 100_000
+) -> tuple[jax.Array, jax.Array]:
+    """Synchronous value iteration from V = 0.
+
+    Stops when `max_s |V'(s) − V(s)| <= tol · max(1, max_s |V'(s)|)` (relative, so that it
+    terminates in float32 whatever the scale of the values) or after `max_iters` sweeps.
+
+    Returns:
+        V [S] and Q [S, A] of the last sweep.
+    """
+    probs, reward = jnp.asarray(probs), jnp.asarray(reward)
+    values = jnp.zeros(probs.shape[0], dtype=jnp.result_type(probs, reward))
+
+    def cond(carry):
+        _, delta, scale, i = carry
+        return (delta > tol * scale) & (i < max_iters)
+
+    def body(carry):
+        values, _, _, i = carry
+        new = bellman_sweep(probs, reward, succ, values, gamma)
+        delta = jnp.max(jnp.abs(new - values))
+        return new, delta, jnp.maximum(1.0, jnp.max(jnp.abs(new))), i + 1
+
+    inf = jnp.asarray(jnp.inf, values.dtype)
+    init = (values, inf, jnp.ones((), values.dtype), 0)
+    values, _, _, _ = lax.while_loop(cond, body, init)
+    return values, q_values(probs, reward, succ, values, gamma)
+
+
+class Predecessors(NamedTuple):
+    """Who can move into each state, built once per domain by `predecessors`.
+
+    Fields:
+        state: int32 [S, K], predecessor `p` of `s` (padding: 0, with `valid` False).
+        slot: int32 [S, K], the slot `j` of `p` with `succ[p, j] == s`.
+        valid: bool [S, K].
+    """
+
+    state: np.ndarray
+    slot: np.ndarray
+    valid: np.ndarray
+
+
+def predecessors(succ: np.ndarray) -> Predecessors:
+    """The predecessor table of a successor table `succ [S, T]` (NumPy).
+
+    Each pair `(p, s)` appears once, with the first slot `j` of `p` holding `s`, so the
+    padding slots of `p` (which repeat `p` after its real slots) are skipped. `K` is the
+    largest number of predecessors of a state.
+    """
+    succ = np.asarray(succ)
+    lists: list[list[tuple[int, int]]] = [[] for _ in range(succ.shape[0])]
+    for p, row in enumerate(succ):
+        _, first = np.unique(row, return_index=True)
+        for j in first:
+            lists[row[j]].append((p, int(j)))
+    num_preds = max(len(pairs) for pairs in lists)
+    state = np.zeros((len(lists), num_preds), dtype=np.int32)
+    slot = np.zeros((len(lists), num_preds), dtype=np.int32)
+    valid = np.zeros((len(lists), num_preds), dtype=bool)
+    for s, pairs in enumerate(lists):
+        for k, (p, j) in enumerate(pairs):
+            state[s, k], slot[s, k], valid[s, k] = p, j, True
+    return Predecessors(state=state, slot=slot, valid=valid)
+
+
+class SweepState(NamedTuple):
+    """The carry of prioritized sweeping.
+
+    Fields:
+        values: [S] the value estimate.
+        priority: [S] the queue (0 = not queued).
+    """
+
+    values: jax.Array
+    priority: jax.Array
+
+
+def _backup_and_push(backup, probs, preds, state: SweepState, s) -> SweepState:
+    """Back up `s`, dequeue it, and queue each predecessor p with `max_a probs[p, a, j] |ΔV(s)|`."""
+    new_value = backup(state.values, s)
+    delta = jnp.abs(new_value - state.values[s])
+    p, j = preds.state[s], preds.slot[s]
+    push = jnp.where(preds.valid[s], jnp.max(probs[p, :, j], axis=-1) * delta, 0.0)
+    priority = state.priority.at[s].set(0.0).at[p].max(push.astype(state.priority.dtype))
+    return SweepState(values=state.values.at[s].set(new_value), priority=priority)
+
+
+def prioritized_sweeping(
+    backup: Callable[[jax.Array, jax.Array], jax.Array],
+    probs,
+    preds: Predecessors,
+    sweep_state: SweepState,
+    s,
+    *,
+    num_backups: int = 10,
+    threshold: float = 1e-3,
+) -> tuple[SweepState, jax.Array]:
+    """Prioritized sweeping (Moore & Atkeson 1993) after a real transition from `s`.
+
+    Backs up `s`, queues its predecessors, then `num_backups` times: pops the state of
+    highest priority (lowest index among ties) and backs it up if its priority exceeds
+    `threshold` (otherwise a no-op). A backed-up state's priority is reset to 0 before its
+    predecessors are queued (a self-loop can queue it again); queuing keeps the larger
+    priority.
+
+    Args:
+        backup: `backup(values, s) -> scalar`, the new value of `s` (e.g. `greedy_backup`).
+        probs: [S, A, T] the model used for the priorities.
+        preds: the predecessor table of the domain's `succ`.
+        sweep_state: values [S] and priority [S].
+        s: the state just left.
+        num_backups: the budget of queued backups (static).
+        threshold: the smallest priority that is backed up.
+
+    Returns:
+        The new `SweepState` and the number of queued backups done (0..num_backups), not
+        counting the backup of `s`.
+    """
+    probs, preds = jnp.asarray(probs), Predecessors(*(jnp.asarray(x) for x in preds))
+    sweep_state = _backup_and_push(backup, probs, preds, sweep_state, s)
+
+    def body(_, carry):
+        state, num_done = carry
+        top = jnp.argmax(state.priority)
+        active = state.priority[top] > threshold
+        new = _backup_and_push(backup, probs, preds, state, top)
+        state = jax.tree.map(lambda x, y: jnp.where(active, x, y), new, state)
+        return state, num_done + active.astype(jnp.int32)
+
+    return lax.fori_loop(0, num_backups, body, (sweep_state, jnp.zeros((), jnp.int32)))
+
+
+def average_reward_per_step(domain: Domain, policy: np.ndarray) -> float:
+    """Exact long-run reward per step of a deterministic policy [S], from `domain.start` (NumPy).
+
+    Uses the stationary distribution of the policy's chain on the states reachable from the
+    start; raises ValueError if that chain has more than one recurrent class.
+    """
+    policy = np.asarray(policy)
+    num_states = domain.succ.shape[0]
+    chain = dense_transitions(domain)[np.arange(num_states), policy]  # [S, S]
+    reward = np.einsum("st,st->s", domain.probs[np.arange(num_states), policy], domain.reward)
+    reachable = np.zeros(num_states, dtype=bool)
+    reachable[domain.start] = True
+    frontier = reachable.copy()
+    while frontier.any():
+        frontier = (chain[frontier].sum(axis=0) > 0) & ~reachable
+        reachable |= frontier
+    sub = chain[np.ix_(reachable, reachable)]
+    n = sub.shape[0]
+    system = np.vstack([sub.T - np.eye(n), np.ones((1, n))])
+    if np.linalg.matrix_rank(system) < n:
+        raise ValueError("the policy's chain from the start has several recurrent classes")
+    rhs = np.zeros(n + 1)
+    rhs[-1] = 1.0
+    stationary = np.linalg.lstsq(system, rhs, rcond=None)[0]
+    return float(stationary @ reward[reachable])
