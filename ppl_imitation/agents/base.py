@@ -1,0 +1,198 @@
+"""The agent interface and the pieces the agents share (SPEC section 3).
+
+An agent is a frozen dataclass registered as a pytree: structural settings (names, loop
+sizes) are static metadata, numeric settings (ε, a threshold) and arrays (the Oracle's
+dynamics) are leaves, so one compiled run serves every ε and every domain of the same shape.
+It has three pure methods, each taking its key first:
+
+    init(key, knowledge) -> state                  # a NamedTuple
+    act(key, state, knowledge, s_t) -> a_t         # int32 scalar
+    update(key, state, knowledge, obs) -> state    # after the step's transitions
+
+Planners are small pytrees too: `planner(sweep, probs, knowledge, s) -> sweep` plans in the
+model `probs [S, A, T]` from the state `s` just left (`FullSweep`, `PrioritizedSweep`); an
+agent with `M` sampled MDPs plans in each with `jax.vmap(planner, in_axes=(0, 0, None, None))`.
+
+The harness (`harness.py`) writes one run of one agent; `jax.vmap` batches runs. Arrays over
+successors use the slot form of `domains/base.py`: slot `j` of `s` is state `succ[s, j]`.
+Shapes: `S` states, `A` actions, `T` slots, `K` predecessors, `J` mentors.
+"""
+
+import dataclasses
+from typing import NamedTuple, Protocol
+
+import jax
+import jax.numpy as jnp
+
+from ppl_imitation import planning
+from ppl_imitation.domains import Domain
+
+# Scores within this relative distance of the best count as tied (broken at random), so that
+# float rounding (about 1e-6 relative in float32 values) does not decide mathematical ties.
+TIE_RTOL = 1e-5
+
+
+class Knowledge(NamedTuple):
+    """What every learner is given about its domain (jnp arrays).
+
+    Fields:
+        succ: int32 [S, T], the state of each successor slot.
+        reward: [S, T], the known reward `r(s, succ[s, j])`.
+        prior: [S, A, T], the Dirichlet prior (0 = unsupported slot).
+        reset: bool [S], the reset states (their dynamics are known; never counted).
+        start: int32 [], the start state.
+        gamma: [], the discount.
+        preds: `planning.Predecessors` of `succ`, int32/bool [S, K].
+    """
+
+    succ: jax.Array
+    reward: jax.Array
+    prior: jax.Array
+    reset: jax.Array
+    start: jax.Array
+    gamma: jax.Array
+    preds: planning.Predecessors
+
+
+def make_knowledge(domain: Domain) -> Knowledge:
+    """The `Knowledge` of a domain: everything but its true dynamics."""
+    dtype = jnp.result_type(float)
+    return Knowledge(
+        succ=jnp.asarray(domain.succ, jnp.int32),
+        reward=jnp.asarray(domain.reward, dtype),
+        prior=jnp.asarray(domain.prior, dtype),
+        reset=jnp.asarray(domain.reset, bool),
+        start=jnp.asarray(domain.start, jnp.int32),
+        gamma=jnp.asarray(domain.gamma, dtype),
+        preds=planning.Predecessors(*map(jnp.asarray, planning.predecessors(domain.succ))),
+    )
+
+
+class Observation(NamedTuple):
+    """One harness step as the learner sees it, in the learner's slot form.
+
+    Fields:
+        s: int32 [], the state acted in (`s_t`).
+        a: int32 [], the action taken (`a_t`).
+        t: int32 [], the successor reached (`s_{t+1}`).
+        slot: int32 [], its slot: `succ[s, slot] == t`.
+        observer_valid: bool [], False when `s` is a reset state (an episode boundary is
+            not a transition: not counted).
+        mentor_s, mentor_t, mentor_slot: int32 [J], each mentor's transition, with
+            `succ[mentor_s, mentor_slot] == mentor_t` in the learner's `succ`.
+        mentor_valid: bool [J], False when `mentor_s` is a reset state of the mentor's or
+            of the learner's domain (no information about the learner's model).
+    """
+
+    s: jax.Array
+    a: jax.Array
+    t: jax.Array
+    slot: jax.Array
+    observer_valid: jax.Array
+    mentor_s: jax.Array
+    mentor_t: jax.Array
+    mentor_slot: jax.Array
+    mentor_valid: jax.Array
+
+
+class Agent(Protocol):
+    """The interface every agent of SPEC 3 implements (see the module docstring)."""
+
+    name: str
+
+    def init(self, key: jax.Array, knowledge: Knowledge) -> NamedTuple: ...
+
+    def act(
+        self, key: jax.Array, state: NamedTuple, knowledge: Knowledge, s: jax.Array
+    ) -> jax.Array: ...
+
+    def update(
+        self, key: jax.Array, state: NamedTuple, knowledge: Knowledge, obs: Observation
+    ) -> NamedTuple: ...
+
+
+def static(default=dataclasses.MISSING):
+    """A dataclass field that is static pytree metadata (part of the compiled program)."""
+    return dataclasses.field(default=default, metadata={"static": True})
+
+
+def _argmax_among_ties(scores: jax.Array, noise: jax.Array, tie_all: jax.Array) -> jax.Array:
+    best = jnp.max(scores)
+    tied = tie_all | (scores >= best - TIE_RTOL * jnp.abs(best))
+    return jnp.argmax(jnp.where(tied, noise, -1.0)).astype(jnp.int32)
+
+
+def random_argmax(key: jax.Array, scores: jax.Array) -> jax.Array:
+    """An index of the largest of `scores [A]`, ties broken uniformly at random.
+
+    Scores within `TIE_RTOL · |max|` of the largest tie. Draws `noise = uniform(key, [A])`
+    and returns the tied action with the largest noise.
+    """
+    return _argmax_among_ties(scores, jax.random.uniform(key, scores.shape), False)
+
+
+def epsilon_greedy(key: jax.Array, q_s: jax.Array, epsilon: jax.Array) -> jax.Array:
+    """With probability ε a uniform action, else a greedy one of `q_s [A]` (random ties).
+
+    Draws `u = uniform(key, [A + 1])` (one draw, cheaper to compile than a split): explores
+    when `u[0] < ε`, then picks as `random_argmax` with noise `u[1:]`, every action tying
+    when exploring.
+    """
+    u = jax.random.uniform(key, (q_s.shape[0] + 1,))
+    return _argmax_among_ties(q_s, u[1:], u[0] < epsilon)
+
+
+def dirichlet_mean(alpha: jax.Array) -> jax.Array:
+    """The mean of `Dir(alpha)` over the trailing slot axis: `alpha / Σ_j alpha_j`."""
+    return alpha / jnp.sum(alpha, axis=-1, keepdims=True)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class FullSweep:
+    """Planner: one synchronous Bellman sweep of every state per step (EGBS)."""
+
+    def __call__(
+        self, sweep: planning.SweepState, probs: jax.Array, knowledge: Knowledge, s: jax.Array
+    ) -> planning.SweepState:
+        """Sweep the model `probs [S, A, T]` once; `s` and `sweep.priority` are unused."""
+        values = planning.bellman_sweep(
+            probs, knowledge.reward, knowledge.succ, sweep.values, knowledge.gamma
+        )
+        return sweep._replace(values=values)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PrioritizedSweep:
+    """Planner: prioritized sweeping from the state just left (Moore & Atkeson 1993).
+
+    Fields:
+        num_backups: queued backups per step after the backup of `s` (**reconstructed**: 10).
+        threshold: smallest priority backed up (**reconstructed**: 1e-3).
+    """
+
+    num_backups: int = static(10)
+    threshold: float = 1e-3
+
+    def __call__(
+        self, sweep: planning.SweepState, probs: jax.Array, knowledge: Knowledge, s: jax.Array
+    ) -> planning.SweepState:
+        """Back up `s` in the model `probs [S, A, T]`, then the queue (`planning`)."""
+        backup = planning.greedy_backup(probs, knowledge.reward, knowledge.succ, knowledge.gamma)
+        sweep, _ = planning.prioritized_sweeping(
+            backup,
+            probs,
+            knowledge.preds,
+            sweep,
+            s,
+            num_backups=self.num_backups,
+            threshold=self.threshold,
+        )
+        return sweep
+
+
+def initial_sweep(knowledge: Knowledge) -> planning.SweepState:
+    """Values and priorities all 0 (SPEC 3: values start at 0)."""
+    zeros = jnp.zeros(knowledge.succ.shape[0], knowledge.reward.dtype)
+    return planning.SweepState(values=zeros, priority=zeros)

@@ -1,0 +1,49 @@
+"""The Oracle (SPEC 3): greedy on the exact values of the true dynamics. The mentor is one."""
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+
+from ppl_imitation import planning
+from ppl_imitation.agents.base import Knowledge, Observation, random_argmax, static
+
+
+class OracleState(NamedTuple):
+    """Fields: values [S] and q [S, A], from value iteration of the true dynamics."""
+
+    values: jax.Array
+    q: jax.Array
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Oracle:
+    """Knows the true dynamics; acts greedily (random ties) on their solved Q; never learns.
+
+    Fields:
+        probs: [S, A, T] the true dynamics of the domain it acts in.
+        tol: relative stopping tolerance of value iteration (1e-7 gets float32 values to
+            about 4e-6 of the exact ones; 1e-6 only to 1e-4, coarser than some action gaps).
+    """
+
+    probs: jax.Array
+    tol: float = static(1e-7)
+    name: str = static("Oracle")
+
+    def init(self, key: jax.Array, knowledge: Knowledge) -> OracleState:
+        """Solve the true MDP by value iteration (`planning.value_iteration`)."""
+        values, q = planning.value_iteration(
+            self.probs, knowledge.reward, knowledge.succ, knowledge.gamma, tol=self.tol
+        )
+        return OracleState(values=values, q=q)
+
+    def act(
+        self, key: jax.Array, state: OracleState, knowledge: Knowledge, s: jax.Array
+    ) -> jax.Array:
+        return random_argmax(key, state.q[s])
+
+    def update(
+        self, key: jax.Array, state: OracleState, knowledge: Knowledge, obs: Observation
+    ) -> OracleState:
+        return state

@@ -1,0 +1,578 @@
+"""The closed-form imitation posterior (Price & Boutilier, IJCAI 2003; SPEC 1.2-1.4).
+
+Index conventions. Arrays have leading batch axes ``...`` (usually states ``[S]``), then ``A``
+observer actions, then ``T`` successor slots: ``prior`` and ``observer_counts`` are
+``[..., A, T]``; ``mentor_counts`` is ``[..., T]`` for one mentor or ``[J, ..., T]`` for ``J``
+mentors. A prior entry of 0 marks an unsupported slot. ``alpha = prior + observer_counts`` is
+the observer-only posterior (SPEC 1.1). The candidates for the mentor's action at a state are
+the ``A`` observer actions and, when ``none_prior`` (the Dirichlet prior of "none of the
+above", ``[..., T]``, SPEC 1.3) is given, ``⊥`` as index ``A``: weights have ``A' = A`` or
+``A + 1`` entries, one trailing axis per mentor.
+
+* Eq. 4: ``w(a) = P(π_m = a | H) ∝ P(π_m = a) L(a)`` with, exactly,
+  ``log L(a) = log B(alpha_a + c_m) - log B(alpha_a)``, or the paper's Eq. 5 estimator
+  ``L̂(a) = (1/K) Σ_k Π_t θ_kt^{c_mt}``, ``θ_k ~ Dir(alpha_a)``.
+* Eq. 3: ``P(D^a | H) = w(a) Dir(alpha_a + c_m) + (1 - w(a)) Dir(alpha_a)``. With ``J``
+  mentors (SPEC 1.4) it is a mixture over joint assignments ``(a_1, ..., a_J)``; mentors with
+  the same action pool their counts in that action's row.
+
+Numerics: the exact weights use the Dirichlet-multinomial pmf of ``c_m`` (``L`` times the
+multinomial coefficient of ``c_m``, the same for every candidate), built from ``betaln``, so
+they stay accurate in float32 for counts up to 10^6; the naive difference of ``lgamma`` sums
+loses about one unit of log-likelihood there. Dirichlet draws are made in log space, so tiny
+concentrations do not underflow, and rows with one supported slot are exact point masses.
+
+All functions are pure and work under ``jax.jit`` and ``jax.vmap``, in float32 and float64.
+Inputs are checked when concrete (``ValueError`` naming the argument); under a transformation
+only shapes are checked. ``method``, ``num_samples`` and ``coupled`` must be static.
+"""
+
+import itertools
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import betaln, gammaln, logsumexp
+
+__all__ = [
+    "METHODS",
+    "joint_mentor_posterior",
+    "log_beta",
+    "log_marginal_likelihood",
+    "marginal_mentor_posteriors",
+    "mentor_action_posterior",
+    "posterior_moments",
+    "sample_dynamics",
+]
+
+METHODS = ("exact", "sampled")
+SUM_TOL = 1e-5  # allowed |Σ p - 1| for weights and action priors
+
+
+def log_beta(x, support):
+    """Log multivariate Beta function over the supported slots.
+
+    Args:
+      x: ``[..., T]``, positive on ``support``.
+      support: ``[..., T]`` bool.
+
+    Returns:
+      ``[...]``: ``Σ_t lgamma(x_t) - lgamma(Σ_t x_t)`` over the slots in ``support``.
+    """
+    x = jnp.where(support, x, 1)
+    log_gammas = jnp.sum(jnp.where(support, gammaln(x), 0), -1)
+    return log_gammas - gammaln(jnp.sum(jnp.where(support, x, 0), -1))
+
+
+def log_marginal_likelihood(alpha, counts):
+    """Log probability of an ordered sequence with these counts under ``Dir(alpha)``.
+
+    ``log L = log B(alpha + counts) - log B(alpha)`` over the slots where ``alpha > 0`` (Eq. 4);
+    ``-inf`` when ``counts`` fall on an unsupported slot. Inputs are not checked.
+
+    Args:
+      alpha: ``[..., T]`` Dirichlet parameters, 0 on unsupported slots.
+      counts: ``[..., T]`` (broadcast against ``alpha``).
+
+    Returns:
+      ``[...]`` log-likelihoods.
+    """
+    support = alpha > 0
+    impossible = jnp.any((counts > 0) & ~support, -1)
+    log_l = log_beta(alpha + counts, support) - log_beta(alpha, support)
+    return jnp.where(impossible, -jnp.inf, log_l)
+
+
+def mentor_action_posterior(
+    prior,
+    observer_counts,
+    mentor_counts,
+    *,
+    action_prior=None,
+    none_prior=None,
+    method="exact",
+    key=None,
+    num_samples=10,
+):
+    """Posterior over the mentor's action at each state, ``P(π_m(s) = a | H)`` (Eq. 4).
+
+    Args:
+      prior: ``[..., A, T]`` Dirichlet prior ``n``, 0 on unsupported slots.
+      observer_counts: ``[..., A, T]``.
+      mentor_counts: ``[..., T]``.
+      action_prior: ``[..., A']`` (broadcast), ``P(π_m(s) = a)``; default uniform over the
+        ``A'`` candidates (``1 / (A + 1)`` each with ``⊥``).
+      none_prior: ``[..., T]`` Dirichlet prior of ``⊥``; ``None`` (default) leaves ``⊥`` out.
+      method: ``"exact"`` (Dirichlet-multinomial ratio) or ``"sampled"`` (Eq. 5 with
+        ``num_samples`` draws per candidate, needs ``key``).
+      key: PRNG key, for ``method="sampled"``.
+      num_samples: ``K`` in Eq. 5 (the paper uses 10).
+
+    Returns:
+      ``[..., A']`` weights, ``⊥`` last when ``none_prior`` is given. A candidate whose prior
+      does not support every successor the mentor produced gets weight 0; inputs where no
+      candidate with positive prior probability does raise ``ValueError``.
+    """
+    inputs = _inputs(
+        prior,
+        observer_counts,
+        mentor_counts,
+        joint=False,
+        none_prior=none_prior,
+        action_prior=action_prior,
+        method=method,
+        key=key,
+        num_samples=num_samples,
+    )
+    return _mentor_action_posterior(
+        key,
+        inputs.alpha,
+        inputs.mentor_counts[0],
+        inputs.none_prior,
+        jnp.log(inputs.action_prior[0]),
+        method=method,
+        num_samples=num_samples,
+    )
+
+
+def joint_mentor_posterior(
+    prior, observer_counts, mentor_counts, *, action_prior=None, none_prior=None
+):
+    """Exact posterior over the joint assignment of ``J`` mentors' actions (SPEC 1.4).
+
+    ``P(a_1..a_J | H) ∝ Π_j P(a_j) Π_a B(alpha_a + Σ_{j: a_j = a} c^j) / B(alpha_a)``, times
+    ``B(n_⊥ + c^j) / B(n_⊥)`` for each mentor with ``a_j = ⊥`` (each such mentor has its own
+    unknown action, so ``⊥`` mentors do not pool). Enumerates ``A'^J`` assignments per state.
+
+    Args:
+      prior: ``[..., A, T]``.
+      observer_counts: ``[..., A, T]``.
+      mentor_counts: ``[J, ..., T]``.
+      action_prior: ``[J, ..., A']`` (broadcast), each mentor's ``P(π_m^j(s) = a)``; default
+        uniform.
+      none_prior: ``[..., T]`` Dirichlet prior of ``⊥``; ``None`` leaves ``⊥`` out.
+
+    Returns:
+      ``[..., A', ..., A']`` joint weights, one trailing axis per mentor (``J = 1`` gives
+      ``mentor_action_posterior``); see ``marginal_mentor_posteriors``.
+    """
+    inputs = _inputs(
+        prior,
+        observer_counts,
+        mentor_counts,
+        joint=True,
+        none_prior=none_prior,
+        action_prior=action_prior,
+    )
+    return _joint_mentor_posterior(
+        inputs.alpha, inputs.mentor_counts, inputs.none_prior, jnp.log(inputs.action_prior)
+    )
+
+
+def marginal_mentor_posteriors(joint, num_mentors):
+    """Each mentor's marginal action posterior from a joint one.
+
+    Args:
+      joint: ``[..., A', ..., A']`` with ``num_mentors`` trailing axes.
+      num_mentors: ``J``.
+
+    Returns:
+      ``[J, ..., A']``.
+    """
+    if not 1 <= num_mentors <= np.ndim(joint):
+        raise ValueError(
+            f"num_mentors: expected 1..{np.ndim(joint)} (the trailing axes of joint), "
+            f"got {num_mentors}"
+        )
+    axes = range(np.ndim(joint) - num_mentors, np.ndim(joint))
+    return jnp.stack([jnp.sum(joint, tuple(b for b in axes if b != a)) for a in axes])
+
+
+def posterior_moments(prior, observer_counts, mentor_counts, weights):
+    """Mean and variance of every ``D^{s,a}_t`` under the Eq. 3 mixture.
+
+    Args:
+      prior: ``[..., A, T]``.
+      observer_counts: ``[..., A, T]``.
+      mentor_counts: ``[..., T]``, or ``[J, ..., T]`` for ``J`` mentors.
+      weights: ``[..., A']`` as from ``mentor_action_posterior`` (a ``⊥`` column only lowers
+        the mass of the mentor components), or ``[..., A', ..., A']`` from
+        ``joint_mentor_posterior``.
+
+    Returns:
+      ``(mean, var)``, each ``[..., A, T]``; 0 on unsupported slots.
+    """
+    inputs = _inputs(prior, observer_counts, mentor_counts, weights=weights)
+    return _posterior_moments(inputs.alpha, inputs.mentor_counts, inputs.weights)
+
+
+def sample_dynamics(
+    key, prior, observer_counts, mentor_counts, weights, *, num_samples, coupled=True
+):
+    """Transition rows drawn from the imitation posterior (SPEC 1.2).
+
+    ``coupled=True`` draws the exact joint: one mentor action per state from ``weights`` (all
+    mentors' actions, for joint weights), then ``D^{s,a} ~ Dir(alpha + counts of the mentors
+    assigned to a)``; drawing ``⊥`` gives no row the counts. ``coupled=False`` is the paper's
+    factored form: every ``(s, a)`` draws its own assignment, so each row has its exact Eq. 3
+    marginal but rows at one state are independent.
+
+    Args:
+      key: PRNG key.
+      prior: ``[..., A, T]``.
+      observer_counts: ``[..., A, T]``.
+      mentor_counts: ``[..., T]``, or ``[J, ..., T]``.
+      weights: ``[..., A']``, or ``[..., A', ..., A']`` for ``J`` mentors.
+      num_samples: number of draws.
+      coupled: one assignment per state (exact joint) or per row (factored).
+
+    Returns:
+      ``[num_samples, ..., A, T]`` rows, exactly 0 on unsupported slots.
+    """
+    inputs = _inputs(
+        prior, observer_counts, mentor_counts, weights=weights, num_samples=num_samples
+    )
+    return _sample_dynamics(
+        key,
+        inputs.alpha,
+        inputs.mentor_counts,
+        inputs.weights,
+        num_samples=num_samples,
+        coupled=coupled,
+    )
+
+
+@partial(jax.jit, static_argnames=("method", "num_samples"))
+def _mentor_action_posterior(
+    key, alpha, mentor_counts, none_prior, log_action_prior, *, method, num_samples
+):
+    candidates = (
+        alpha if none_prior is None else jnp.concatenate([alpha, none_prior[..., None, :]], -2)
+    )
+    if method == "exact":
+        log_l = _log_dirichlet_multinomial(candidates, mentor_counts[..., None, :])
+    else:
+        log_l = _log_likelihood_sampled(key, candidates, mentor_counts, num_samples)
+    return jax.nn.softmax(log_action_prior + log_l, -1)
+
+
+@jax.jit
+def _joint_mentor_posterior(alpha, mentor_counts, none_prior, log_action_prior):
+    num_actions, num_choices = alpha.shape[-2], log_action_prior.shape[-1]
+    table = _assignments(num_choices, mentor_counts.shape[0])  # [K, J]
+    counts = jnp.moveaxis(mentor_counts, 0, -2)  # [..., J, T]
+    loads = _carries(table, num_actions, alpha.dtype) @ counts[..., None, :, :]  # [..., K, A, T]
+    log_joint = sum(p[..., table[:, j]] for j, p in enumerate(log_action_prior))
+    log_joint += jnp.sum(_log_dirichlet_multinomial(alpha[..., None, :, :], loads), -1)
+    # The pmf includes each row's multinomial coefficient; rows that pool several mentors
+    # must give back the difference to the product of the mentors' own coefficients.
+    pooled = table < num_actions  # [K, J]
+    log_joint += _log_multinomial(counts) @ pooled.T.astype(alpha.dtype)
+    log_joint -= jnp.sum(_log_multinomial(loads), -1)
+    if none_prior is not None:
+        log_none = _log_dirichlet_multinomial(none_prior[..., None, :], counts)  # [..., J]
+        log_joint += jnp.sum(jnp.where(pooled, 0, log_none[..., None, :]), -1)
+    joint = jax.nn.softmax(log_joint, -1)
+    return joint.reshape(alpha.shape[:-2] + (num_choices,) * mentor_counts.shape[0])
+
+
+@jax.jit
+def _posterior_moments(alpha, mentor_counts, weights):
+    batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
+    table = _assignments(weights.shape[-1], mentor_counts.shape[0])
+    counts = jnp.moveaxis(mentor_counts, 0, -2)[..., None, :, :]  # [..., 1, J, T]
+    loads = _carries(table, num_actions, alpha.dtype) @ counts  # [..., K, A, T]
+    concentration = jnp.where(alpha[..., None, :, :] > 0, alpha[..., None, :, :] + loads, 0)
+    total = jnp.sum(concentration, -1, keepdims=True)
+    mean_k = concentration / total
+    var_k = mean_k * (1 - mean_k) / (total + 1)
+    p = weights.reshape(batch + (-1, 1, 1))
+    mean = jnp.sum(p * mean_k, -3)
+    # Σ_k p_k (var_k + mean_k²) - mean², written without the cancellation.
+    var = jnp.sum(p * (var_k + (mean_k - mean[..., None, :, :]) ** 2), -3)
+    return mean, var
+
+
+@partial(jax.jit, static_argnames=("num_samples", "coupled"))
+def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled):
+    key_assign, key_rows = jax.random.split(key)
+    batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
+    table = jnp.asarray(_assignments(weights.shape[-1], mentor_counts.shape[0]))
+    log_p = jnp.log(weights.reshape(batch + (1, -1)))  # [..., 1, K]
+    shape = (num_samples,) + batch + (1 if coupled else num_actions, log_p.shape[-1])
+    gumbel = jax.random.gumbel(key_assign, (np.prod(shape, dtype=int),), alpha.dtype)
+    assignment = jnp.argmax(log_p + gumbel.reshape(shape), -1)  # categorical, flat draws
+    carries = table[assignment] == jnp.arange(num_actions)[:, None]  # [N, ..., A, J]
+    loads = carries.astype(alpha.dtype) @ jnp.moveaxis(mentor_counts, 0, -2)
+    concentration = jnp.where(alpha > 0, alpha + loads, 0)
+    return jnp.exp(_log_dirichlet(key_rows, concentration))
+
+
+def _assignments(num_choices, num_mentors):
+    """``[A'^J, J]``: every joint assignment, in the C order of ``J`` axes of size ``A'``."""
+    product = itertools.product(range(num_choices), repeat=num_mentors)
+    return np.array(list(product), np.int32).reshape(-1, num_mentors)
+
+
+def _carries(table, num_actions, dtype):
+    """``[K, A, J]``: 1 where assignment ``k`` gives mentor ``j`` action ``a``."""
+    return jnp.asarray(table[:, None, :] == np.arange(num_actions)[:, None], dtype)
+
+
+def _log_multiset_coefficient(a, n):
+    """``log Γ(a + n) / (Γ(a) n!)``, accurate for large ``n`` or ``a``."""
+    return -betaln(a, n + 1) - jnp.log(a + n)
+
+
+def _log_dirichlet_multinomial(alpha, counts):
+    """Dirichlet-multinomial log pmf of ``counts`` (exactly 0 for zero counts).
+
+    Equals ``log_marginal_likelihood`` plus the log multinomial coefficient of ``counts``.
+    ``alpha [..., T]`` (0 = unsupported), ``counts [..., T]`` broadcast; returns ``[...]``.
+    """
+    support, hit = alpha > 0, counts > 0
+    alpha, counts = jnp.broadcast_arrays(jnp.where(support, alpha, 0), jnp.where(hit, counts, 0))
+    # The slots and the row total in one call: Σ_t log ((α_t, c_t)) - log ((Σα, Σc)).
+    a = jnp.concatenate([alpha, jnp.sum(alpha, -1, keepdims=True)], -1)
+    n = jnp.concatenate([counts, jnp.sum(counts, -1, keepdims=True)], -1)
+    terms = jnp.where(n > 0, _log_multiset_coefficient(jnp.where(a > 0, a, 1), n), 0)
+    log_pmf = jnp.sum(terms[..., :-1], -1) - terms[..., -1]
+    return jnp.where(jnp.any(hit & ~support, -1), -jnp.inf, log_pmf)
+
+
+def _log_multinomial(counts):
+    """Log multinomial coefficient ``log N! / Π_t c_t!``, ``[..., T] -> [...]``."""
+    return gammaln(jnp.sum(counts, -1) + 1) - jnp.sum(gammaln(counts + 1), -1)
+
+
+def _log_likelihood_sampled(key, alpha, mentor_counts, num_samples):
+    """Eq. 5 in log space: ``log (1/K) Σ_k Π_t θ_kt^{c_t}``, ``θ_k ~ Dir(alpha)``.
+
+    ``alpha [..., A', T]``, ``mentor_counts [..., T]``; returns ``[..., A']``.
+    """
+    log_theta = _log_dirichlet(key, jnp.broadcast_to(alpha, (num_samples,) + alpha.shape))
+    c = mentor_counts[..., None, :]
+    log_terms = jnp.sum(jnp.where(c > 0, c * log_theta, 0), -1)  # [K, ..., A']
+    return logsumexp(log_terms, 0) - jnp.log(num_samples)
+
+
+def _log_dirichlet(key, concentration):
+    """``log θ`` for ``θ ~ Dir(concentration)`` along the last axis; ``-inf`` where it is 0."""
+    support = concentration > 0
+    log_g = _log_gamma(key, jnp.where(support, concentration, 1))
+    return jax.nn.log_softmax(jnp.where(support, log_g, -jnp.inf), -1)
+
+
+def _log_gamma(key, alpha):
+    """``log G``, ``G ~ Gamma(alpha, 1)`` elementwise (exact; Marsaglia & Tsang 2000).
+
+    Vectorised rejection: every round proposes for all elements and keeps the first accepted
+    proposal, until all are accepted (a few rounds at acceptance >= 0.95). On CPU this is 2x
+    (``[5, 264, 4, 9]``) to 15x (``[243, 5, 243]``) faster than ``jax.random.loggamma``, whose
+    per-element loops split a key per element. ``alpha < 1`` is boosted:
+    ``log G(alpha) = log G(alpha + 1) + log(U) / alpha``. The acceptance test uses
+    ``log v - expm1(log v)`` to stay accurate in float32 for ``alpha`` up to 10^6 and beyond.
+    """
+    shape, alpha = alpha.shape, alpha.reshape(-1)  # flat draws compile several times faster
+    key_rounds, key_boost = jax.random.split(key)
+    boost = alpha < 1
+    d = jnp.where(boost, alpha + 1, alpha) - 1 / 3
+    c = jax.lax.rsqrt(9 * d)
+
+    def round_(state):
+        key, done, log_v = state
+        key, key_x, key_u = jax.random.split(key, 3)
+        x = jax.random.normal(key_x, alpha.shape, alpha.dtype)
+        log_u = jnp.log(jax.random.uniform(key_u, alpha.shape, alpha.dtype))
+        valid = c * x > -1
+        log_v_new = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
+        accept = valid & (log_u < 0.5 * x * x + d * (log_v_new - jnp.expm1(log_v_new)))
+        return key, done | accept, jnp.where(accept & ~done, log_v_new, log_v)
+
+    start = (key_rounds, jnp.zeros(alpha.shape, bool), jnp.zeros_like(alpha))
+    _, _, log_v = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, start)
+    log_u = jnp.log1p(-jax.random.uniform(key_boost, alpha.shape, alpha.dtype))
+    return (jnp.log(d) + log_v + jnp.where(boost, log_u / alpha, 0)).reshape(shape)
+
+
+class _Inputs(NamedTuple):
+    alpha: jax.Array  # [..., A, T] prior + observer_counts
+    mentor_counts: jax.Array  # [J, ..., T]
+    none_prior: jax.Array | None  # [..., T]
+    action_prior: jax.Array | None  # [J, ..., A'] (completed with its default)
+    weights: jax.Array | None  # [..., A', ..., A'] (J axes)
+
+
+def _inputs(
+    prior,
+    observer_counts,
+    mentor_counts,
+    *,
+    joint=None,
+    none_prior=None,
+    action_prior=None,
+    weights=None,
+    method="exact",
+    key=None,
+    num_samples=1,
+):
+    """Checks and converts the arguments of every public function; see the module docstring.
+
+    ``joint`` says whether ``mentor_counts`` has a mentor axis (``None``: infer from its rank).
+    ``action_prior`` is completed with its default when ``joint`` is not ``None`` (the
+    functions that compute weights); ``weights`` is checked when given. Shapes are always
+    checked, values only when no argument is a tracer.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+    if method == "sampled" and key is None:
+        raise ValueError('key: method="sampled" needs a PRNG key, got None')
+    if isinstance(num_samples, bool) or not isinstance(num_samples, int | np.integer):
+        raise ValueError(f"num_samples: expected an integer >= 1, got {num_samples!r}")
+    if num_samples < 1:
+        raise ValueError(f"num_samples: expected an integer >= 1, got {num_samples}")
+    arrays = {
+        "prior": prior,
+        "observer_counts": observer_counts,
+        "mentor_counts": mentor_counts,
+        "none_prior": none_prior,
+    }
+    arrays = {name: jnp.asarray(x) for name, x in arrays.items() if x is not None}
+    dtype = jnp.result_type(float, *arrays.values())
+    arrays = {name: x.astype(dtype) for name, x in arrays.items()}
+    prior, observer_counts, mentor_counts = (arrays[n] for n in list(arrays)[:3])
+    none_prior = arrays.get("none_prior")
+
+    if prior.ndim < 2:
+        raise ValueError(f"prior: expected shape [..., A, T], got {prior.shape}")
+    batch, (num_actions, num_slots) = prior.shape[:-2], prior.shape[-2:]
+    if observer_counts.shape != prior.shape:
+        raise ValueError(
+            f"observer_counts: expected the shape of prior {prior.shape}, got "
+            f"{observer_counts.shape}"
+        )
+    row = batch + (num_slots,)
+    compute_weights = joint is not None
+    if joint is None:
+        joint = mentor_counts.ndim == prior.ndim
+    if joint and (mentor_counts.ndim != prior.ndim or mentor_counts.shape[1:] != row):
+        raise ValueError(f"mentor_counts: expected shape [J, *{row}], got {mentor_counts.shape}")
+    if not joint and mentor_counts.shape != row:
+        raise ValueError(f"mentor_counts: expected shape {row}, got {mentor_counts.shape}")
+    mentor_counts = mentor_counts if joint else mentor_counts[None]
+    num_mentors = mentor_counts.shape[0]
+    if none_prior is not None and none_prior.shape != row:
+        raise ValueError(f"none_prior: expected shape {row}, got {none_prior.shape}")
+    num_choices = num_actions + (none_prior is not None)
+
+    if compute_weights:
+        if action_prior is None:
+            action_prior = jnp.full((num_choices,), 1 / num_choices, dtype)
+        action_prior = jnp.asarray(action_prior, dtype)
+        expected = (num_mentors,) + batch + (num_choices,)
+        try:
+            if action_prior.shape[-1:] != (num_choices,):
+                raise ValueError
+            action_prior = jnp.broadcast_to(action_prior, expected)
+        except ValueError:
+            raise ValueError(
+                f"action_prior: expected a shape that broadcasts to "
+                f"{expected[0 if joint else 1 :]}, got {action_prior.shape}"
+            ) from None
+    if weights is not None:
+        weights = jnp.asarray(weights, dtype)
+        per_mentor = weights.shape[-1:] if weights.ndim else ()
+        if per_mentor not in ((num_actions,), (num_actions + 1,)) or weights.shape != (
+            batch + per_mentor * num_mentors
+        ):
+            raise ValueError(
+                f"weights: expected shape {batch} + ({num_actions} or {num_actions + 1},) "
+                f"x {num_mentors} (one axis per mentor), got {weights.shape}"
+            )
+
+    checked = [prior, observer_counts, mentor_counts, none_prior, action_prior, weights]
+    if not any(isinstance(x, jax.core.Tracer) for x in checked):
+        _check_values(
+            *(None if x is None else np.asarray(x) for x in checked),
+            mentor_axis=joint,
+        )
+    return _Inputs(prior + observer_counts, mentor_counts, none_prior, action_prior, weights)
+
+
+def _check_values(
+    prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis
+):
+    """The value checks of ``_inputs`` on concrete numpy arrays (``mentor_counts [J, ..., T]``)."""
+
+    def fail(name, what, mask):
+        index = tuple(int(i) for i in np.argwhere(mask)[0])
+        raise ValueError(f"{name}: {what}" + (f" (first at index {index})" if index else ""))
+
+    named = {
+        "prior": prior,
+        "observer_counts": observer_counts,
+        "mentor_counts": mentor_counts,
+        "none_prior": none_prior,
+        "action_prior": action_prior,
+        "weights": weights,
+    }
+    for name, x in named.items():
+        if x is not None and not np.all(np.isfinite(x) & (x >= 0)):
+            fail(name, "expected finite, non-negative entries", ~(np.isfinite(x) & (x >= 0)))
+    support = prior > 0
+    if not np.all(support.any(-1)):
+        fail("prior", "a row has no supported slot", ~support.any(-1))
+    if np.any(observer_counts[~support] > 0):
+        fail(
+            "observer_counts",
+            "counts on a slot the prior does not support",
+            (observer_counts > 0) & ~support,
+        )
+    if none_prior is not None and not np.all((none_prior > 0).any(-1)):
+        fail("none_prior", "a row has no supported slot", ~(none_prior > 0).any(-1))
+    # covers[j, ..., a]: candidate a supports every successor mentor j produced; the ⊥
+    # column is that of none_prior, or True for a ⊥ column of weights (it carries no counts).
+    hit = mentor_counts > 0
+    covers = np.all(~hit[..., None, :] | support, -1)
+    covers_none = np.ones(covers.shape[:-1], bool)
+    if none_prior is not None:
+        covers_none = np.all(~hit | (none_prior > 0), -1)
+    covers = np.concatenate([covers, covers_none[..., None]], -1)  # [J, ..., A + 1]
+    if action_prior is not None:
+        if np.any(np.abs(action_prior.sum(-1) - 1) > SUM_TOL):
+            fail(
+                "action_prior",
+                "expected it to sum to 1 over the last axis",
+                np.abs(action_prior.sum(-1) - 1) > SUM_TOL,
+            )
+        impossible = ~np.any(covers[..., : action_prior.shape[-1]] & (action_prior > 0), -1)
+        if np.any(impossible):
+            fail(
+                "mentor_counts",
+                "no candidate action with positive prior probability supports every "
+                "successor the mentor produced",
+                impossible if mentor_axis else impossible[0],
+            )
+    if weights is not None:
+        num_mentors = mentor_counts.shape[0]
+        total = weights.reshape(weights.shape[: weights.ndim - num_mentors] + (-1,)).sum(-1)
+        if np.any(np.abs(total - 1) > SUM_TOL):
+            fail(
+                "weights",
+                "expected them to sum to 1 over the action axes",
+                np.abs(total - 1) > SUM_TOL,
+            )
+        covers = covers[..., : weights.shape[-1]]
+        feasible = np.ones(weights.shape, bool)
+        for j in range(num_mentors):
+            shape = (1,) * j + (-1,) + (1,) * (num_mentors - j - 1)
+            feasible = feasible & covers[j].reshape(covers[j].shape[:-1] + shape)
+        if np.any((weights > 0) & ~feasible):
+            fail(
+                "weights",
+                "positive weight on giving mentor counts to an action whose prior does not "
+                "support them",
+                (weights > 0) & ~feasible,
+            )

@@ -1,0 +1,148 @@
+"""The harness: determinism and pairing (issue 3, test 5), mentors, windows, the Oracle's figure."""
+
+import jax
+import numpy as np
+import pytest
+
+from ppl_imitation import agents, domains, harness, planning
+
+
+@pytest.fixture(scope="module")
+def chain():
+    return domains.make_domain("chain")
+
+
+# One compiled program for the EGPS-on-chain tests (ε is data, not part of the program).
+CHAIN_RUNS, CHAIN_STEPS = 20, 1500
+
+
+def test_same_seed_is_bit_identical_and_runs_differ(chain):
+    agent = agents.make_agent("EGPS", chain)
+    key = jax.random.key(7)
+    first = harness.run_many(key, agent, chain, chain, num_runs=CHAIN_RUNS, num_steps=CHAIN_STEPS)
+    second = harness.run_many(key, agent, chain, chain, num_runs=CHAIN_RUNS, num_steps=CHAIN_STEPS)
+    assert first.shape == (CHAIN_RUNS, CHAIN_STEPS)
+    np.testing.assert_array_equal(first, second)
+    assert len({row.tobytes() for row in first}) == CHAIN_RUNS  # every run is its own
+    other = harness.run_many(
+        jax.random.key(8), agent, chain, chain, num_runs=CHAIN_RUNS, num_steps=CHAIN_STEPS
+    )
+    assert not np.array_equal(first, other)
+
+
+def test_run_many_row_is_the_single_run_of_its_key(chain):
+    agent = agents.make_agent("EGBS", chain)
+    key = jax.random.key(3)
+    rewards = harness.run_many(key, agent, chain, chain, num_runs=4, num_steps=200)
+    for i, run_key in enumerate(jax.random.split(key, 4)):
+        np.testing.assert_array_equal(rewards[i], harness.run(run_key, agent, chain, chain, 200))
+
+
+def test_paired_seeds_give_every_agent_the_same_mentor_and_draws():
+    learner = domains.make_domain("flagworld-moved-goal")
+    mentor = domains.make_domain(domains.mentor_domain(learner.name))
+    key = jax.random.key(11)
+    trajectories = [
+        harness.rollout(key, agents.make_agent(name, learner), learner, mentor, 300)[1]
+        for name in agents.AGENT_NAMES
+    ]
+    for trajectory in trajectories[1:]:
+        for field in ("mentor_s", "mentor_t", "mentor_slot", "mentor_valid"):
+            np.testing.assert_array_equal(
+                getattr(trajectory.obs, field), getattr(trajectories[0].obs, field)
+            )
+    # The learners themselves behave differently (the Oracle knows its goal).
+    assert not np.array_equal(trajectories[0].obs.s, trajectories[1].obs.s)
+
+
+def test_observations_exclude_episode_resets_and_map_mentor_slots():
+    learner = domains.make_domain("flagworld-moved-goal")
+    mentor = domains.make_domain("flagworld")
+    agent = agents.make_agent("Oracle", learner)
+    _, trajectory = harness.rollout(jax.random.key(5), agent, learner, mentor, 300)
+    obs = jax.tree.map(np.asarray, trajectory.obs)
+    np.testing.assert_array_equal(obs.observer_valid, ~learner.reset[obs.s])
+    np.testing.assert_array_equal(obs.t, learner.succ[obs.s, obs.slot])
+    assert (obs.t[~obs.observer_valid] == learner.start).all()
+    m_s, m_t, m_slot, m_valid = (x[:, 0] for x in obs[-4:])  # the one mentor's fields
+    # Invalid exactly where the mentor leaves its goal (G1) or the learner's goal (G2).
+    np.testing.assert_array_equal(m_valid, ~(mentor.reset[m_s] | learner.reset[m_s]))
+    assert mentor.reset[m_s].any() and learner.reset[m_s].any()
+    np.testing.assert_array_equal(learner.succ[m_s, m_slot][m_valid], m_t[m_valid])
+    assert (mentor.probs[m_s, :, :].max(axis=1)[m_valid, m_slot[m_valid]] > 0).all()
+    # The mentor moves on: its next state is this step's successor.
+    np.testing.assert_array_equal(m_s[1:], m_t[:-1])
+
+
+def test_any_number_of_mentors(chain):
+    agent = agents.make_agent("Oracle", chain)
+    key = jax.random.key(2)
+    alone = harness.rollout(key, agent, chain, None, 100)[1]
+    pair = harness.rollout(key, agent, chain, [chain, chain], 100)[1]
+    assert alone.obs.mentor_s.shape == (100, 0) and pair.obs.mentor_s.shape == (100, 2)
+    assert not np.array_equal(pair.obs.mentor_s[:, 0], pair.obs.mentor_s[:, 1])
+    np.testing.assert_array_equal(alone.r, pair.r)  # the learner's run ignores its mentors
+
+
+def test_one_compiled_program_serves_every_epsilon_and_same_shaped_domain():
+    flagworld = domains.make_domain("flagworld")
+    moved = domains.make_domain("flagworld-moved-goal")
+    key = jax.random.key(0)
+    harness.run_many(
+        key, agents.make_agent("EGBS", flagworld), flagworld, flagworld, num_runs=2, num_steps=50
+    )
+    before = harness._rewards_many._cache_size()
+    for epsilon in (0.01, 0.2):
+        agent = agents.make_agent("EGBS", moved, epsilon=epsilon)
+        harness.run_many(key, agent, moved, flagworld, num_runs=2, num_steps=50)
+    assert harness._rewards_many._cache_size() == before
+
+
+def test_windowed_sums_the_last_window_steps():
+    rewards = np.array([[1.0, 0.0, 2.0, 3.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(harness.windowed(rewards, 3), [[1.0, 1.0, 3.0, 5.0, 5.0, 4.0]])
+    np.testing.assert_array_equal(harness.windowed(rewards, 10), np.cumsum(rewards, axis=1))
+
+
+def test_oracle_reaches_the_exact_long_run_reward_on_flagworld():
+    flagworld = domains.make_domain("flagworld")
+    agent = agents.make_agent("Oracle", flagworld)
+    num_runs, num_steps, burn_in = 50, 3000, 1000
+    rewards = harness.run_many(
+        jax.random.key(4), agent, flagworld, flagworld, num_runs=num_runs, num_steps=num_steps
+    )
+    # The Oracle's curve climbs from 0 over the first 200 steps.
+    curve = harness.windowed(rewards).mean(axis=0)
+    assert curve[0] < 0.1 * curve[-1] and curve[199] > 0.8 * curve[-1]
+    # Reward per 200 steps after the burn-in, one estimate per run; tolerance from their SE.
+    per_run = rewards[:, burn_in:].sum(axis=1) * 200 / (num_steps - burn_in)
+    se = per_run.std(ddof=1) / np.sqrt(num_runs)
+    q = np.asarray(jax.jit(agent.init)(jax.random.key(0), agents.make_knowledge(flagworld)).q)
+    exact = 200 * planning.average_reward_per_step(flagworld, q.argmax(axis=1))
+    assert abs(exact - 18.25) < 0.05
+    assert abs(per_run.mean() - exact) < 4 * se, (per_run.mean(), exact, se)
+
+
+def test_egps_learns_chain_better_than_acting_at_random(chain):
+    key = jax.random.key(9)
+    final = {
+        epsilon: harness.windowed(
+            harness.run_many(
+                key,
+                agents.make_agent("EGPS", chain, epsilon=epsilon),
+                chain,
+                chain,
+                num_runs=CHAIN_RUNS,
+                num_steps=CHAIN_STEPS,
+            )
+        )[:, -1]
+        for epsilon in (0.1, 1.0)
+    }
+    gain = final[0.1] - final[1.0]  # paired seeds
+    assert gain.mean() > 4 * gain.std(ddof=1) / np.sqrt(CHAIN_RUNS)
+
+
+def test_bad_run_sizes_are_rejected(chain):
+    agent = agents.make_agent("Oracle", chain)
+    with pytest.raises(ValueError, match="positive integers"):
+        harness.run_many(jax.random.key(0), agent, chain, chain, num_runs=0, num_steps=10)

@@ -1,0 +1,159 @@
+"""Every notebook in `notebooks/` and `validation/` runs top to bottom, and is committed clean.
+
+The switch: the environment variable `PPL_IMITATION_QUICK=1` (read by the first code cell of
+every notebook as `QUICK = os.environ.get("PPL_IMITATION_QUICK") == "1"`) selects small
+parameters. The default test runs each notebook in QUICK mode; the `slow` test
+(`make test-slow`) runs them with their full parameters.
+
+The kernel is the Python running pytest (`sys.executable`, i.e. the project's venv), through a
+kernel spec written to a temporary directory put first on `JUPYTER_PATH`, so nothing is
+installed into `~/.local` and a user's own `python3` kernel spec cannot shadow it.
+
+A notebook fails if a cell raises or writes to stderr (where the kernel's warnings go: pytest's
+`filterwarnings = error` does not reach the kernel process); the one warning ignored is tqdm's
+"IProgress not found" (see `_execute`).
+
+Committed notebooks carry no outputs, execution counts, timings or widget state. To strip them:
+
+    .venv/bin/python -m tests.test_notebooks --strip [FILE.ipynb ...]   # default: all of them
+"""
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOK_DIRS = ("notebooks", "validation")
+NOTEBOOKS = sorted(path for name in NOTEBOOK_DIRS for path in (ROOT / name).glob("*.ipynb"))
+QUICK_SWITCH = "PPL_IMITATION_QUICK"
+KERNEL_NAME = "ppl-imitation-test"
+CELL_TIMEOUT_S = 600  # per cell; QUICK notebooks take well under a minute in all
+
+
+def _ids(paths):
+    return [str(path.relative_to(ROOT)) for path in paths]
+
+
+def _dirty(nb) -> list[str]:
+    """What makes a notebook unclean: outputs, execution counts or timings, widget state."""
+    problems = []
+    for index, cell in enumerate(nb.cells):
+        if cell.cell_type != "code":
+            continue
+        if cell.get("outputs"):
+            problems.append(f"cell {index} has outputs")
+        if cell.get("execution_count") is not None:
+            problems.append(f"cell {index} has an execution count")
+        if "execution" in cell.get("metadata", {}):
+            problems.append(f"cell {index} has execution timings in its metadata")
+    if "widgets" in nb.metadata:
+        problems.append("notebook metadata holds widget state")
+    return problems
+
+
+def strip(nb):
+    """Remove outputs, execution counts, timings and widget state (in place); returns `nb`."""
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs = []
+            cell.execution_count = None
+            cell.metadata.pop("execution", None)
+    nb.metadata.pop("widgets", None)
+    return nb
+
+
+@pytest.fixture(scope="session")
+def jupyter_path(tmp_path_factory):
+    """A Jupyter data directory with one kernel spec: `sys.executable -m ipykernel_launcher`."""
+    root = tmp_path_factory.mktemp("jupyter")
+    spec_dir = root / "kernels" / KERNEL_NAME
+    spec_dir.mkdir(parents=True)
+    spec = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "ppl_imitation (test)",
+        "language": "python",
+    }
+    (spec_dir / "kernel.json").write_text(json.dumps(spec))
+    return root
+
+
+def _execute(path: Path, jupyter_path: Path, *, quick: bool):
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(path, as_version=4)
+    env = dict(os.environ, **{QUICK_SWITCH: "1" if quick else "0"})
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    env.pop("MPLBACKEND", None)  # let the kernel use the inline backend
+    # numpyro imports tqdm.auto, which warns in a kernel without ipywidgets (not a dependency).
+    env["PYTHONWARNINGS"] = "ignore:IProgress not found"
+    client = NotebookClient(
+        nb,
+        kernel_name=KERNEL_NAME,
+        timeout=CELL_TIMEOUT_S,
+        resources={"metadata": {"path": str(path.parent)}},
+    )
+    # JUPYTER_PATH comes first in the kernel spec search path. The client owns its kernel
+    # manager, so it shuts the kernel down and closes its channels when done; `env` reaches
+    # the kernel process through the manager's launch arguments.
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("JUPYTER_PATH", str(jupyter_path), prepend=os.pathsep)
+        client.execute(env=env)
+    stderr = [
+        f"cell {index}: {output.text.strip()}"
+        for index, cell in enumerate(nb.cells)
+        if cell.cell_type == "code"
+        for output in cell.outputs
+        if output.output_type == "stream" and output.name == "stderr"
+    ]
+    assert not stderr, f"{path.name} wrote to stderr:\n" + "\n".join(stderr)
+
+
+def test_notebooks_found():
+    assert NOTEBOOKS, f"no notebooks under {NOTEBOOK_DIRS}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+def test_notebook_committed_clean(path):
+    problems = _dirty(nbformat.read(path, as_version=4))
+    assert not problems, f"{path.name}: {'; '.join(problems)} (strip it: see this module's doc)"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+def test_notebook_reads_the_switch(path):
+    nb = nbformat.read(path, as_version=4)
+    first_code = next(cell.source for cell in nb.cells if cell.cell_type == "code")
+    assert f'os.environ.get("{QUICK_SWITCH}") == "1"' in first_code, (
+        f"{path.name}: its first code cell must set QUICK from {QUICK_SWITCH}"
+    )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+def test_notebook_runs_quick(path, jupyter_path):
+    _execute(path, jupyter_path, quick=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+def test_notebook_runs_full(path, jupyter_path):
+    _execute(path, jupyter_path, quick=False)
+
+
+def main(argv: list[str]) -> int:
+    """`python -m tests.test_notebooks --strip [FILE...]`: strip notebooks (default: all)."""
+    if not argv or argv[0] != "--strip":
+        print(__doc__)
+        return 2
+    for name in argv[1:] or NOTEBOOKS:
+        nb = nbformat.read(name, as_version=4)
+        if _dirty(nb):
+            nbformat.write(strip(nb), name)
+            print(f"stripped {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,655 @@
+"""Tests of `ppl_imitation.posterior` against independent answers.
+
+References: NumPy/SciPy formulas written out here, brute-force enumeration, and Monte Carlo
+with fixed seeds and tolerances of 4 standard errors. The module reruns itself under
+`JAX_ENABLE_X64=1` (`test_module_passes_in_float64`, all but the Monte Carlo studies of the
+sampler), where the closed forms must agree with the float64 references to 1e-10.
+"""
+
+import functools
+import itertools
+import os
+import subprocess
+import sys
+from functools import partial
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.stats
+from scipy.special import gammaln
+
+from ppl_imitation import posterior
+
+X64 = jnp.asarray(1.0).dtype == np.float64
+# Agreement of a closed form with its float64 NumPy formula: float64 to 1e-10, float32 to
+# its rounding of O(1)-O(100) log-likelihoods.
+RTOL = 1e-10 if X64 else 2e-5
+ATOL = 1e-12 if X64 else 2e-6
+
+
+# ---------------------------------------------------------------- NumPy references
+
+
+def np_log_beta(x):
+    """log B(x) over the slots where x > 0."""
+    support = x > 0
+    x1 = np.where(support, x, 1.0)
+    return np.sum(np.where(support, gammaln(x1), 0), -1) - gammaln(np.sum(x * support, -1))
+
+
+def np_log_likelihood(alpha, counts):
+    """log L = log B(alpha + c) - log B(alpha); -inf when counts hit an unsupported slot."""
+    alpha, counts = np.broadcast_arrays(np.asarray(alpha, float), np.asarray(counts, float))
+    log_l = np_log_beta(np.where(alpha > 0, alpha + counts, 0)) - np_log_beta(alpha)
+    return np.where(np.any((counts > 0) & (alpha == 0), -1), -np.inf, log_l)
+
+
+def np_normalise(log_w, axis=-1):
+    w = np.exp(log_w - np.max(log_w, axis, keepdims=True))
+    return w / np.sum(w, axis, keepdims=True)
+
+
+def np_weights(prior, observer_counts, mentor_counts, action_prior=None, none_prior=None):
+    candidates = prior + observer_counts
+    if none_prior is not None:
+        candidates = np.concatenate([candidates, none_prior[..., None, :]], -2)
+    log_w = np_log_likelihood(candidates, mentor_counts[..., None, :])
+    if action_prior is not None:
+        log_w = log_w + np.log(action_prior)
+    return np_normalise(log_w)
+
+
+def np_joint(prior, observer_counts, mentor_counts, action_prior, none_prior=None):
+    """Brute-force SPEC 1.4 for one state: loop over every joint assignment."""
+    alpha = prior + observer_counts
+    num_mentors, num_actions = len(mentor_counts), len(alpha)
+    num_choices = num_actions + (none_prior is not None)
+    log_joint = np.zeros((num_choices,) * num_mentors)
+    for assignment in itertools.product(range(num_choices), repeat=num_mentors):
+        value = sum(np.log(action_prior[j][a]) for j, a in enumerate(assignment))
+        for a in range(num_actions):
+            pooled = sum(mentor_counts[j] for j, b in enumerate(assignment) if b == a)
+            value += np_log_likelihood(alpha[a], pooled + 0 * alpha[a])
+        for j, b in enumerate(assignment):
+            if b == num_actions:
+                value += np_log_likelihood(none_prior, mentor_counts[j])
+        log_joint[assignment] = value
+    return np_normalise(log_joint.ravel()).reshape(log_joint.shape)
+
+
+def np_dirichlet_moments(concentration):
+    total = concentration.sum(-1, keepdims=True)
+    mean = concentration / total
+    return mean, mean * (1 - mean) / (total + 1)
+
+
+def np_mixture_moments(alpha, mentor_counts, weights):
+    """Eq. 3 per row: w Dir(alpha + c) + (1 - w) Dir(alpha), var = E[var + mean²] - mean²."""
+    w = weights[..., : alpha.shape[-2], None]
+    c = mentor_counts[..., None, :] * (alpha > 0)
+    mean_m, var_m = np_dirichlet_moments(alpha + c)
+    mean_0, var_0 = np_dirichlet_moments(alpha)
+    mean = w * mean_m + (1 - w) * mean_0
+    var = w * (var_m + mean_m**2) + (1 - w) * (var_0 + mean_0**2) - mean**2
+    return mean, var
+
+
+def np_components(alpha, mentor_counts, weights):
+    """The posterior as an explicit mixture over joint assignments k of the mentors' actions.
+
+    alpha [S, A, T], mentor_counts [J, S, T], weights [S, A', ..., A'] (⊥ = index A). Returns
+    p [S, K] and the mean and variance of every row under component k, [S, K, A, T].
+    """
+    num_mentors, num_actions = len(mentor_counts), alpha.shape[-2]
+    means, variances = [], []
+    for assignment in itertools.product(range(weights.shape[-1]), repeat=num_mentors):
+        load = np.zeros(alpha.shape)
+        for j, a in enumerate(assignment):
+            if a < num_actions:
+                load[:, a] += mentor_counts[j]
+        mean, var = np_dirichlet_moments(np.where(alpha > 0, alpha + load, 0))
+        means.append(mean)
+        variances.append(var)
+    p = np.asarray(weights, float).reshape(len(alpha), -1)
+    return p, np.stack(means, 1), np.stack(variances, 1)
+
+
+# ---------------------------------------------------------------- problems
+
+
+def make_problem(seed=0, num_states=3, num_actions=3, num_slots=4):
+    """A small problem with unsupported slots, a point-mass row and uneven data."""
+    rng = np.random.default_rng(seed)
+    prior = rng.uniform(0.3, 2.0, (num_states, num_actions, num_slots))
+    prior[0, 1, 3] = 0.0  # action 1 cannot reach slot 3 at state 0
+    prior[1, :, 2] = 0.0  # slot 2 is padding at state 1
+    prior[2, 0] = [0.0, 1.0, 0.0, 0.0]  # a point-mass row
+    observer_counts = rng.poisson(2.0, prior.shape) * (prior > 0)
+    mentor_counts = rng.poisson(8.0, (num_states, num_slots)).astype(float)
+    mentor_counts[0, 3] = 4.0  # rules out action 1 at state 0
+    mentor_counts[1, 2] = 0.0
+    return prior, observer_counts.astype(float), mentor_counts
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return make_problem()
+
+
+# ---------------------------------------------------------------- 1. exact likelihood
+
+
+def test_log_marginal_likelihood_matches_monte_carlo_integral():
+    rng = np.random.default_rng(1)
+    alpha = np.array([1.5, 0.7, 2.0, 0.0])
+    counts = np.array([2.0, 1.0, 3.0, 0.0])
+    num_draws = 400_000
+    theta = rng.dirichlet(alpha[:3], num_draws)
+    integrand = np.prod(theta ** counts[:3], -1)
+    estimate, se = integrand.mean(), integrand.std() / np.sqrt(num_draws)
+    exact = np.exp(float(posterior.log_marginal_likelihood(alpha, counts)))
+    assert abs(exact - estimate) < 4 * se, (exact, estimate, se)
+
+
+def test_log_marginal_likelihood_matches_dirichlet_multinomial(problem):
+    prior, observer_counts, mentor_counts = problem
+    alpha = prior + observer_counts
+    counts = mentor_counts[:, None, :] * (alpha > 0)
+    log_l = np.asarray(posterior.log_marginal_likelihood(alpha, counts), float)
+    # scipy's pmf of the count vector = L times the multinomial coefficient.
+    supported = alpha > 0
+    for index in np.ndindex(alpha.shape[:-1]):
+        s = supported[index]
+        log_pmf = scipy.stats.dirichlet_multinomial.logpmf(
+            counts[index][s], alpha[index][s], counts[index].sum()
+        )
+        n = counts[index][s]
+        log_coefficient = gammaln(n.sum() + 1) - gammaln(n + 1).sum()
+        np.testing.assert_allclose(log_l[index], log_pmf - log_coefficient, rtol=RTOL, atol=ATOL)
+    np.testing.assert_array_equal(
+        posterior.log_marginal_likelihood(alpha, mentor_counts[:, None, :])[0, 1], -np.inf
+    )
+
+
+def test_mentor_action_posterior_matches_formula(problem):
+    prior, observer_counts, mentor_counts = problem
+    action_prior = np.array([0.5, 0.2, 0.3])
+    none_prior = np.full(mentor_counts.shape, 0.5)
+    for kwargs in [{}, {"action_prior": action_prior}, {"none_prior": none_prior}]:
+        weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts, **kwargs)
+        expected = np_weights(prior, observer_counts, mentor_counts, **kwargs)
+        np.testing.assert_allclose(weights, expected, rtol=RTOL, atol=ATOL)
+    assert float(weights[0, 1]) == 0.0  # slot 3 is unsupported by action 1 at state 0
+
+
+# ---------------------------------------------------------------- 2. the Eq. 5 estimator
+
+
+def sampled_weights(keys, *args, num_samples):
+    draw = partial(posterior.mentor_action_posterior, method="sampled", num_samples=num_samples)
+    return np.asarray(jax.vmap(lambda key: draw(*args, key=key))(keys), float)
+
+
+def test_sampled_weights_converge_to_exact():
+    prior = np.ones((2, 3))
+    observer_counts = np.array([[0.0, 0.0, 0.0], [3.0, 2.0, 1.0]])
+    mentor_counts = np.array([12.0, 8.0, 4.0])
+    exact = np.asarray(posterior.mentor_action_posterior(prior, observer_counts, mentor_counts))
+    # Delta method: L̂_a has relative variance r_a² / K, r_a² = B(α+2c) B(α) / B(α+c)² - 1.
+    alpha = prior + observer_counts
+    r2 = (
+        np.exp(
+            np_log_beta(alpha + 2 * mentor_counts)
+            + np_log_beta(alpha)
+            - 2 * np_log_beta(alpha + mentor_counts)
+        )
+        - 1
+    )
+    errors = {}
+    for num_samples, num_keys in [(10, 400), (10_000, 20)]:
+        keys = jax.random.split(jax.random.key(0), num_keys)
+        w = sampled_weights(keys, prior, observer_counts, mentor_counts, num_samples=num_samples)
+        errors[num_samples] = np.abs(w - exact).mean()
+    sd = exact * np.sqrt(((1 - exact) ** 2 * r2 + exact[::-1] ** 2 * r2[::-1]) / 10_000)
+    assert np.all(np.abs(w - exact) < 4 * sd), (w.mean(0), exact, sd)
+    # error ∝ K^-1/2: 10 -> 10^4 should shrink it about 30-fold.
+    assert errors[10] > 10 * errors[10_000], errors
+
+
+def test_sampled_weights_are_biased_in_log_space_at_ten_samples():
+    # A diffuse action against one whose observer data match the mentor: Jensen makes
+    # E[log L̂] < log L, far more for the diffuse action, so the log-odds are pulled down.
+    prior = np.ones((2, 3))
+    observer_counts = np.array([[0.0, 0.0, 0.0], [30.0, 20.0, 10.0]])
+    mentor_counts = np.array([60.0, 40.0, 20.0])
+    exact = np.asarray(posterior.mentor_action_posterior(prior, observer_counts, mentor_counts))
+    keys = jax.random.split(jax.random.key(1), 400)
+    w = sampled_weights(keys, prior, observer_counts, mentor_counts, num_samples=10)
+    log_odds_error = np.log(w[:, 0] / w[:, 1]) - np.log(exact[0] / exact[1])
+    bias, se = log_odds_error.mean(), log_odds_error.std() / np.sqrt(len(keys))
+    assert bias + 4 * se < 0, (bias, se)  # measured: -4.0 ± 0.3 (float32)
+
+
+def test_sampled_weights_need_no_data_to_be_exact(problem):
+    prior, observer_counts, _ = problem
+    no_data = np.zeros(prior.shape[:-2] + prior.shape[-1:])
+    action_prior = np.array([0.5, 0.2, 0.3])
+    weights = posterior.mentor_action_posterior(
+        prior,
+        observer_counts,
+        no_data,
+        action_prior=action_prior,
+        method="sampled",
+        key=jax.random.key(0),
+    )
+    np.testing.assert_allclose(weights, np.broadcast_to(action_prior, weights.shape), rtol=RTOL)
+
+
+# ---------------------------------------------------------------- 3. moments and sampling
+
+
+def test_posterior_moments_match_numpy_mixture(problem):
+    prior, observer_counts, mentor_counts = problem
+    none_prior = np.full(mentor_counts.shape, 0.5)
+    for kwargs in [{}, {"none_prior": none_prior}]:
+        weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts, **kwargs)
+        mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+        expected_mean, expected_var = np_mixture_moments(
+            prior + observer_counts, mentor_counts, np.asarray(weights, float)
+        )
+        np.testing.assert_allclose(mean, expected_mean, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(var, expected_var, rtol=1e-8 if X64 else 1e-4, atol=ATOL)
+
+
+def two_mentor_problem():
+    prior, observer_counts, mentor_counts = make_problem(seed=2)
+    mentors = np.stack([mentor_counts, np.roll(mentor_counts, 1, -1) * (prior[:, 0] > 0)])
+    mentors[:, 0, 3] = 0.0  # keep every action possible at state 0
+    return prior, observer_counts, mentors
+
+
+def test_posterior_moments_with_two_mentors_match_enumeration():
+    prior, observer_counts, mentors = two_mentor_problem()
+    joint = posterior.joint_mentor_posterior(prior, observer_counts, mentors)
+    mean, var = posterior.posterior_moments(prior, observer_counts, mentors, joint)
+    p, means, variances = np_components(prior + observer_counts, mentors, np.asarray(joint))
+    p = p[..., None, None]
+    expected_mean = np.sum(p * means, -3)
+    expected_var = np.sum(p * (variances + means**2), -3) - expected_mean**2
+    np.testing.assert_allclose(mean, expected_mean, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(var, expected_var, rtol=1e-8 if X64 else 1e-4, atol=ATOL)
+
+
+def assert_moments_within_se(draws, mean, var):
+    """Sample mean and variance of draws [N, ...] within 4 MC standard errors."""
+    draws = np.asarray(draws, float)
+    n = len(draws)
+    centred = draws - draws.mean(0)
+    sample_var = centred.var(0)
+    se_mean = np.sqrt(sample_var / n)
+    se_var = np.sqrt(np.maximum((centred**4).mean(0) - sample_var**2, 0) / n)
+    assert np.all(np.abs(draws.mean(0) - mean) <= 4 * se_mean + 1e-6), "mean"
+    assert np.all(np.abs(sample_var - var) <= 4 * se_var + 1e-6), "variance"
+
+
+@functools.cache
+def monte_carlo_case(case, coupled, num_samples=20_000):
+    """(prior, observer_counts, mentor_counts [J, S, T], weights, draws), drawn once."""
+    if case == "two":
+        prior, observer_counts, mentors = two_mentor_problem()
+        weights = posterior.joint_mentor_posterior(prior, observer_counts, mentors)
+    else:
+        prior, observer_counts, mentors = make_problem()
+        none_prior = np.full(mentors.shape, 0.5) if case == "none" else None
+        weights = posterior.mentor_action_posterior(
+            prior, observer_counts, mentors, none_prior=none_prior
+        )
+    draws = posterior.sample_dynamics(
+        jax.random.key(2),
+        prior,
+        observer_counts,
+        mentors,
+        weights,
+        num_samples=num_samples,
+        coupled=coupled,
+    )
+    assert draws.shape == (num_samples,) + prior.shape
+    mentors = mentors if case == "two" else mentors[None]
+    return prior, observer_counts, mentors, np.asarray(weights), np.asarray(draws, float)
+
+
+CASES = ["one", "none", "two"]  # one mentor, one mentor with ⊥, two mentors
+
+
+@pytest.mark.parametrize("coupled", [True, False], ids=["coupled", "factored"])
+@pytest.mark.parametrize("case", CASES)
+def test_sample_dynamics_moments_match_posterior_moments(case, coupled):
+    prior, observer_counts, mentors, weights, draws = monte_carlo_case(case, coupled)
+    mentor_counts = mentors if case == "two" else mentors[0]
+    mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+    assert_moments_within_se(draws, mean, var)
+    np.testing.assert_array_equal(draws[..., prior == 0], 0.0)
+    np.testing.assert_array_equal(draws[:, 2, 0], np.broadcast_to([0, 1, 0, 0], (len(draws), 4)))
+    np.testing.assert_allclose(draws.sum(-1), 1.0, rtol=1e-12 if X64 else 1e-5)
+
+
+@pytest.mark.parametrize("a, b", [(0.05, 0.3), (0.7, 2.5), (3.0, 1.0), (1e3, 2e3)])
+def test_sampled_rows_follow_the_dirichlet(a, b):
+    # With no data a two-slot row is Beta(a, b): the whole distribution, not only moments.
+    prior = np.array([[a, b]])
+    zeros = np.zeros_like(prior)
+    draws = posterior.sample_dynamics(
+        jax.random.key(3), prior, zeros, zeros[0], np.ones(1), num_samples=20_000
+    )
+    p_value = scipy.stats.kstest(np.asarray(draws[:, 0, 0], float), scipy.stats.beta(a, b).cdf)
+    assert p_value.pvalue > 1e-3, p_value
+
+
+# ---------------------------------------------------------------- 4. reduces-to cases
+
+
+def test_no_mentor_data_reduces_to_dirichlet_posterior(problem):
+    prior, observer_counts, _ = problem
+    no_data = np.zeros(prior.shape[:-2] + prior.shape[-1:])
+    action_prior = np.array([0.5, 0.2, 0.3])
+    weights = posterior.mentor_action_posterior(
+        prior, observer_counts, no_data, action_prior=action_prior
+    )
+    np.testing.assert_allclose(weights, np.broadcast_to(action_prior, weights.shape), rtol=RTOL)
+    mean, var = posterior.posterior_moments(prior, observer_counts, no_data, weights)
+    expected_mean, expected_var = np_dirichlet_moments(prior + observer_counts)
+    np.testing.assert_allclose(mean, expected_mean, rtol=RTOL)
+    np.testing.assert_allclose(var, expected_var, rtol=RTOL, atol=ATOL)
+
+
+def test_single_action_reduces_to_full_pooling(problem):
+    prior, observer_counts, mentor_counts = problem
+    prior, observer_counts = prior[1:2, :1], observer_counts[1:2, :1]
+    mentor_counts = mentor_counts[1:2]
+    weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts)
+    np.testing.assert_array_equal(weights, 1.0)
+    mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+    pooled = prior + observer_counts + mentor_counts[:, None, :] * (prior > 0)
+    expected_mean, expected_var = np_dirichlet_moments(pooled)
+    np.testing.assert_allclose(mean, expected_mean, rtol=RTOL)
+    np.testing.assert_allclose(var, expected_var, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_coupled_and_factored_share_marginals_but_not_joints(case):
+    # The marginals are checked above. Given the assignment k, rows are independent, so
+    # under the coupled draw Cov(D^a_t, D^b_t) = Σ_k p_k m_k^a m_k^b - m^a m^b for a != b at
+    # one state; the factored draw makes every row independent.
+    prior, observer_counts, mentors, weights, _ = monte_carlo_case(case, True)
+    p, means, _ = np_components(prior + observer_counts, mentors, weights)
+    mean = np.einsum("sk,skat->sat", p, means)
+    exact = np.einsum("sk,skat,skbt->sabt", p, means, means)
+    exact -= np.einsum("sat,sbt->sabt", mean, mean)
+    pairs = ~np.eye(prior.shape[-2], dtype=bool)[None, :, :, None]  # a != b
+    for coupled, expected in [(True, exact), (False, 0.0)]:
+        draws = monte_carlo_case(case, coupled)[-1]
+        centred = draws - draws.mean(0)
+        product = np.einsum("nsat,nsbt->nsabt", centred, centred)
+        estimate, se = product.mean(0), product.std(0) / np.sqrt(len(draws))
+        within = np.abs(estimate - expected) <= 4 * se + 1e-7
+        assert np.all(within | ~pairs), (coupled, np.argwhere(~within & pairs))
+        if coupled:
+            assert np.max(np.abs(exact) * pairs / (se + 1e-12)) > 20  # clearly not independent
+
+
+# ---------------------------------------------------------------- 5. none of the above
+
+
+def test_none_of_the_above(problem):
+    prior, observer_counts, mentor_counts = problem
+    none_prior = np.full(mentor_counts.shape, 0.5)
+    weights = posterior.mentor_action_posterior(
+        prior, observer_counts, mentor_counts, none_prior=none_prior
+    )
+    assert weights.shape == prior.shape[:-1][:-1] + (4,)
+    np.testing.assert_allclose(weights.sum(-1), 1.0, rtol=1e-12 if X64 else 1e-6)
+    no_data = np.zeros_like(mentor_counts)
+    uniform = posterior.mentor_action_posterior(
+        prior, observer_counts, no_data, none_prior=none_prior
+    )
+    np.testing.assert_allclose(uniform, 0.25, rtol=RTOL)
+
+
+def test_successors_outside_an_actions_support_rule_out_only_that_action(problem):
+    prior, observer_counts, mentor_counts = problem
+    mentor_counts = mentor_counts.copy()
+    mentor_counts[1, 2] = 1.0  # slot 2 at state 1: only ⊥ supports it
+    none_prior = np.ones_like(mentor_counts)
+    weights = posterior.mentor_action_posterior(
+        prior, observer_counts, mentor_counts, none_prior=none_prior
+    )
+    expected = np_weights(prior, observer_counts, mentor_counts, none_prior=none_prior)
+    np.testing.assert_allclose(weights, expected, rtol=RTOL, atol=ATOL)
+    assert float(weights[0, 1]) == 0.0  # action 1 cannot reach slot 3 at state 0
+    np.testing.assert_array_equal(weights[1], [0.0, 0.0, 0.0, 1.0])
+    mean, _ = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+    np.testing.assert_allclose(
+        mean[1], np_dirichlet_moments(prior[1] + observer_counts[1])[0], rtol=RTOL
+    )
+    draws = posterior.sample_dynamics(
+        jax.random.key(5), prior, observer_counts, mentor_counts, weights, num_samples=20_000
+    )  # the shapes of monte_carlo_case("none", True): no new compilation
+    np.testing.assert_array_equal(draws[..., prior == 0], 0.0)
+    assert_moments_within_se(
+        draws, *posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+    )
+
+
+# ---------------------------------------------------------------- 6. several mentors
+
+
+def test_joint_with_one_mentor_is_mentor_action_posterior(problem):
+    prior, observer_counts, mentor_counts = problem
+    none_prior = np.full(mentor_counts.shape, 0.5)
+    action_prior = np.array([0.4, 0.1, 0.3, 0.2])
+    joint = posterior.joint_mentor_posterior(
+        prior,
+        observer_counts,
+        mentor_counts[None],
+        none_prior=none_prior,
+        action_prior=action_prior[None],
+    )
+    single = posterior.mentor_action_posterior(
+        prior, observer_counts, mentor_counts, none_prior=none_prior, action_prior=action_prior
+    )
+    np.testing.assert_allclose(joint, single, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("with_none", [False, True], ids=["actions", "none"])
+def test_joint_with_two_mentors_matches_enumeration(with_none):
+    prior, observer_counts, mentors = two_mentor_problem()
+    num_choices = prior.shape[-2] + with_none
+    action_prior = np.stack([np.full(num_choices, 1 / num_choices), np.arange(1, num_choices + 1)])
+    action_prior[1] /= action_prior[1].sum()
+    none_prior = np.full(mentors.shape[1:], 0.5) if with_none else None
+    joint = posterior.joint_mentor_posterior(
+        prior,
+        observer_counts,
+        mentors,
+        action_prior=action_prior[:, None],
+        none_prior=none_prior,
+    )
+    assert joint.shape == (3, num_choices, num_choices)
+    for s in range(3):
+        expected = np_joint(
+            prior[s],
+            observer_counts[s],
+            mentors[:, s],
+            action_prior,
+            None if none_prior is None else none_prior[s],
+        )
+        np.testing.assert_allclose(joint[s], expected, rtol=RTOL, atol=ATOL)
+    marginals = posterior.marginal_mentor_posteriors(joint, 2)
+    assert marginals.shape == (2, 3, num_choices)
+    np.testing.assert_allclose(marginals.sum(-1), 1.0, rtol=1e-12 if X64 else 1e-6)
+    np.testing.assert_allclose(marginals[0], np.asarray(joint).sum(-1), rtol=1e-12)
+
+
+# ---------------------------------------------------------------- 7. bad input
+
+
+def bad_inputs():
+    prior, observer_counts, mentor_counts = make_problem()
+    weights = np_weights(prior, observer_counts, mentor_counts)
+    good = {"prior": prior, "observer_counts": observer_counts, "mentor_counts": mentor_counts}
+
+    def replace(name, index, value):
+        changed = {k: v.copy() for k, v in good.items()}
+        changed[name][index] = value
+        return changed
+
+    map_ = posterior.mentor_action_posterior
+    no_support = replace("prior", (1, 0), 0.0)
+    cases = [
+        (map_, replace("prior", (0, 0, 0), -1.0), "prior"),
+        (map_, replace("prior", (0, 0, 0), np.nan), "prior"),
+        (map_, no_support, "prior"),
+        (map_, dict(good, prior=prior[0, 0]), "prior"),
+        (map_, replace("observer_counts", (0, 0, 0), -1.0), "observer_counts"),
+        (map_, replace("observer_counts", (0, 1, 3), 1.0), "observer_counts"),
+        (map_, dict(good, observer_counts=observer_counts[:2]), "observer_counts"),
+        (map_, replace("mentor_counts", (0, 0), np.inf), "mentor_counts"),
+        (map_, replace("mentor_counts", (0, 0), -2.0), "mentor_counts"),
+        (map_, dict(good, mentor_counts=mentor_counts[:, :3]), "mentor_counts"),
+        (map_, replace("mentor_counts", (1, 2), 1.0), "mentor_counts"),  # supported by none
+        (map_, dict(good, action_prior=[0.5, 0.5]), "action_prior"),
+        (map_, dict(good, action_prior=[0.5, 0.2, 0.2]), "action_prior"),
+        (map_, dict(good, action_prior=[1.2, -0.2, 0.0]), "action_prior"),
+        (map_, dict(good, action_prior=[0.0, 1.0, 0.0]), "mentor_counts"),  # only action 1
+        (map_, dict(good, none_prior=np.ones((3, 5))), "none_prior"),
+        (map_, dict(good, none_prior=-np.ones((3, 4))), "none_prior"),
+        (map_, dict(good, none_prior=np.zeros((3, 4))), "none_prior"),
+        (map_, dict(good, method="mcmc"), "method"),
+        (map_, dict(good, method="sampled"), "key"),
+        (map_, dict(good, method="sampled", key=jax.random.key(0), num_samples=0), "num_samples"),
+        (posterior.joint_mentor_posterior, good, "mentor_counts"),
+        (posterior.posterior_moments, dict(good, weights=weights * 1.1), "weights"),
+        (posterior.posterior_moments, dict(good, weights=weights[:, :2]), "weights"),
+        (posterior.posterior_moments, dict(good, weights=-weights), "weights"),
+        (posterior.posterior_moments, dict(good, weights=np.full((3, 3), 1 / 3)), "weights"),
+        (posterior.posterior_moments, dict(good, weights=weights[None]), "weights"),
+        (
+            partial(posterior.sample_dynamics, jax.random.key(0), num_samples=0),
+            dict(good, weights=weights),
+            "num_samples",
+        ),
+    ]
+    return [
+        pytest.param(f, kwargs, name, id=f"{name}-{i}") for i, (f, kwargs, name) in enumerate(cases)
+    ]
+
+
+@pytest.mark.parametrize("function, kwargs, name", bad_inputs())
+def test_bad_input_raises_naming_the_argument(function, kwargs, name):
+    with pytest.raises(ValueError, match=f"^{name}:"):
+        function(**kwargs)
+
+
+def test_shapes_are_checked_under_jit(problem):
+    prior, observer_counts, mentor_counts = problem
+    with pytest.raises(ValueError, match="^mentor_counts:"):
+        jax.jit(posterior.mentor_action_posterior)(prior, observer_counts, mentor_counts[:2])
+    with pytest.raises(ValueError, match="^num_mentors:"):
+        posterior.marginal_mentor_posteriors(np.ones((2, 2)), 3)
+
+
+# ---------------------------------------------------------------- 8. transformations, precision
+
+
+def test_jit_and_vmap_agree_with_eager():
+    problems = [make_problem(seed) for seed in range(3)]
+    prior, observer_counts, mentor_counts = (np.stack(x) for x in zip(*problems, strict=True))
+    key = jax.random.key(6)
+    none_prior = np.full(mentor_counts.shape, 0.5)
+
+    def everything(prior, observer_counts, mentor_counts, none_prior):
+        w = posterior.mentor_action_posterior(
+            prior, observer_counts, mentor_counts, none_prior=none_prior
+        )
+        w_sampled = posterior.mentor_action_posterior(
+            prior, observer_counts, mentor_counts, method="sampled", key=key
+        )
+        mentors = jnp.stack([mentor_counts, mentor_counts])
+        joint = posterior.joint_mentor_posterior(prior, observer_counts, mentors)
+        moments = posterior.posterior_moments(prior, observer_counts, mentor_counts, w)
+        draws = posterior.sample_dynamics(
+            key, prior, observer_counts, mentor_counts, w, num_samples=3
+        )
+        return w, w_sampled, joint, moments, draws
+
+    eager = [
+        everything(*x) for x in zip(prior, observer_counts, mentor_counts, none_prior, strict=True)
+    ]
+    eager = jax.tree.map(lambda *x: np.stack(x), *eager)
+    jitted = jax.jit(jax.vmap(everything))(prior, observer_counts, mentor_counts, none_prior)
+    tolerance = 1e-12 if X64 else 1e-5
+    for a, b in zip(jax.tree.leaves(eager), jax.tree.leaves(jitted), strict=True):
+        np.testing.assert_allclose(a, b, rtol=tolerance, atol=tolerance)
+
+
+def test_large_counts_stay_finite_and_accurate():
+    rng = np.random.default_rng(7)
+    prior = np.ones((3, 3, 4))
+    prior[0, 2, 3] = 0.0
+    observer_counts = rng.poisson(3.0, prior.shape) * (prior > 0)
+    mentor_counts = np.round(rng.dirichlet(np.ones(4), 3) * 1e6)
+    mentor_counts[0, 3] = 0.0
+    weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts)
+    expected = np_weights(prior, observer_counts, mentor_counts)
+    # float32 measured 1e-5 (a naive lgamma difference is off by 0.06 here).
+    np.testing.assert_allclose(weights, expected, atol=1e-10 if X64 else 1e-4)
+    mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+    expected_mean, expected_var = np_mixture_moments(
+        prior + observer_counts, mentor_counts, np.asarray(weights, float)
+    )
+    np.testing.assert_allclose(mean, expected_mean, rtol=1e-10 if X64 else 1e-4, atol=ATOL)
+    assert np.all(np.isfinite(var)) and np.all(var >= 0)
+    np.testing.assert_allclose(var, expected_var, rtol=1e-6 if X64 else 0.05, atol=1e-12)
+    sampled = posterior.mentor_action_posterior(
+        np.full_like(prior, 0.01) * (prior > 0),
+        observer_counts,
+        mentor_counts,
+        method="sampled",
+        key=jax.random.key(8),
+    )
+    np.testing.assert_allclose(sampled.sum(-1), 1.0, rtol=1e-6)
+    draws = posterior.sample_dynamics(
+        jax.random.key(9), prior, observer_counts, mentor_counts, weights, num_samples=3
+    )
+    assert np.all(np.isfinite(draws))
+    joint = posterior.joint_mentor_posterior(
+        prior, observer_counts, np.stack([mentor_counts, 0.7 * mentor_counts])
+    )
+    assert np.all(np.isfinite(joint))
+
+
+# ---------------------------------------------------------------- 9. float64 rerun
+
+
+# The Monte Carlo studies of the sampler are statistics, not precision: they run in float32
+# only (the float64 sampler is checked by the Beta and ⊥ tests, which do rerun).
+FLOAT32_ONLY = "converge or biased or sample_dynamics_moments or coupled_and_factored or float64"
+
+
+@pytest.mark.skipif(X64, reason="this is the float64 run")
+def test_module_passes_in_float64():
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
+    env.update(JAX_ENABLE_X64="1", JAX_PLATFORMS="cpu")
+    command = [sys.executable, "-m", "pytest", __file__, "-q", "-p", "no:cacheprovider"]
+    result = subprocess.run(
+        command + ["-k", f"not ({FLOAT32_ONLY})"],
+        cwd=Path(__file__).parents[1],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout[-5000:] + result.stderr[-2000:]
