@@ -45,9 +45,7 @@ def _measure(experiment_name: str, agent_name: str, runs: int, steps: int, ref_s
     run_time = time.perf_counter() - start
 
     start = time.perf_counter()
-    reference_agents.run_reference(
-        jax.random.key(0), agent, learner, mentor, num_steps=ref_steps
-    )
+    reference_agents.run_reference(jax.random.key(0), agent, learner, mentor, num_steps=ref_steps)
     ref_time = time.perf_counter() - start
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(

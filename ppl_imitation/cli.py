@@ -4,10 +4,18 @@ Bad names or values print one line (`ppl-imitation: error: ...`) and exit with s
 """
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-from ppl_imitation.experiments import EXPERIMENTS, agent_settings, get_experiment
+from ppl_imitation.experiments import (
+    DEFAULT_EPSILON,
+    EPSILON_GREEDY_AGENTS,
+    EXPERIMENTS,
+    agent_settings,
+    get_experiment,
+    tuned_epsilons,
+)
 
 
 def _positive(text: str) -> int:
@@ -67,14 +75,12 @@ def _list() -> None:
     print("agents:")
     for name in agents.AGENT_NAMES:
         print(f"  {name:<8} {agents.describe_agent(name)}")
-    print("tuned ε per experiment:")
+    tuned = tuned_epsilons()
+    print(f"ε of the ε-greedy agents (tuned by `ppl-imitation tune`; else {DEFAULT_EPSILON}):")
     for e in EXPERIMENTS.values():
-        shown = {
-            n: agent_settings(e, n)["epsilon"]
-            for n in e.agents
-            if "epsilon" in agent_settings(e, n)
-        }
-        print(f"  {e.name:<22} " + ", ".join(f"{n}={v}" for n, v in shown.items()))
+        shown = {n: agent_settings(e, n)["epsilon"] for n in e.agents if n in EPSILON_GREEDY_AGENTS}
+        status = "tuned" if e.name in tuned else "default, not tuned"
+        print(f"  {e.name:<22} " + ", ".join(f"{n}={v}" for n, v in shown.items()) + f" ({status})")
     print("domains (ppl-imitation render NAME): " + ", ".join(domains.DOMAIN_NAMES))
 
 
@@ -118,10 +124,25 @@ def _run(args: argparse.Namespace) -> None:
             )
 
 
+def _enable_compile_cache() -> None:
+    """Keep compiled runs on disk so that a second `reproduce` skips most compile time.
+
+    The folder is `$PPL_IMITATION_CACHE` (default `~/.cache/ppl_imitation/jax`); set it to
+    an empty string to disable the cache.
+    """
+    import jax
+
+    folder = os.environ.get("PPL_IMITATION_CACHE", "~/.cache/ppl_imitation/jax")
+    if folder:
+        jax.config.update("jax_compilation_cache_dir", os.path.expanduser(folder))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `ppl-imitation`; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
+    _enable_compile_cache()
     try:
         _run(args)
     except ValueError as error:

@@ -87,8 +87,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         _paper(
             "nosouth",
             3000,
-            "The imitators are clearly ahead of BE and the unassisted agents early, BEBI "
-            "the most.",
+            "The imitators are clearly ahead of BE and the unassisted agents early, BEBI the most.",
         ),
     )
 }

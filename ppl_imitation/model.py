@@ -217,7 +217,9 @@ class SparseDirichlet(dist.Distribution):
         mask = self.concentration > 0
         shape = sample_shape + self.batch_shape + self.event_shape
         log_gamma = jax.random.loggamma(key, jnp.where(mask, self.concentration, 1.0), shape)
-        return jax.nn.softmax(jnp.where(mask, log_gamma, -jnp.inf), axis=-1)
+        value = jax.nn.softmax(jnp.where(mask, log_gamma, -jnp.inf), axis=-1)
+        # As numpyro's Dirichlet: no exact zeros on the support (finite log density).
+        return jnp.where(mask, jnp.maximum(value, jnp.finfo(value.dtype).tiny), 0.0)
 
     def log_prob(self, value):
         mask = self.concentration > 0
@@ -286,7 +288,6 @@ def imitation_model(
 
     states = numpyro.plate("states", num_states, dim=-2)
     actions = numpyro.plate("actions", num_actions, dim=-1)
-    mentors = numpyro.plate("mentors", num_mentors, dim=-3)
 
     support = prior > 0
     with states, actions:
@@ -305,6 +306,7 @@ def imitation_model(
 
     if num_mentors == 0:
         return
+    mentors = numpyro.plate("mentors", num_mentors, dim=-3)
     # The rows each mentor's action can pick: [J, S, A', T] (the ⊥ row is the mentor's own).
     choices = jnp.broadcast_to(transition, (num_mentors,) + transition.shape)
     choice_support = jnp.broadcast_to(support, choices.shape)
@@ -588,7 +590,7 @@ def log_density_enumerated(
 class Diagnostics(NamedTuple):
     """Convergence of the NUTS draws of `D` (and `D_⊥`) over their non-constant entries."""
 
-    max_rhat: float  # largest rank-normalised split R-hat
+    max_rhat: float  # largest rank-normalised split R-hat (one chain: of its two halves)
     min_ess_bulk: float  # smallest bulk effective sample size
     num_divergences: int  # divergent transitions after warm-up, all chains
 
@@ -710,7 +712,7 @@ def run_nuts(
     diagnostics = _diagnostics(D, D_none, prior[states], kwargs["none_prior"], diverging)
 
     def flat(x):
-        return None if x is None else x.reshape((-1,) + x.shape[2:])
+        return None if x is None else x.reshape((num_chains * num_samples,) + x.shape[2:])
 
     return NutsResult(
         D=flat(D),
@@ -771,6 +773,9 @@ def _diagnostics(D, D_none, prior, none_prior, diverging) -> Diagnostics:
     values = np.concatenate(columns, axis=-1)
     if values.shape[-1] == 0:
         return Diagnostics(float("nan"), float("nan"), int(np.sum(diverging)))
+    if values.shape[0] == 1:  # one chain: R-hat of its two halves
+        half = values.shape[1] // 2
+        values = values[:, : 2 * half].reshape(2, half, -1)
     rhat = np.asarray(az.rhat(values))
     ess = np.asarray(az.ess(values, method="bulk"))
     return Diagnostics(float(np.max(rhat)), float(np.min(ess)), int(np.sum(diverging)))

@@ -2,14 +2,11 @@
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import xarray as xr
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
-
-from ppl_imitation.results import Z95  # noqa: E402
+from ppl_imitation.results import Z95
 
 AGENT_STYLE = {
     "Oracle": dict(color="black", linestyle="--"),

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import betaln, gammaln, logsumexp
+from jax.scipy.special import betaln, gammaln, logsumexp, ndtri
 
 __all__ = [
     "METHODS",
@@ -260,22 +260,23 @@ def _mentor_action_posterior(
 
 @jax.jit
 def _joint_mentor_posterior(alpha, mentor_counts, none_prior, log_action_prior):
-    num_actions, num_choices = alpha.shape[-2], log_action_prior.shape[-1]
-    table = _assignments(num_choices, mentor_counts.shape[0])  # [K, J]
-    counts = jnp.moveaxis(mentor_counts, 0, -2)  # [..., J, T]
-    loads = _carries(table, num_actions, alpha.dtype) @ counts[..., None, :, :]  # [..., K, A, T]
-    log_joint = sum(p[..., table[:, j]] for j, p in enumerate(log_action_prior))
-    log_joint += jnp.sum(_log_dirichlet_multinomial(alpha[..., None, :, :], loads), -1)
-    # The pmf includes each row's multinomial coefficient; rows that pool several mentors
-    # must give back the difference to the product of the mentors' own coefficients.
-    pooled = table < num_actions  # [K, J]
-    log_joint += _log_multinomial(counts) @ pooled.T.astype(alpha.dtype)
-    log_joint -= jnp.sum(_log_multinomial(loads), -1)
+    (num_mentors, *batch, num_slots), num_choices = mentor_counts.shape, log_action_prior.shape[-1]
+    table = _assignments(num_choices, num_mentors)  # [K, J]
+    rows = alpha  # [..., R, T]: the actions, then with ⊥ one private ⊥ row per mentor
     if none_prior is not None:
-        log_none = _log_dirichlet_multinomial(none_prior[..., None, :], counts)  # [..., J]
-        log_joint += jnp.sum(jnp.where(pooled, 0, log_none[..., None, :]), -1)
-    joint = jax.nn.softmax(log_joint, -1)
-    return joint.reshape(alpha.shape[:-2] + (num_choices,) * mentor_counts.shape[0])
+        none_rows = jnp.broadcast_to(none_prior[..., None, :], (*batch, num_mentors, num_slots))
+        rows = jnp.concatenate([alpha, none_rows], -2)
+    carries = _carries(table, alpha.shape[-2], with_none=none_prior is not None)  # [K, R, J]
+    counts = jnp.moveaxis(mentor_counts, 0, -2)  # [..., J, T]
+    loads = jnp.asarray(carries, alpha.dtype) @ counts[..., None, :, :]  # [..., K, R, T]
+    log_joint = sum(p[..., table[:, j]] for j, p in enumerate(log_action_prior))
+    log_joint += jnp.sum(_log_dirichlet_multinomial(rows[..., None, :, :], loads), -1)
+    # Each row's pmf holds the multinomial coefficient of its counts; where a row pools
+    # several mentors, swap it for the product of theirs (the same for every assignment).
+    own = jnp.einsum("krj,...j->...kr", carries, _log_multinomial(counts))
+    pooling = jnp.where(carries.sum(-1) > 1, own - _log_multinomial(loads), 0)
+    joint = jax.nn.softmax(log_joint + jnp.sum(pooling, -1), -1)
+    return joint.reshape((*batch, *(num_choices,) * num_mentors))
 
 
 @jax.jit
@@ -283,7 +284,7 @@ def _posterior_moments(alpha, mentor_counts, weights):
     batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
     table = _assignments(weights.shape[-1], mentor_counts.shape[0])
     counts = jnp.moveaxis(mentor_counts, 0, -2)[..., None, :, :]  # [..., 1, J, T]
-    loads = _carries(table, num_actions, alpha.dtype) @ counts  # [..., K, A, T]
+    loads = jnp.asarray(_carries(table, num_actions), alpha.dtype) @ counts  # [..., K, A, T]
     concentration = jnp.where(alpha[..., None, :, :] > 0, alpha[..., None, :, :] + loads, 0)
     total = jnp.sum(concentration, -1, keepdims=True)
     mean_k = concentration / total
@@ -316,9 +317,16 @@ def _assignments(num_choices, num_mentors):
     return np.array(list(product), np.int32).reshape(-1, num_mentors)
 
 
-def _carries(table, num_actions, dtype):
-    """``[K, A, J]``: 1 where assignment ``k`` gives mentor ``j`` action ``a``."""
-    return jnp.asarray(table[:, None, :] == np.arange(num_actions)[:, None], dtype)
+def _carries(table, num_actions, *, with_none=False):
+    """``[K, R, J]`` bool: assignment ``k`` puts mentor ``j``'s counts in row ``r``.
+
+    The rows are the ``A`` actions, then (``with_none``) one private ``⊥`` row per mentor.
+    """
+    carries = table[:, None, :] == np.arange(num_actions)[:, None]
+    if with_none:
+        own_none = (table == num_actions)[:, None, :] & np.eye(table.shape[1], dtype=bool)
+        carries = np.concatenate([carries, own_none], 1)
+    return carries
 
 
 def _log_multiset_coefficient(a, n):
@@ -369,32 +377,33 @@ def _log_gamma(key, alpha):
     """``log G``, ``G ~ Gamma(alpha, 1)`` elementwise (exact; Marsaglia & Tsang 2000).
 
     Vectorised rejection: every round proposes for all elements and keeps the first accepted
-    proposal, until all are accepted (a few rounds at acceptance >= 0.95). On CPU this is 2x
-    (``[5, 264, 4, 9]``) to 15x (``[243, 5, 243]``) faster than ``jax.random.loggamma``, whose
-    per-element loops split a key per element. ``alpha < 1`` is boosted:
-    ``log G(alpha) = log G(alpha + 1) + log(U) / alpha``. The acceptance test uses
-    ``log v - expm1(log v)`` to stay accurate in float32 for ``alpha`` up to 10^6 and beyond.
+    proposal, until all are accepted (a few rounds at acceptance >= 0.95). On CPU this is
+    about 5x faster than ``jax.random.loggamma`` (whose rejection loop runs per element, with
+    a key split per element) for 5·10^4 to 3·10^5 draws, and as fast for a few hundred.
+    ``alpha < 1`` is boosted: ``log G(alpha) = log G(alpha + 1) + log(U) / alpha``. The
+    acceptance test is written in ``log v = 3 log1p(c x)``, which the log-space draw needs.
     """
     shape, alpha = alpha.shape, alpha.reshape(-1)  # flat draws compile several times faster
-    key_rounds, key_boost = jax.random.split(key)
     boost = alpha < 1
     d = jnp.where(boost, alpha + 1, alpha) - 1 / 3
     c = jax.lax.rsqrt(9 * d)
 
     def round_(state):
-        key, done, log_v = state
-        key, key_x, key_u = jax.random.split(key, 3)
-        x = jax.random.normal(key_x, alpha.shape, alpha.dtype)
-        log_u = jnp.log(jax.random.uniform(key_u, alpha.shape, alpha.dtype))
+        i, done, log_g = state
+        # One draw per round: the normal proposal, the acceptance uniform and the boost
+        # uniform (independent of the acceptance, so it may come from the same round).
+        u = jax.random.uniform(jax.random.fold_in(key, i), (3,) + alpha.shape, alpha.dtype)
+        x = ndtri(u[0])
         valid = c * x > -1
-        log_v_new = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
-        accept = valid & (log_u < 0.5 * x * x + d * (log_v_new - jnp.expm1(log_v_new)))
-        return key, done | accept, jnp.where(accept & ~done, log_v_new, log_v)
+        log_v = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
+        accept = valid & (jnp.log(u[1]) < 0.5 * x * x + d * (log_v - jnp.expm1(log_v)))
+        log_boost = jnp.where(boost, jnp.log1p(-u[2]) / alpha, 0)
+        proposal = jnp.log(d) + log_v + log_boost
+        return i + 1, done | accept, jnp.where(accept & ~done, proposal, log_g)
 
-    start = (key_rounds, jnp.zeros(alpha.shape, bool), jnp.zeros_like(alpha))
-    _, _, log_v = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, start)
-    log_u = jnp.log1p(-jax.random.uniform(key_boost, alpha.shape, alpha.dtype))
-    return (jnp.log(d) + log_v + jnp.where(boost, log_u / alpha, 0)).reshape(shape)
+    start = (0, jnp.zeros(alpha.shape, bool), jnp.zeros_like(alpha))
+    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, start)
+    return log_g.reshape(shape)
 
 
 class _Inputs(NamedTuple):
@@ -458,7 +467,8 @@ def _inputs(
     if joint is None:
         joint = mentor_counts.ndim == prior.ndim
     if joint and (mentor_counts.ndim != prior.ndim or mentor_counts.shape[1:] != row):
-        raise ValueError(f"mentor_counts: expected shape [J, *{row}], got {mentor_counts.shape}")
+        expected = "[J, " + ", ".join(map(str, row)) + "]"
+        raise ValueError(f"mentor_counts: expected shape {expected}, got {mentor_counts.shape}")
     if not joint and mentor_counts.shape != row:
         raise ValueError(f"mentor_counts: expected shape {row}, got {mentor_counts.shape}")
     mentor_counts = mentor_counts if joint else mentor_counts[None]

@@ -13,23 +13,11 @@ from typing import NamedTuple
 import numpy as np
 import xarray as xr
 
+from ppl_imitation.harness import windowed
+
 WINDOW = 200
 Z95 = 1.959963984540054
 PACKAGES = ("ppl-imitation", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz")
-
-
-def windowed(rewards: np.ndarray, window: int = WINDOW) -> np.ndarray:
-    """Total reward over the last `window` steps at every step (fewer at the start).
-
-    Args:
-      rewards: [..., steps].
-    Returns:
-      [..., steps]; entry i sums rewards[..., max(0, i - window + 1) : i + 1].
-    """
-    cumulative = np.cumsum(rewards, axis=-1)
-    lagged = np.zeros_like(cumulative)
-    lagged[..., window:] = cumulative[..., :-window]
-    return cumulative - lagged
 
 
 def package_versions() -> dict[str, str]:

@@ -10,7 +10,6 @@
 3. Bad input raises `ValueError` naming the argument.
 """
 
-import functools
 import itertools
 import json
 import os
@@ -22,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro.distributions as dist
 import pytest
+import scipy.stats
 from numpyro.distributions.transforms import StickBreakingTransform
 from scipy.special import logsumexp
 from scipy.stats import dirichlet
@@ -89,7 +89,8 @@ def _sparse():
         ],
         float,
     )
-    mentor = np.array([[[1, 2, 0, 0], [0, 1, 0, 2], [9, 9, 9, 9], [0, 0, 3, 0]]], float)
+    # At state 1 the mentor reaches slot 2, which action 0 does not support: w(0) = 0 there.
+    mentor = np.array([[[1, 2, 0, 0], [0, 1, 1, 2], [9, 9, 9, 9], [0, 0, 3, 0]]], float)
     return dict(prior=prior, observer_counts=observer, mentor_counts=mentor)
 
 
@@ -241,7 +242,7 @@ def _to_transitions(rng, counts):
     return tuple(sequence.T)
 
 
-def _log_density_cases():
+def _log_density_cases(names=None):
     """Per case and at two random `D`: the enumerated log density (counts and sequences; jitted,
     for speed), the NumPy mixture, `log p(D, H) - log p(D | H)` with the coupled posterior from
     `posterior`, and the evidence `log p(H)` from `posterior.log_beta`."""
@@ -253,6 +254,7 @@ def _log_density_cases():
         "two_mentors_none": {**_two_mentors(), "none_prior": np.array([1.0, 0.5, 2.0])},
         "sparse": _sparse(),
     }
+    cases = {k: v for k, v in cases.items() if names is None or k in names}
     out = {}
     for name, problem in cases.items():
         num_mentors = problem["mentor_counts"].shape[0]
@@ -312,7 +314,21 @@ def test_log_density_matches_closed_form_float64():
 
 
 def test_log_density_matches_closed_form_float32():
-    _check_log_density_cases(_log_density_cases(), tol=1e-3)  # float32 on values ~ -50
+    # Two cases (the float64 test has them all): float32 on values ~ -50.
+    _check_log_density_cases(_log_density_cases(("none", "two_mentors_none")), tol=1e-3)
+
+
+def test_log_density_without_mentor_data_reduces_to_dirichlet():
+    """No mentors, or mentors without counts: the observer-only posterior (SPEC 1.1)."""
+    problem = _sparse()
+    D = _random_rows(np.random.default_rng(11), problem["prior"])
+    log_c = np.where(problem["observer_counts"] > 0, np.log(np.where(D > 0, D, 1)), 0)
+    expected = _log_dirichlet(D, problem["prior"]) + np.sum(problem["observer_counts"] * log_c)
+    for mentor_counts in (np.zeros((0, 4, 4)), np.zeros((2, 4, 4))):
+        value = model.log_density_enumerated(
+            D, problem["prior"], problem["observer_counts"], mentor_counts
+        )
+        np.testing.assert_allclose(value, expected, rtol=1e-5)
 
 
 def test_log_density_is_jittable():
@@ -395,7 +411,6 @@ def test_sparse_dirichlet_sample_moments():
 # ---------------------------------------------------------------------------------------------
 
 
-@functools.cache
 def _nuts(name):
     problem = dict(
         homogeneous=_homogeneous, none=_with_none, two_mentors=_two_mentors, sparse=_sparse
@@ -428,7 +443,7 @@ def _check_diagnostics(result):
     assert result.diagnostics.num_divergences == 0
 
 
-def test_nuts_homogeneous():
+def test_nuts_homogeneous_and_coupled_joint():
     problem, result = _nuts("homogeneous")
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args)
@@ -436,6 +451,35 @@ def test_nuts_homogeneous():
     errors = _errors(result, mean, var, np.asarray(weights)[None], np.arange(2))
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
+    _check_coupled_joint(problem, result)  # one NUTS run for both checks
+
+
+def _check_coupled_joint(problem, result):
+    """At state 0 (w = 1/2, 1/2) exactly one action carries the mentor counts, so the rows of
+    the two actions are negatively correlated; the factored posterior has covariance 0."""
+    args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
+    weights = np.asarray(posterior.mentor_action_posterior(*args))  # [S, A]
+    mean = np.asarray(posterior.posterior_moments(*args, weights)[0])[0]  # [A, T] at state 0
+    given = [  # the mean at state 0 given the mentor's action m
+        np.asarray(posterior.posterior_moments(*args, np.eye(2)[[m, m]])[0])[0] for m in range(2)
+    ]
+    coupled = sum(w * g[0, 0] * g[1, 0] for w, g in zip(weights[0], given, strict=True))
+    coupled -= mean[0, 0] * mean[1, 0]
+    assert coupled < -0.01
+    x = _by_chain(result, result.D[:, 0, :, 0])  # [C, N, A]
+    product = (x[..., 0] - x[..., 0].mean()) * (x[..., 1] - x[..., 1].mean())
+    assert model.mcse_errors(product, coupled, "mean") < MAX_MCSE
+    assert model.mcse_errors(product, 0.0, "mean") > 2 * MAX_MCSE  # not the factored joint
+    # The closed-form samplers: coupled has this covariance, factored has none.
+    num_samples = 20_000
+    for coupled_sampling, expected in [(True, coupled), (False, 0.0)]:
+        rows = posterior.sample_dynamics(
+            jax.random.key(5), *args, weights, num_samples=num_samples, coupled=coupled_sampling
+        )
+        y = np.asarray(rows[:, 0, :, 0], np.float64)
+        product = (y[:, 0] - y[:, 0].mean()) * (y[:, 1] - y[:, 1].mean())
+        mcse = product.std() / np.sqrt(num_samples)  # independent draws
+        assert abs(product.mean() - expected) < MAX_MCSE * mcse, coupled_sampling
 
 
 def test_nuts_with_none():
@@ -478,6 +522,21 @@ def test_nuts_two_mentors():
     errors["joint"] = model.mcse_errors(pairs, joint, "freq").max()
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
+    _check_layout(result)
+
+
+def _check_layout(result):
+    draws = NUTS_SETTINGS["num_chains"] * NUTS_SETTINGS["num_samples"]
+    assert result.D.shape == (draws, 2, 2, 3)
+    assert result.D_none is None
+    assert result.mentor_action.shape == (draws, 2, 2)
+    assert np.issubdtype(result.mentor_action.dtype, np.integer)
+    posterior_group = result.idata["posterior"]
+    assert set(posterior_group.data_vars) == {"D", "mentor_action"}
+    assert dict(posterior_group.sizes) == dict(
+        chain=2, draw=1000, state=2, action=2, slot=3, mentor=2
+    )
+    assert "diverging" in result.idata["sample_stats"].data_vars
 
 
 def test_nuts_sparse_prior_on_a_subset_of_states():
@@ -492,48 +551,39 @@ def test_nuts_sparse_prior_on_a_subset_of_states():
     _check_diagnostics(result)
 
 
-def test_nuts_joint_is_coupled_not_factored():
-    """At state 0 (w = 1/2, 1/2) exactly one action carries the mentor counts, so the rows of
-    the two actions are negatively correlated; the factored posterior has covariance 0."""
-    problem, result = _nuts("homogeneous")
+def _flagworld_history(rng):
+    """A FlagWorld history: 0-5 observer steps per (s, a), 0-9 steps of a random fixed mentor
+    policy per state, from the true dynamics (no counts at reset states)."""
+    from ppl_imitation.domains import make_domain
+
+    domain = make_domain("flagworld")
+    S, A, T = domain.prior.shape
+    policy = rng.integers(0, A, S)
+    observer, mentor = np.zeros((S, A, T)), np.zeros((1, S, T))
+    for s in np.flatnonzero(~domain.reset):
+        for a in range(A):
+            observer[s, a] = rng.multinomial(rng.integers(0, 6), domain.probs[s, a])
+        mentor[0, s] = rng.multinomial(rng.integers(0, 10), domain.probs[s, policy[s]])
+    return dict(prior=domain.prior, observer_counts=observer, mentor_counts=mentor)
+
+
+@pytest.mark.slow
+def test_nuts_on_a_flagworld_history():
+    """S = 264, A = 4, T = 9: all states run (scaling), and a subset of 24 states checked
+    against the closed form at the Bonferroni bound of its number of entries."""
+    problem = _flagworld_history(np.random.default_rng(7))
+    full = model.run_nuts(jax.random.key(8), **problem, num_warmup=200, num_samples=200)
+    assert full.D.shape == (400, 264, 4, 9) and np.all(np.isfinite(full.D))
+    assert full.mentor_action.shape == (400, 1, 264)
+    states = np.random.default_rng(9).choice(264, 24, replace=False)
+    result = model.run_nuts(jax.random.key(10), **problem, states=states, **NUTS_SETTINGS)
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
-    weights = np.asarray(posterior.mentor_action_posterior(*args))  # [S, A]
-    mean = np.asarray(posterior.posterior_moments(*args, weights)[0])[0]  # [A, T] at state 0
-    given = [  # the mean at state 0 given the mentor's action m
-        np.asarray(posterior.posterior_moments(*args, np.eye(2)[[m, m]])[0])[0] for m in range(2)
-    ]
-    coupled = sum(w * g[0, 0] * g[1, 0] for w, g in zip(weights[0], given, strict=True))
-    coupled -= mean[0, 0] * mean[1, 0]
-    assert coupled < -0.01
-    x = _by_chain(result, result.D[:, 0, :, 0])  # [C, N, A]
-    product = (x[..., 0] - x[..., 0].mean()) * (x[..., 1] - x[..., 1].mean())
-    assert model.mcse_errors(product, coupled, "mean") < MAX_MCSE
-    assert model.mcse_errors(product, 0.0, "mean") > 2 * MAX_MCSE  # not the factored joint
-    # The closed-form samplers: coupled has this covariance, factored has none.
-    num_samples = 20_000
-    for coupled_sampling, expected in [(True, coupled), (False, 0.0)]:
-        rows = posterior.sample_dynamics(
-            jax.random.key(5), *args, weights, num_samples=num_samples, coupled=coupled_sampling
-        )
-        y = np.asarray(rows[:, 0, :, 0], np.float64)
-        product = (y[:, 0] - y[:, 0].mean()) * (y[:, 1] - y[:, 1].mean())
-        mcse = product.std() / np.sqrt(num_samples)  # independent draws
-        assert abs(product.mean() - expected) < MAX_MCSE * mcse, coupled_sampling
-
-
-def test_nuts_result_layout():
-    problem, result = _nuts("two_mentors")
-    draws = NUTS_SETTINGS["num_chains"] * NUTS_SETTINGS["num_samples"]
-    assert result.D.shape == (draws, 2, 2, 3)
-    assert result.D_none is None
-    assert result.mentor_action.shape == (draws, 2, 2)
-    assert np.issubdtype(result.mentor_action.dtype, np.integer)
-    posterior_group = result.idata["posterior"]
-    assert set(posterior_group.data_vars) == {"D", "mentor_action"}
-    assert dict(posterior_group.sizes) == dict(
-        chain=2, draw=1000, state=2, action=2, slot=3, mentor=2
-    )
-    assert "diverging" in result.idata["sample_stats"].data_vars
+    weights = posterior.mentor_action_posterior(*args)
+    mean, var = posterior.posterior_moments(*args, weights)
+    errors = _errors(result, mean, var, np.asarray(weights)[None], states)
+    num_entries = 2 * np.sum(np.asarray(var)[states] > 0) + weights[states].size
+    bound = max(MAX_MCSE, scipy.stats.norm.isf(0.05 / (2 * num_entries)))
+    assert max(errors.values()) < bound, errors
 
 
 def test_mcse_errors_on_independent_draws():

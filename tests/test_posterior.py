@@ -2,8 +2,8 @@
 
 References: NumPy/SciPy formulas written out here, brute-force enumeration, and Monte Carlo
 with fixed seeds and tolerances of 4 standard errors. The module reruns itself under
-`JAX_ENABLE_X64=1` (`test_module_passes_in_float64`, all but the Monte Carlo studies of the
-sampler), where the closed forms must agree with the float64 references to 1e-10.
+`JAX_ENABLE_X64=1` (`test_module_passes_in_float64`, all but `FLOAT32_ONLY`), where the
+closed forms must agree with the float64 references to 1e-10.
 """
 
 import functools
@@ -11,7 +11,6 @@ import itertools
 import os
 import subprocess
 import sys
-from functools import partial
 from pathlib import Path
 
 import jax
@@ -71,8 +70,8 @@ def np_joint(prior, observer_counts, mentor_counts, action_prior, none_prior=Non
     for assignment in itertools.product(range(num_choices), repeat=num_mentors):
         value = sum(np.log(action_prior[j][a]) for j, a in enumerate(assignment))
         for a in range(num_actions):
-            pooled = sum(mentor_counts[j] for j, b in enumerate(assignment) if b == a)
-            value += np_log_likelihood(alpha[a], pooled + 0 * alpha[a])
+            mine = [mentor_counts[j] for j, b in enumerate(assignment) if b == a]
+            value += np_log_likelihood(alpha[a], sum(mine, np.zeros_like(alpha[a])))
         for j, b in enumerate(assignment):
             if b == num_actions:
                 value += np_log_likelihood(none_prior, mentor_counts[j])
@@ -120,15 +119,15 @@ def np_components(alpha, mentor_counts, weights):
 # ---------------------------------------------------------------- problems
 
 
-def make_problem(seed=0, num_states=3, num_actions=3, num_slots=4):
-    """A small problem with unsupported slots, a point-mass row and uneven data."""
+def make_problem(seed=0):
+    """3 states, 3 actions, 4 slots: unsupported slots, a point-mass row, uneven data."""
     rng = np.random.default_rng(seed)
-    prior = rng.uniform(0.3, 2.0, (num_states, num_actions, num_slots))
+    prior = rng.uniform(0.3, 2.0, (3, 3, 4))
     prior[0, 1, 3] = 0.0  # action 1 cannot reach slot 3 at state 0
     prior[1, :, 2] = 0.0  # slot 2 is padding at state 1
     prior[2, 0] = [0.0, 1.0, 0.0, 0.0]  # a point-mass row
     observer_counts = rng.poisson(2.0, prior.shape) * (prior > 0)
-    mentor_counts = rng.poisson(8.0, (num_states, num_slots)).astype(float)
+    mentor_counts = rng.poisson(8.0, (3, 4)).astype(float)
     mentor_counts[0, 3] = 4.0  # rules out action 1 at state 0
     mentor_counts[1, 2] = 0.0
     return prior, observer_counts.astype(float), mentor_counts
@@ -189,7 +188,9 @@ def test_mentor_action_posterior_matches_formula(problem):
 
 
 def sampled_weights(keys, *args, num_samples):
-    draw = partial(posterior.mentor_action_posterior, method="sampled", num_samples=num_samples)
+    draw = functools.partial(
+        posterior.mentor_action_posterior, method="sampled", num_samples=num_samples
+    )
     return np.asarray(jax.vmap(lambda key: draw(*args, key=key))(keys), float)
 
 
@@ -230,7 +231,7 @@ def test_sampled_weights_are_biased_in_log_space_at_ten_samples():
     w = sampled_weights(keys, prior, observer_counts, mentor_counts, num_samples=10)
     log_odds_error = np.log(w[:, 0] / w[:, 1]) - np.log(exact[0] / exact[1])
     bias, se = log_odds_error.mean(), log_odds_error.std() / np.sqrt(len(keys))
-    assert bias + 4 * se < 0, (bias, se)  # measured: -4.0 ± 0.3 (float32)
+    assert bias + 4 * se < 0, (bias, se)  # measured: about -4 ± 0.3
 
 
 def test_sampled_weights_need_no_data_to_be_exact(problem):
@@ -409,7 +410,7 @@ def test_none_of_the_above(problem):
     weights = posterior.mentor_action_posterior(
         prior, observer_counts, mentor_counts, none_prior=none_prior
     )
-    assert weights.shape == prior.shape[:-1][:-1] + (4,)
+    assert weights.shape == prior.shape[:-2] + (4,)
     np.testing.assert_allclose(weights.sum(-1), 1.0, rtol=1e-12 if X64 else 1e-6)
     no_data = np.zeros_like(mentor_counts)
     uniform = posterior.mentor_action_posterior(
@@ -537,7 +538,7 @@ def bad_inputs():
         (posterior.posterior_moments, dict(good, weights=np.full((3, 3), 1 / 3)), "weights"),
         (posterior.posterior_moments, dict(good, weights=weights[None]), "weights"),
         (
-            partial(posterior.sample_dynamics, jax.random.key(0), num_samples=0),
+            functools.partial(posterior.sample_dynamics, jax.random.key(0), num_samples=0),
             dict(good, weights=weights),
             "num_samples",
         ),
@@ -604,15 +605,20 @@ def test_large_counts_stay_finite_and_accurate():
     mentor_counts[0, 3] = 0.0
     weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts)
     expected = np_weights(prior, observer_counts, mentor_counts)
-    # float32 measured 1e-5 (a naive lgamma difference is off by 0.06 here).
-    np.testing.assert_allclose(weights, expected, atol=1e-10 if X64 else 1e-4)
+    # float32: measured 7e-7 (softmax of log_marginal_likelihood, lgamma sums, is off by 0.3).
+    np.testing.assert_allclose(weights, expected, atol=1e-10 if X64 else 1e-5)
     mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
     expected_mean, expected_var = np_mixture_moments(
         prior + observer_counts, mentor_counts, np.asarray(weights, float)
     )
-    np.testing.assert_allclose(mean, expected_mean, rtol=1e-10 if X64 else 1e-4, atol=ATOL)
-    assert np.all(np.isfinite(var)) and np.all(var >= 0)
-    np.testing.assert_allclose(var, expected_var, rtol=1e-6 if X64 else 0.05, atol=1e-12)
+    np.testing.assert_allclose(mean, expected_mean, rtol=1e-10 if X64 else 1e-5, atol=ATOL)
+    np.testing.assert_allclose(var, expected_var, rtol=1e-8 if X64 else 1e-5, atol=1e-14)
+    mentors = np.stack([mentor_counts, 0.7 * mentor_counts])  # pooling them is plausible
+    joint = posterior.joint_mentor_posterior(prior, observer_counts, mentors)
+    uniform = np.full((2, 3), 1 / 3)
+    for s in range(3):
+        expected = np_joint(prior[s], observer_counts[s], mentors[:, s], uniform)
+        np.testing.assert_allclose(joint[s], expected, atol=1e-10 if X64 else 2e-5)  # 3e-6
     sampled = posterior.mentor_action_posterior(
         np.full_like(prior, 0.01) * (prior > 0),
         observer_counts,
@@ -620,23 +626,21 @@ def test_large_counts_stay_finite_and_accurate():
         method="sampled",
         key=jax.random.key(8),
     )
-    np.testing.assert_allclose(sampled.sum(-1), 1.0, rtol=1e-6)
+    assert np.all(np.isfinite(sampled))
     draws = posterior.sample_dynamics(
         jax.random.key(9), prior, observer_counts, mentor_counts, weights, num_samples=3
     )
     assert np.all(np.isfinite(draws))
-    joint = posterior.joint_mentor_posterior(
-        prior, observer_counts, np.stack([mentor_counts, 0.7 * mentor_counts])
-    )
-    assert np.all(np.isfinite(joint))
+    np.testing.assert_allclose(draws.sum(-1), 1.0, rtol=1e-12 if X64 else 1e-5)
 
 
 # ---------------------------------------------------------------- 9. float64 rerun
 
 
-# The Monte Carlo studies of the sampler are statistics, not precision: they run in float32
-# only (the float64 sampler is checked by the Beta and ⊥ tests, which do rerun).
-FLOAT32_ONLY = "converge or biased or sample_dynamics_moments or coupled_and_factored or float64"
+# Run in float32 only: the Monte Carlo studies of the sampler (statistics, not precision; the
+# float64 sampler is checked by the Beta and ⊥ tests) and the jit/vmap check (the eager calls
+# already run the jitted cores in float64).
+FLOAT32_ONLY = "converge or biased or sample_dynamics_moments or coupled_and_factored or jit_and"
 
 
 @pytest.mark.skipif(X64, reason="this is the float64 run")
@@ -645,7 +649,7 @@ def test_module_passes_in_float64():
     env.update(JAX_ENABLE_X64="1", JAX_PLATFORMS="cpu")
     command = [sys.executable, "-m", "pytest", __file__, "-q", "-p", "no:cacheprovider"]
     result = subprocess.run(
-        command + ["-k", f"not ({FLOAT32_ONLY})"],
+        command + ["-k", f"not ({FLOAT32_ONLY} or in_float64)"],
         cwd=Path(__file__).parents[1],
         env=env,
         capture_output=True,

@@ -1,4 +1,4 @@
-"""Results: the windowed curve, the dataset and the summary, against plain computations."""
+"""Results: the dataset and the summary, against plain computations."""
 
 import json
 
@@ -6,14 +6,6 @@ import numpy as np
 import pytest
 
 from ppl_imitation import results
-
-
-def test_windowed_equals_a_plain_loop():
-    rng = np.random.default_rng(0)
-    rewards = rng.integers(0, 3, size=(3, 500)).astype(float)
-    got = results.windowed(rewards, window=200)
-    for i in (0, 1, 199, 200, 201, 499):
-        np.testing.assert_allclose(got[:, i], rewards[:, max(0, i - 199) : i + 1].sum(-1))
 
 
 def _dataset(rewards):

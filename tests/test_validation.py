@@ -30,7 +30,11 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
     for name in report["figures"]:
         data = (out / name).read_bytes()
         assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000, name
-    assert set(report["figures"]) == {"oracle_errors.png", "sbc_ecdf_pit.png", "sampled_weights.png"}
+    assert set(report["figures"]) == {
+        "oracle_errors.png",
+        "sbc_ecdf_pit.png",
+        "sampled_weights.png",
+    }
 
     assert report["config"]["quick"] is True and report["config"]["seed"] == 1
     assert len(report["oracle"]) >= 1

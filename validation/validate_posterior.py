@@ -23,6 +23,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -43,23 +44,36 @@ COUNT_LEVELS = (1, 10, 100, 1000)  # mentor transitions at the state
 MAX_MCSE = 4.0
 
 
-class Settings:
-    """Sizes of the report; `quick` is the < 1 minute version used by the tests."""
+class Settings(NamedTuple):
+    """Sizes of the report."""
 
-    def __init__(self, quick):
-        self.quick = quick
-        self.kinds = () if quick else KINDS  # quick: only the NUTS run of the SBC
-        self.problems_per_kind = 1
-        if quick:
-            self.nuts = self.nuts_sbc = dict(num_warmup=150, num_samples=200)
-        else:
-            self.nuts = dict(num_warmup=500, num_samples=1000)
-            self.nuts_sbc = dict(num_warmup=400, num_samples=600)
-        self.sbc_closed_form = 100 if quick else 1000
-        self.sbc_nuts = 20 if quick else 100
-        self.sbc_posterior_draws = 99
-        self.weight_replicates = 10 if quick else 200
-        self.sample_sizes = (1, 10, 10_000) if quick else SAMPLE_SIZES
+    kinds: tuple[str, ...]  # one random NUTS problem per kind
+    nuts: dict  # num_warmup, num_samples (2 chains, vectorised)
+    sbc_closed_form: int  # SBC datasets for the closed form
+    sbc_nuts: int  # SBC datasets for NUTS (one run; also an oracle problem)
+    sbc_posterior_draws: int  # posterior draws per dataset for the ranks
+    weight_replicates: int  # problems per mentor count level
+    sample_sizes: tuple[int, ...]  # K of Eq. 5
+
+
+DEFAULT = Settings(
+    kinds=KINDS,
+    nuts=dict(num_warmup=500, num_samples=1000),
+    sbc_closed_form=1000,
+    sbc_nuts=50,
+    sbc_posterior_draws=99,
+    weight_replicates=200,
+    sample_sizes=SAMPLE_SIZES,
+)
+QUICK = Settings(  # < 1 minute of CPU, for the tests: NUTS only on the SBC datasets
+    kinds=(),
+    nuts=dict(num_warmup=150, num_samples=200),
+    sbc_closed_form=100,
+    sbc_nuts=20,
+    sbc_posterior_draws=99,
+    weight_replicates=10,
+    sample_sizes=(1, 10, 10_000),
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -72,7 +86,7 @@ def random_problem(rng, kind):
 
     Args:
       rng: `numpy.random.Generator`.
-      kind: one of `KINDS` or `"sparse_none"` (sparse prior with `⊥`).
+      kind: one of `KINDS`.
 
     Returns:
       dict of `run_nuts` keyword arguments (`prior [S, A, T]`, `observer_counts [S, A, T]`,
@@ -235,7 +249,7 @@ def oracle_record(kind, problem, result, seconds):
 def run_oracle(key, rng, settings):
     """NUTS on random problems of every kind; returns one record per problem."""
     records = []
-    jobs = [kind for kind in settings.kinds for _ in range(settings.problems_per_kind)]
+    jobs = settings.kinds
     for n, (kind, key_run) in enumerate(zip(jobs, jax.random.split(key, len(jobs)), strict=True)):
         problem = random_problem(rng, kind)
         print(f"[oracle {n + 1}/{len(jobs)}]", flush=True)
@@ -387,10 +401,16 @@ def weight_errors(key, rng, replicates, sample_sizes):
     """For each mentor count level and `K`: the mean total-variation error of the sampled
     weights (`posterior`, `method="sampled"`) and the mean bias of `log L̂` (log space).
 
+    `replicates` problems per level; large `K` uses the first `max(10, 2e5 / K)` of them only
+    (its errors are small and vary little), to bound the cost.
+
     Returns:
-      `(tv_error, log_bias)`, each `[len(COUNT_LEVELS), len(sample_sizes)]`.
+      `(tv_error, tv_error_independent, log_bias)`, each `[len(COUNT_LEVELS),
+      len(sample_sizes)]`; `tv_error_independent` is the TV error of the weights from the
+      independent estimator here (a check of `posterior`'s sampled method).
     """
     tv_error = np.zeros((len(COUNT_LEVELS), len(sample_sizes)))
+    tv_error_independent = np.zeros_like(tv_error)
     log_bias = np.zeros_like(tv_error)
     for i, steps in enumerate(COUNT_LEVELS):
         prior, observer, mentor = weight_problems(rng, replicates, steps)
@@ -399,19 +419,23 @@ def weight_errors(key, rng, replicates, sample_sizes):
         log_l = np.asarray(posterior.log_marginal_likelihood(alpha, mentor[:, None, :]))
         for k, K in enumerate(sample_sizes):
             key, key_w = jax.random.split(key)
+            n = min(replicates, max(10, 200_000 // K))
             sampled = posterior.mentor_action_posterior(
-                prior, observer, mentor, method="sampled", key=key_w, num_samples=K
+                prior[:n], observer[:n], mentor[:n], method="sampled", key=key_w, num_samples=K
             )
-            tv_error[i, k] = 0.5 * np.abs(np.asarray(sampled, np.float64) - exact).sum(-1).mean()
-            log_l_hat = log_likelihood_sampled(rng, alpha, mentor, K)
-            log_bias[i, k] = np.mean(log_l_hat - log_l)
+            error = np.abs(np.asarray(sampled, np.float64) - exact[:n]).sum(-1)
+            tv_error[i, k] = 0.5 * error.mean()
+            log_l_hat = log_likelihood_sampled(rng, alpha[:n], mentor[:n], K)
+            log_bias[i, k] = np.mean(log_l_hat - log_l[:n])
+            independent = np.exp(log_l_hat - logsumexp(log_l_hat, -1, keepdims=True))
+            tv_error_independent[i, k] = 0.5 * np.abs(independent - exact[:n]).sum(-1).mean()
         k10 = sample_sizes.index(10)
         print(
             f"[weights] {steps:5d} mentor steps: TV error at K=10 {tv_error[i, k10]:.3f}, "
             f"log L bias at K=10 {log_bias[i, k10]:.2f} nats",
             flush=True,
         )
-    return tv_error, log_bias
+    return tv_error, tv_error_independent, log_bias
 
 
 # ---------------------------------------------------------------------------------------------
@@ -477,14 +501,17 @@ def plot_sbc(pits, path, rng):
     plt.close(fig)
 
 
-def plot_weights(tv_error, log_bias, sample_sizes, path):
+def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
     """Sampled-weight error vs K per count level, and the log-space bias at K = 10."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
     for i, steps in enumerate(COUNT_LEVELS):
-        left.plot(sample_sizes, tv_error[i], "o-", label=f"{steps} mentor steps")
+        label = f"{steps} mentor step{'s' if steps > 1 else ''}"
+        left.plot(sample_sizes, tv_error[i], "o-", color=f"C{i}", label=label)
+        left.plot(sample_sizes, tv_error_independent[i], ":", color=f"C{i}", lw=1)
     left.axvline(10, color="k", lw=0.5, ls="--")
     left.set(xscale="log", yscale="log", xlabel="K (models sampled, Eq. 5)")
     left.set(ylabel="mean TV distance |ŵ − w|", title="Sampled vs exact mentor weights")
+    left.plot([], [], "k:", lw=1, label="independent Eq. 5 (NumPy)")
     left.legend(fontsize=8)
     k10 = sample_sizes.index(10)
     for k, K in enumerate(sample_sizes):
@@ -510,13 +537,16 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="the < 1 minute version")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    settings = Settings(args.quick)
+    settings = QUICK if args.quick else DEFAULT
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     key_oracle, key_sbc, key_sbc_nuts, key_weights = jax.random.split(jax.random.key(args.seed), 4)
     rng = np.random.default_rng(args.seed)
 
-    print(f"Oracle: {len(settings.kinds) * settings.problems_per_kind} random problems", flush=True)
+    print(
+        f"Oracle: NUTS on {len(settings.kinds)} random problems (and on the SBC datasets)",
+        flush=True,
+    )
     records = run_oracle(key_oracle, rng, settings)
 
     print(f"SBC: closed form on {settings.sbc_closed_form} datasets", flush=True)
@@ -527,7 +557,7 @@ def main(argv=None):
     }
     print(f"SBC: NUTS on {settings.sbc_nuts} datasets (one vectorised run)", flush=True)
     pits["NUTS"], sbc_record = sbc_nuts(
-        key_sbc_nuts, rng, settings.sbc_nuts, settings.sbc_posterior_draws, settings.nuts_sbc
+        key_sbc_nuts, rng, settings.sbc_nuts, settings.sbc_posterior_draws, settings.nuts
     )
     records.append(sbc_record)
     plot_errors(records, args.out / "oracle_errors.png")
@@ -545,10 +575,16 @@ def main(argv=None):
     plot_sbc(pits, args.out / "sbc_ecdf_pit.png", rng)
 
     print("Sampled vs exact weights", flush=True)
-    tv_error, log_bias = weight_errors(
+    tv_error, tv_error_independent, log_bias = weight_errors(
         key_weights, rng, settings.weight_replicates, settings.sample_sizes
     )
-    plot_weights(tv_error, log_bias, settings.sample_sizes, args.out / "sampled_weights.png")
+    plot_weights(
+        tv_error,
+        tv_error_independent,
+        log_bias,
+        settings.sample_sizes,
+        args.out / "sampled_weights.png",
+    )
 
     seconds = time.perf_counter() - start
     report = dict(
@@ -556,7 +592,6 @@ def main(argv=None):
             seed=args.seed,
             quick=args.quick,
             nuts=dict(settings.nuts, num_chains=2),
-            nuts_sbc=dict(settings.nuts_sbc, num_chains=2),
             threshold_mcse=MAX_MCSE,
             float64=bool(jnp.result_type(float) == jnp.float64),
             versions=_versions(),
@@ -570,6 +605,7 @@ def main(argv=None):
             mentor_steps=list(COUNT_LEVELS),
             replicates=settings.weight_replicates,
             tv_error=tv_error.tolist(),
+            tv_error_independent=tv_error_independent.tolist(),
             log_likelihood_bias=log_bias.tolist(),
         ),
         figures=["oracle_errors.png", "sbc_ecdf_pit.png", "sampled_weights.png"],

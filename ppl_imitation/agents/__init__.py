@@ -19,26 +19,41 @@ from ppl_imitation.agents.base import (
     make_knowledge,
     random_argmax,
 )
+from ppl_imitation.agents.bayesian_exploration import (
+    BayesianExploration,
+    BayesianExplorationState,
+    myopic_vpi,
+)
+from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
+from ppl_imitation.agents.implicit_imitation import ImplicitImitation, ImplicitImitationState
 from ppl_imitation.agents.oracle import Oracle, OracleState
 from ppl_imitation.agents.posterior_mean import EpsilonGreedy, EpsilonGreedyState
 from ppl_imitation.domains import Domain
+from ppl_imitation.posterior import METHODS
 
 __all__ = [
     "AGENT_NAMES",
     "Agent",
+    "BayesianExploration",
+    "BayesianExplorationState",
+    "DynamicsPosterior",
     "EpsilonGreedy",
     "EpsilonGreedyState",
     "FullSweep",
+    "ImplicitImitation",
+    "ImplicitImitationState",
     "Knowledge",
     "Observation",
     "Oracle",
     "OracleState",
+    "PosteriorState",
     "PrioritizedSweep",
     "agent_settings",
     "describe_agent",
     "epsilon_greedy",
     "make_agent",
     "make_knowledge",
+    "myopic_vpi",
     "random_argmax",
 ]
 
@@ -47,6 +62,50 @@ def _check_epsilon(epsilon: float) -> float:
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
     return float(epsilon)
+
+
+def _check_int(name: str, value: int, smallest: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < smallest:
+        raise ValueError(f"{name} must be an integer >= {smallest}, got {value!r}")
+    return value
+
+
+def _prioritized_sweep(ps_backups: int, ps_threshold: float) -> PrioritizedSweep:
+    if not ps_threshold >= 0.0:
+        raise ValueError(f"ps_threshold must be >= 0, got {ps_threshold!r}")
+    return PrioritizedSweep(
+        num_backups=_check_int("ps_backups", ps_backups, 0), threshold=float(ps_threshold)
+    )
+
+
+def _imitation_posterior(
+    mentor_likelihood: str, num_likelihood_samples: int, coupled: bool
+) -> DynamicsPosterior:
+    if mentor_likelihood not in METHODS:
+        raise ValueError(
+            f"mentor_likelihood must be one of {', '.join(METHODS)}, got {mentor_likelihood!r}"
+        )
+    if not isinstance(coupled, bool):
+        raise ValueError(f"coupled must be True or False, got {coupled!r}")
+    return DynamicsPosterior(
+        imitation=True,
+        mentor_likelihood=mentor_likelihood,
+        num_likelihood_samples=_check_int("num_likelihood_samples", num_likelihood_samples, 1),
+        coupled=coupled,
+    )
+
+
+def _bayesian_exploration(
+    name, posterior, num_mdps, resample_every, redraw_sweeps, ps_backups, ps_threshold
+) -> BayesianExploration:
+    return BayesianExploration(
+        name=name,
+        posterior=posterior,
+        planner=_prioritized_sweep(ps_backups, ps_threshold),
+        num_mdps=_check_int("num_mdps", num_mdps, 1),
+        resample_every=_check_int("resample_every", resample_every, 1),
+        redraw_sweeps=_check_int("redraw_sweeps", redraw_sweeps, 0),
+    )
 
 
 def _oracle(learner: Domain) -> Oracle:
@@ -63,18 +122,100 @@ def _egps(
     learner: Domain, *, epsilon: float = 0.1, ps_backups: int = 10, ps_threshold: float = 1e-3
 ) -> EpsilonGreedy:
     """Posterior mean, prioritized sweeping, ε-greedy."""
-    if isinstance(ps_backups, bool) or not isinstance(ps_backups, int) or ps_backups < 0:
-        raise ValueError(f"ps_backups must be an integer >= 0, got {ps_backups!r}")
-    if not ps_threshold >= 0.0:
-        raise ValueError(f"ps_threshold must be >= 0, got {ps_threshold!r}")
-    planner = PrioritizedSweep(num_backups=ps_backups, threshold=float(ps_threshold))
+    planner = _prioritized_sweep(ps_backups, ps_threshold)
     return EpsilonGreedy(name="EGPS", planner=planner, epsilon=_check_epsilon(epsilon))
+
+
+def _be(
+    learner: Domain,
+    *,
+    num_mdps: int = 5,
+    resample_every: int = 200,
+    redraw_sweeps: int = 1,
+    ps_backups: int = 10,
+    ps_threshold: float = 1e-3,
+) -> BayesianExploration:
+    """Sampled MDPs with prioritized sweeping each, argmax E[Q] + myopic VPI (Dearden 1999)."""
+    return _bayesian_exploration(
+        "BE",
+        DynamicsPosterior(),
+        num_mdps,
+        resample_every,
+        redraw_sweeps,
+        ps_backups,
+        ps_threshold,
+    )
+
+
+def _bebi(
+    learner: Domain,
+    *,
+    num_mdps: int = 5,
+    resample_every: int = 200,
+    redraw_sweeps: int = 1,
+    ps_backups: int = 10,
+    ps_threshold: float = 1e-3,
+    mentor_likelihood: str = "sampled",
+    num_likelihood_samples: int = 10,
+    coupled: bool = True,
+) -> BayesianExploration:
+    """BE on the imitation posterior (Price & Boutilier 2003, Eq. 3-5)."""
+    return _bayesian_exploration(
+        "BEBI",
+        _imitation_posterior(mentor_likelihood, num_likelihood_samples, coupled),
+        num_mdps,
+        resample_every,
+        redraw_sweeps,
+        ps_backups,
+        ps_threshold,
+    )
+
+
+def _egbi(
+    learner: Domain,
+    *,
+    epsilon: float = 0.1,
+    ps_backups: int = 10,
+    ps_threshold: float = 1e-3,
+    mentor_likelihood: str = "sampled",
+    num_likelihood_samples: int = 10,
+    coupled: bool = True,
+) -> EpsilonGreedy:
+    """Imitation-posterior mean (Eq. 3), prioritized sweeping, ε-greedy."""
+    return EpsilonGreedy(
+        name="EGBI",
+        planner=_prioritized_sweep(ps_backups, ps_threshold),
+        epsilon=_check_epsilon(epsilon),
+        posterior=_imitation_posterior(mentor_likelihood, num_likelihood_samples, coupled),
+    )
+
+
+def _egnbi(
+    learner: Domain,
+    *,
+    epsilon: float = 0.1,
+    ps_backups: int = 10,
+    ps_threshold: float = 1e-3,
+    confidence_z: float = 1.96,
+) -> ImplicitImitation:
+    """Implicit imitation: augmented backup with confidence test (Price & Boutilier 1999)."""
+    if not confidence_z >= 0.0:
+        raise ValueError(f"confidence_z must be >= 0, got {confidence_z!r}")
+    return ImplicitImitation(
+        planner=_prioritized_sweep(ps_backups, ps_threshold),
+        epsilon=_check_epsilon(epsilon),
+        confidence_z=float(confidence_z),
+    )
 
 
 _FACTORIES: dict[str, Callable[..., Agent]] = {
     "Oracle": _oracle,
     "EGBS": _egbs,
     "EGPS": _egps,
+    "BE": _be,
+    "BEBI": _bebi,
+    "EGBI": _egbi,
+    "EGNBI": _egnbi,
 }
 
 AGENT_NAMES: tuple[str, ...] = tuple(_FACTORIES)

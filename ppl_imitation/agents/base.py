@@ -12,6 +12,8 @@ It has three pure methods, each taking its key first:
 Planners are small pytrees too: `planner(sweep, probs, knowledge, s) -> sweep` plans in the
 model `probs [S, A, T]` from the state `s` just left (`FullSweep`, `PrioritizedSweep`); an
 agent with `M` sampled MDPs plans in each with `jax.vmap(planner, in_axes=(0, 0, None, None))`.
+An imitator's model also changes at the mentor's state: `plan` backs that state up and queues
+its predecessors before planning from the observer's.
 
 The harness (`harness.py`) writes one run of one agent; `jax.vmap` batches runs. Arrays over
 successors use the slot form of `domains/base.py`: slot `j` of `s` is state `succ[s, j]`.
@@ -19,6 +21,7 @@ Shapes: `S` states, `A` actions, `T` slots, `K` predecessors, `J` mentors.
 """
 
 import dataclasses
+from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 import jax
@@ -26,6 +29,9 @@ import jax.numpy as jnp
 
 from ppl_imitation import planning
 from ppl_imitation.domains import Domain
+
+# `backup(values [S], s) -> V(s)`, the new value of one state (see `planning.prioritized_sweeping`).
+Backup = Callable[[jax.Array, jax.Array], jax.Array]
 
 # Scores within this relative distance of the best count as tied (broken at random), so that
 # float rounding (about 1e-6 relative in float32 values) does not decide mathematical ties.
@@ -176,20 +182,104 @@ class PrioritizedSweep:
     threshold: float = 1e-3
 
     def __call__(
-        self, sweep: planning.SweepState, probs: jax.Array, knowledge: Knowledge, s: jax.Array
+        self,
+        sweep: planning.SweepState,
+        probs: jax.Array,
+        knowledge: Knowledge,
+        s: jax.Array,
+        backup: Backup | None = None,
     ) -> planning.SweepState:
-        """Back up `s` in the model `probs [S, A, T]`, then the queue (`planning`)."""
-        backup = planning.greedy_backup(probs, knowledge.reward, knowledge.succ, knowledge.gamma)
+        """Back up `s` in the model `probs [S, A, T]`, then the queue (`planning`).
+
+        `backup(values, s)` defaults to the greedy backup of `probs`; the priorities of
+        predecessors always come from `probs` (its action axis may hold pseudo-actions).
+        """
+        return self._sweep(sweep, probs, knowledge, s, backup, self.num_backups)
+
+    def queue(
+        self,
+        sweep: planning.SweepState,
+        probs: jax.Array,
+        knowledge: Knowledge,
+        s: jax.Array,
+        backup: Backup | None = None,
+    ) -> planning.SweepState:
+        """Back up `s` and queue its predecessors, with no queued backups."""
+        return self._sweep(sweep, probs, knowledge, s, backup, 0)
+
+    def _sweep(self, sweep, probs, knowledge, s, backup, num_backups):
+        if backup is None:
+            backup = planning.greedy_backup(
+                probs, knowledge.reward, knowledge.succ, knowledge.gamma
+            )
         sweep, _ = planning.prioritized_sweeping(
             backup,
             probs,
             knowledge.preds,
             sweep,
             s,
-            num_backups=self.num_backups,
+            num_backups=num_backups,
             threshold=self.threshold,
         )
         return sweep
+
+
+def plan(
+    planner: FullSweep | PrioritizedSweep,
+    sweep: planning.SweepState,
+    probs: jax.Array,
+    knowledge: Knowledge,
+    states: jax.Array,
+    refresh: jax.Array,
+    backup: Backup | None = None,
+) -> planning.SweepState:
+    """Plan after a step whose transitions changed the model `probs` at `states`.
+
+    Args:
+        states: int32 [C], the observer's state first, then the mentor's (`C <= 2`).
+        refresh: bool [C], where the model changed (`refresh[0]` is not read: the planner
+            always plans from the observer's state).
+        backup: for `PrioritizedSweep` (default: greedy in `probs`).
+
+    Each mentor state that changed is backed up and its predecessors queued
+    (`PrioritizedSweep.queue`); then the planner plans from `states[0]` as usual.
+    """
+    for c in range(1, states.shape[0]):
+        queued = planner.queue(sweep, probs, knowledge, states[c], backup)
+        sweep = select(refresh[c], queued, sweep)
+    if backup is None:
+        return planner(sweep, probs, knowledge, states[0])
+    return planner(sweep, probs, knowledge, states[0], backup)
+
+
+def select(pred: jax.Array, on_true, on_false):
+    """`on_true` where the scalar `pred` holds, else `on_false`, leaf by leaf (two pytrees)."""
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), on_true, on_false)
+
+
+def set_rows(model: jax.Array, states: jax.Array, refresh: jax.Array, rows: jax.Array):
+    """`model [S, ...]` with `model[states[c]] = rows[c]` where `refresh[c]`, in order of `c`.
+
+    In order, so that when two entries name one state the later one wins.
+    """
+    for c in range(states.shape[0]):
+        model = model.at[states[c]].set(jnp.where(refresh[c], rows[c], model[states[c]]))
+    return model
+
+
+def single_mentor(obs: Observation, agent: str) -> bool:
+    """Whether `obs` holds one mentor (`J = 1`) rather than none; ValueError for `J > 1`.
+
+    The imitators of SPEC 3 model one mentor (SPEC 1.2); several (SPEC 1.4) are not
+    implemented.
+    """
+    num_mentors = obs.mentor_s.shape[0]
+    if num_mentors > 1:
+        raise ValueError(
+            f"{agent} imitates one mentor (SPEC 1.2), got {num_mentors} mentors; several "
+            "mentors (SPEC 1.4) are not implemented"
+        )
+    return num_mentors == 1
 
 
 def initial_sweep(knowledge: Knowledge) -> planning.SweepState:

@@ -1,10 +1,11 @@
-"""EGBS and EGPS (SPEC 3): ε-greedy on the observer-only posterior mean, one planner each.
+"""EGBS, EGPS and EGBI (SPEC 3): ε-greedy on the posterior-mean model, one planner each.
 
-After each step the agent counts the observer's transition (`observer_counts[s, a, slot]`,
-unless `s` is a reset state), rewrites the row `s` of its model with the posterior mean
-`(prior + observer_counts) / Σ` (Dearden 1999, SPEC 1.1), and plans from `s`: a full
-Bellman sweep (EGBS) or prioritized sweeping (EGPS). It acts ε-greedily on
-`Q(s, ·)` of the model and its values.
+After each step the agent updates its posterior (`dynamics.DynamicsPosterior`): the
+observer's counts, and for EGBI the mentor's and the weights `w` (Eq. 4). It rewrites the
+rows of its model at the states whose posterior changed with their posterior mean: the
+Dirichlet mean `(prior + observer_counts) / Σ` (Dearden 1999, SPEC 1.1) or Eq. 3's mixture
+mean (SPEC 1.2). Then it plans from the state just left (`base.plan`): a full Bellman sweep
+(EGBS) or prioritized sweeping (EGPS, EGBI). It acts ε-greedily on `Q(s, ·)` of the model.
 """
 
 import dataclasses
@@ -19,23 +20,23 @@ from ppl_imitation.agents.base import (
     Knowledge,
     Observation,
     PrioritizedSweep,
-    dirichlet_mean,
     epsilon_greedy,
     initial_sweep,
+    plan,
+    set_rows,
     static,
 )
+from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 
 
 class EpsilonGreedyState(NamedTuple):
-    """The state of an ε-greedy posterior-mean agent.
-
-    Fields:
-        observer_counts: [S, A, T] the observer's transition counts.
-        model: [S, A, T] the posterior mean of the dynamics, kept up to date row by row.
-        sweep: values [S] and the prioritized-sweeping queue [S] (stays 0 under EGBS).
+    """Fields:
+    posterior: the counts (and the mentor's, with the weights, for EGBI).
+    model: [S, A, T] the posterior mean of the dynamics (kept row by row).
+    sweep: values [S] and the prioritized-sweeping queue [S].
     """
 
-    observer_counts: jax.Array
+    posterior: PosteriorState
     model: jax.Array
     sweep: planning.SweepState
 
@@ -46,19 +47,23 @@ class EpsilonGreedy:
     """ε-greedy on the posterior-mean model, planned by `planner`.
 
     Fields:
-        name: "EGBS" or "EGPS" (for display).
+        name: "EGBS", "EGPS" or "EGBI" (for display).
         planner: `FullSweep()` or `PrioritizedSweep(...)`.
         epsilon: probability of a uniformly random action.
+        posterior: observer only (EGBS, EGPS) or with imitation (EGBI).
     """
 
     name: str = static()
     planner: FullSweep | PrioritizedSweep
     epsilon: float = 0.1
+    posterior: DynamicsPosterior = DynamicsPosterior()
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> EpsilonGreedyState:
+        posterior = self.posterior.init(knowledge)
+        every_state = jnp.arange(knowledge.prior.shape[0])
         return EpsilonGreedyState(
-            observer_counts=jnp.zeros_like(knowledge.prior),
-            model=dirichlet_mean(knowledge.prior),
+            posterior=posterior,
+            model=self.posterior.mean(posterior, knowledge, every_state),
             sweep=initial_sweep(knowledge),
         )
 
@@ -73,8 +78,9 @@ class EpsilonGreedy:
     def update(
         self, key: jax.Array, state: EpsilonGreedyState, knowledge: Knowledge, obs: Observation
     ) -> EpsilonGreedyState:
-        observer_counts = state.observer_counts.at[obs.s, obs.a, obs.slot].add(obs.observer_valid)
-        alpha_s = knowledge.prior[obs.s] + observer_counts[obs.s]
-        model = state.model.at[obs.s].set(dirichlet_mean(alpha_s))
-        sweep = self.planner(state.sweep, model, knowledge, obs.s)
-        return EpsilonGreedyState(observer_counts=observer_counts, model=model, sweep=sweep)
+        """`key` goes to the posterior (EGBI's sampled `w`)."""
+        posterior, states, refresh = self.posterior.observe(key, state.posterior, knowledge, obs)
+        rows = self.posterior.mean(posterior, knowledge, states)
+        model = set_rows(state.model, states, refresh, rows)
+        sweep = plan(self.planner, state.sweep, model, knowledge, states, refresh)
+        return EpsilonGreedyState(posterior=posterior, model=model, sweep=sweep)
