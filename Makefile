@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: main test test-slow lint venv
+.PHONY: main test test-slow validate benchmark venv
 
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "error: Python 3.12 not found (looked for /root/.pyenv/versions/3.12.1/bin/python3.12 and python3.12 on PATH)"; exit 1; }
@@ -16,7 +16,13 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 main: $(STAMP)
+	$(BIN)/ppl-imitation reproduce flagworld
+
+validate: $(STAMP)
 	$(BIN)/python -m validation.validate_posterior
+
+benchmark: $(STAMP)
+	$(BIN)/python -m benchmarks.bench_agents
 
 test: $(STAMP)
 	$(BIN)/ruff check .

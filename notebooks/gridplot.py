@@ -100,3 +100,81 @@ def draw_policy(ax, domain, policy, flags=0, color="tab:green"):
         angles="xy",
         width=0.012,
     )
+
+
+def flag_names(domain, flags):
+    """The flags held in the flag set `flags` (bit mask), e.g. `'F1 F2'`, or `'no flags'`."""
+    names = sorted(name for name in domain.grid.marks if name.startswith("F"))
+    held = [name for i, name in enumerate(names) if flags >> i & 1]
+    return " ".join(held) or "no flags"
+
+
+def layer_states(domain, flags=0):
+    """int [k] the non-reset states holding the flag set `flags` (bit mask)."""
+    return np.flatnonzero((domain.grid.flags == flags) & ~domain.reset)
+
+
+def draw_route(ax, domain, states, cmap="plasma", linewidth=2.0):
+    """The path of the states `states [N]` on the map, coloured by the flag set held.
+
+    Each flag set is drawn with a small offset, so that a cell crossed again with more flags
+    shows one line per pass; the start and end of the path are marked.
+    """
+    grid = domain.grid
+    states = np.asarray(states)
+    layers = sorted(set(grid.flags[states].tolist()))
+    colours = plt.get_cmap(cmap)(np.linspace(0.05, 0.85, len(layers)))
+    offset = {f: 0.12 * (i - (len(layers) - 1) / 2) for i, f in enumerate(layers)}
+    xy = grid.cell[states].astype(float)
+    shift = np.array([offset[f] for f in grid.flags[states]])
+    xy = xy + shift[:, None]
+    for i in range(len(states) - 1):
+        # A segment takes the colour of the flags held on arrival, so entering a flag cell
+        # already shows the new flag set.
+        f = grid.flags[states[i + 1]]
+        ax.plot(*xy[i : i + 2].T, color=colours[layers.index(f)], linewidth=linewidth)
+    for f, colour in zip(layers, colours, strict=True):
+        ax.plot([], [], color=colour, linewidth=linewidth, label=flag_names(domain, f))
+    ax.plot(*xy[0], "o", color="black", markersize=5)
+    ax.plot(*xy[-1], "s", color="black", markersize=5)
+
+
+def draw_action_weights(ax, domain, weights, states, highlight=None, scale=0.45):
+    """Four bars from the centre of each cell of `states`, towards N E S W, of length
+    `scale · weights[s, a]` (a compass glyph of `weights [S, A]`).
+
+    Args:
+        highlight: optional int [S], an action per state drawn in red (e.g. the mentor's).
+    """
+    grid = domain.grid
+    moves = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]])
+    for s in np.asarray(states):
+        x, y = grid.cell[s]
+        for a in range(4):
+            colour = "tab:red" if highlight is not None and highlight[s] == a else "0.35"
+            dx, dy = scale * weights[s, a] * moves[a]
+            ax.plot([x, x + dx], [y, y + dy], color=colour, linewidth=3, solid_capstyle="butt")
+        ax.plot(x, y, "o", color="0.35", markersize=1.5)
+
+
+def paint_cells(
+    ax, domain, values, states, cmap="viridis", vmin=None, vmax=None, norm=None, fmt=None
+):
+    """A heatmap of `values [S]` over the cells of `states` (one state per cell).
+
+    Cells of other states stay blank; `norm` (e.g. a `LogNorm`) replaces `vmin`, `vmax`;
+    `fmt` (e.g. `'{:.1f}'`) writes the values in the cells. Returns the image, for a colour bar.
+    """
+    grid = domain.grid
+    picture = np.full((grid.height, grid.width), np.nan)
+    x, y = grid.cell[np.asarray(states)].T
+    picture[y, x] = np.asarray(values)[np.asarray(states)]
+    image = ax.imshow(picture, cmap=cmap, vmin=vmin, vmax=vmax, norm=norm)
+    if fmt is not None:
+        for xi, yi in zip(x, y, strict=True):
+            red, green, blue, _ = image.cmap(image.norm(picture[yi, xi]))
+            dark = 0.299 * red + 0.587 * green + 0.114 * blue < 0.5  # white text on dark cells
+            colour = "white" if dark else "black"
+            label = fmt.format(picture[yi, xi])
+            ax.text(xi, yi, label, ha="center", va="center", fontsize=6, color=colour)
+    return image

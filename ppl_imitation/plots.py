@@ -43,7 +43,7 @@ def plot_learning_curves(ds: xr.Dataset, path: str | Path | None = None, ax=None
     ax.set_title(f"{ds.attrs.get('experiment', '')}: {runs} runs (mean and 95% band)")
     ax.set_xlim(steps[0], steps[-1])
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize="small", ncols=2)
+    ax.legend(loc="lower right", fontsize="small", ncols=2)
     fig = fig or ax.figure
     if path is not None:
         fig.savefig(path, dpi=120)

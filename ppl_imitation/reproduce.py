@@ -158,9 +158,12 @@ def tune(
         stored = {"epsilons": tuned_epsilons(), "commands": {}}
         if TUNED_EPSILONS_PATH.exists():
             stored["commands"] = json.loads(TUNED_EPSILONS_PATH.read_text())["commands"]
-        stored["epsilons"][experiment.name] = chosen
-        stored["commands"][experiment.name] = (
-            f"ppl-imitation tune {experiment.name} --runs {runs} --steps {steps} --seed {seed}"
-        )
+        stored["epsilons"].setdefault(experiment.name, {}).update(chosen)
+        commands = stored["commands"].setdefault(experiment.name, {})
+        for name in chosen:
+            commands[name] = (
+                f"ppl-imitation tune {experiment.name} --agents {name} --runs {runs} "
+                f"--steps {steps} --seed {seed}"
+            )
         TUNED_EPSILONS_PATH.write_text(json.dumps(stored, indent=2, sort_keys=True) + "\n")
     return chosen

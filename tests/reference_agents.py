@@ -1,19 +1,33 @@
-"""Slow, obviously-correct NumPy reference of the Oracle, EGBS, EGPS and the harness loop.
+"""Slow, obviously-correct NumPy reference of every agent and of the harness loop.
 
 One run is a plain Python loop over steps, in float64, on the slot form of the domains.
 Its random numbers are the JAX run's: the same `jax.random` keys, split as `harness.py` and
-the agents document, drawn with `jax.random.uniform` on the same shapes; everything else
-(models, planning, action choice, environment steps) is NumPy. So a reference run and a
-JAX run from the same key take the same actions until float rounding decides something
-(ties are decided with the same relative tolerance, `TIE_RTOL`).
+the agents document, drawn with `jax.random.uniform` on the same shapes, and the Bayesian
+agents' Dirichlet draws (sampled MDP rows, Eq. 5's samples) made by the public functions of
+`ppl_imitation.posterior` on the same keys and shapes; everything else (counts, weights for
+`mentor_likelihood="exact"`, Eq. 3's mean, VPI, the augmented backup, planning, action
+choice, environment steps) is NumPy. So a reference run and a JAX run from the same key take
+the same actions until float rounding decides something (ties are decided with the same
+relative tolerance, `TIE_RTOL`).
 """
 
+import itertools
 from typing import NamedTuple
 
 import jax
 import numpy as np
+from scipy.special import gammaln
 
-from ppl_imitation.agents import EpsilonGreedy, FullSweep, Oracle, PrioritizedSweep
+from ppl_imitation import posterior
+from ppl_imitation.agents import (
+    BayesianExploration,
+    DynamicsPosterior,
+    EpsilonGreedy,
+    FullSweep,
+    ImplicitImitation,
+    Oracle,
+    PrioritizedSweep,
+)
 from ppl_imitation.agents.base import TIE_RTOL
 from ppl_imitation.domains import Domain, dense_transitions
 from tests import reference
@@ -33,6 +47,12 @@ def argmax_among_ties(scores: np.ndarray, noise: np.ndarray) -> int:
 def q_values(probs, reward, succ, values, gamma) -> np.ndarray:
     """Q [S, A]: Σ_j probs[s, a, j] (reward[s, j] + γ values[succ[s, j]])."""
     return (probs * (reward + gamma * values[succ])[:, None, :]).sum(axis=2)
+
+
+def initial_priority(domain: Domain, model: np.ndarray) -> np.ndarray:
+    """[S]: the change of each state's first backup from V = 0, `|max_a Q(s, a)|`."""
+    zeros = np.zeros(domain.succ.shape[0])
+    return np.abs(q_values(model, domain.reward, domain.succ, zeros, domain.gamma).max(axis=1))
 
 
 def exact_q(domain: Domain) -> np.ndarray:
@@ -62,47 +82,296 @@ class ReferenceOracle:
         pass
 
 
-class ReferenceEpsilonGreedy:
-    """ε-greedy on the posterior mean (prior + counts, normalised), full sweep or PS."""
+class ReferencePosterior:
+    """The counts, and for imitation the mentor's and the weights `w [S, A]` (SPEC 1.1-1.2).
 
-    def __init__(self, domain: Domain, epsilon, planner, ps_backups=10, ps_threshold=1e-3):
+    The weights are recomputed at a state when its counts change: exactly in NumPy (Eq. 4,
+    `gammaln`), or by `posterior.mentor_action_posterior` with the agent's key ("sampled":
+    the random draws are the JAX agent's). Rows are drawn by `posterior.sample_dynamics`
+    (the draws, again) from float32 copies of the counts and weights.
+    """
+
+    def __init__(self, domain: Domain, imitation=False, likelihood="exact", num_samples=10,
+                 coupled=True):  # fmt: skip
+        self.domain, self.imitation = domain, imitation
+        self.likelihood, self.num_samples, self.coupled = likelihood, num_samples, coupled
+        num_states, num_actions, num_slots = domain.prior.shape
+        self.counts = np.zeros_like(domain.prior)
+        self.mentor_counts = np.zeros((num_states, num_slots))
+        self.weights = np.full((num_states, num_actions), 1 / num_actions)
+
+    def observe(self, key, s, a, slot, observer_valid, mentors):
+        """Count; returns the states whose rows may change, `[s]` or `[s, m]`, and whether
+        they did (`[True]` or `[True, mentor_valid]`)."""
+        if observer_valid:
+            self.counts[s, a, slot] += 1
+        if not self.imitation or not mentors:
+            return [s], [True]
+        ((m, m_slot, m_valid),) = mentors  # one mentor
+        if m_valid:
+            self.mentor_counts[m, m_slot] += 1
+        weights = self.mentor_weights(key, [s, m])
+        for c, changed in enumerate((observer_valid, m_valid)):
+            if changed:
+                self.weights[[s, m][c]] = weights[c]
+        return [s, m], [True, m_valid]
+
+    def mentor_weights(self, key, states) -> np.ndarray:
+        """`w [len(states), A]` at `states` from the current counts (uniform action prior)."""
+        prior = self.domain.prior[states]
+        alpha, c_m = prior + self.counts[states], self.mentor_counts[states]
+        if self.likelihood == "sampled":
+            return np.asarray(
+                posterior.mentor_action_posterior(
+                    np.float32(prior), np.float32(self.counts[states]), np.float32(c_m),
+                    method="sampled", key=key, num_samples=self.num_samples,
+                ),
+                np.float64,
+            )  # fmt: skip
+        log_l = np.zeros(alpha.shape[:2])
+        for i, a in itertools.product(range(alpha.shape[0]), range(alpha.shape[1])):
+            support = prior[i, a] > 0
+            if np.any(c_m[i][~support] > 0):
+                log_l[i, a] = -np.inf
+                continue
+            x, c = alpha[i, a][support], c_m[i][support]
+            log_l[i, a] = (
+                np.sum(gammaln(x + c) - gammaln(x)) - gammaln(x.sum() + c.sum()) + gammaln(x.sum())
+            )
+        weights = np.exp(log_l - log_l.max(axis=1, keepdims=True))
+        return weights / weights.sum(axis=1, keepdims=True)
+
+    def mean(self) -> np.ndarray:
+        """The posterior mean [S, A, T]: `w Dir-mean(α + c_m) + (1 − w) Dir-mean(α)` (Eq. 3)."""
+        prior = self.domain.prior
+        alpha = prior + self.counts
+        with_mentor = np.where(prior > 0, alpha + self.mentor_counts[:, None, :], 0)
+        w = self.weights[:, :, None]
+        return w * with_mentor / with_mentor.sum(axis=2, keepdims=True) + (
+            1 - w
+        ) * alpha / alpha.sum(axis=2, keepdims=True)
+
+    def sample(self, key, s, num_samples) -> np.ndarray:
+        """Rows [N, A, T] of `s` drawn from the posterior."""
+        return self._draw(key, np.s_[s], num_samples)
+
+    def sample_all(self, key, num_samples) -> np.ndarray:
+        """MDPs [N, S, A, T] drawn from the posterior."""
+        return self._draw(key, np.s_[:], num_samples)
+
+    def _draw(self, key, where, num_samples):
+        arrays = (self.domain.prior, self.counts, self.mentor_counts, self.weights)
+        rows = posterior.sample_dynamics(
+            key, *(np.float32(x[where]) for x in arrays), num_samples=num_samples,
+            coupled=self.coupled,
+        )  # fmt: skip
+        return np.asarray(rows, np.float64)
+
+
+def sweep_after_step(domain, backup, probs, values, priority, states, refresh, ps_backups,
+                     ps_threshold):  # fmt: skip
+    """Prioritized sweeping after a step: each changed mentor state backed up (no queued
+    backups), then the usual sweep from the observer's state `states[0]`."""
+    for state, changed in zip(states[1:], refresh[1:], strict=True):
+        if changed:
+            values, priority, _ = reference.prioritized_sweeping(
+                backup, probs, domain.succ, values, priority, state, 0, ps_threshold
+            )
+    values, priority, _ = reference.prioritized_sweeping(
+        backup, probs, domain.succ, values, priority, states[0], ps_backups, ps_threshold
+    )
+    return values, priority
+
+
+class ReferenceEpsilonGreedy:
+    """ε-greedy on the posterior mean, full sweep or PS (EGBS, EGPS; EGBI with imitation)."""
+
+    def __init__(self, domain: Domain, epsilon, planner, ps_backups=10, ps_threshold=1e-3,
+                 posterior=None):  # fmt: skip
         self.domain = domain
         self.epsilon = np.float32(epsilon)  # compared with a float32 draw, as in JAX
         self.planner = planner
         self.ps_backups, self.ps_threshold = ps_backups, ps_threshold
-        self.counts = np.zeros_like(domain.prior)
+        self.posterior = posterior or ReferencePosterior(domain)
         self.values = np.zeros(domain.succ.shape[0])
-        self.priority = np.zeros(domain.succ.shape[0])
+        self.priority = initial_priority(domain, self.posterior.mean())
 
-    def model(self) -> np.ndarray:
-        alpha = self.domain.prior + self.counts
-        return alpha / alpha.sum(axis=2, keepdims=True)
+    @property
+    def counts(self) -> np.ndarray:
+        return self.posterior.counts
 
     def act(self, key, s: int) -> int:
         d = self.domain
-        q_s = q_values(self.model(), d.reward, d.succ, self.values, d.gamma)[s]
+        q_s = q_values(self.posterior.mean(), d.reward, d.succ, self.values, d.gamma)[s]
         u = _uniform(key, (len(q_s) + 1,))
         if u[0] < self.epsilon:
             q_s = np.zeros_like(q_s)  # every action ties
         return argmax_among_ties(q_s, u[1:])
 
-    def update(self, key, s, a, slot, observer_valid, mentor_transitions) -> None:
+    def update(self, key, s, a, slot, observer_valid, mentors) -> None:
         d = self.domain
-        if observer_valid:
-            self.counts[s, a, slot] += 1
-        model = self.model()
+        states, refresh = self.posterior.observe(key, s, a, slot, observer_valid, mentors)
+        model = self.posterior.mean()
         if self.planner == "sweep":
             self.values = q_values(model, d.reward, d.succ, self.values, d.gamma).max(axis=1)
         else:
             backup = reference.greedy_backup(model, d.reward, d.succ, d.gamma)
-            self.values, self.priority, _ = reference.prioritized_sweeping(
-                backup, model, d.succ, self.values, self.priority, s,
+            self.values, self.priority = sweep_after_step(
+                d, backup, model, self.values, self.priority, states, refresh,
                 self.ps_backups, self.ps_threshold,
             )  # fmt: skip
 
 
-def reference_agent(agent, learner: Domain):
-    """The reference of a JAX agent of `ppl_imitation.agents`, with its settings."""
+def myopic_vpi(q: np.ndarray) -> np.ndarray:
+    """VPI [A] from Q samples [M, A] by loops (Dearden et al. 1999; see the JAX docstring)."""
+    num_mdps, num_actions = q.shape
+    mean = q.mean(axis=0)
+    a1, a2 = sorted(range(num_actions), key=lambda a: -mean[a])[:2]  # stable: ties by index
+    vpi = np.zeros(num_actions)
+    for a in range(num_actions):
+        for i in range(num_mdps):
+            if a == a1:
+                vpi[a] += max(mean[a2] - q[i, a1], 0.0) / num_mdps
+            else:
+                vpi[a] += max(q[i, a] - mean[a1], 0.0) / num_mdps
+    return vpi
+
+
+class ReferenceBayesianExploration:
+    """BE (BEBI with imitation): sampled MDPs, PS in each, argmax E[Q] + VPI; keys as in JAX."""
+
+    def __init__(self, domain: Domain, key_init, posterior, num_mdps, resample_every,
+                 redraw_sweeps, ps_backups, ps_threshold):  # fmt: skip
+        self.domain, self.posterior, self.num_mdps = domain, posterior, num_mdps
+        self.resample_every, self.redraw_sweeps = resample_every, redraw_sweeps
+        self.ps_backups, self.ps_threshold = ps_backups, ps_threshold
+        self.models = posterior.sample_all(key_init, num_mdps)  # [M, S, A, T]
+        self.values = np.zeros((num_mdps, domain.succ.shape[0]))
+        self.priority = np.array([initial_priority(domain, model) for model in self.models])
+        self.step = 0
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self.posterior.counts
+
+    def act(self, key, s: int) -> int:
+        d = self.domain
+        q = np.array([
+            q_values(model[s : s + 1], d.reward[s : s + 1], d.succ[s : s + 1], values, d.gamma)[0]
+            for model, values in zip(self.models, self.values, strict=True)
+        ])  # fmt: skip
+        scores = q.mean(axis=0) + myopic_vpi(q)
+        return argmax_among_ties(scores, _uniform(key, scores.shape))
+
+    def update(self, key, s, a, slot, observer_valid, mentors) -> None:
+        d = self.domain
+        key_posterior, key_rows, key_redraw = jax.random.split(key, 3)
+        states, refresh = self.posterior.observe(key_posterior, s, a, slot, observer_valid, mentors)
+        row_keys = jax.random.split(key_rows, 2)  # the observer's state, then the mentor's
+        for c, (state, changed) in enumerate(zip(states, refresh, strict=True)):
+            if changed:
+                self.models[:, state] = self.posterior.sample(row_keys[c], state, self.num_mdps)
+        for i, model in enumerate(self.models):
+            backup = reference.greedy_backup(model, d.reward, d.succ, d.gamma)
+            self.values[i], self.priority[i] = sweep_after_step(
+                d, backup, model, self.values[i], self.priority[i], states, refresh,
+                self.ps_backups, self.ps_threshold,
+            )  # fmt: skip
+        self.step += 1
+        if self.step % self.resample_every == 0:
+            self.models = self.posterior.sample_all(key_redraw, self.num_mdps)
+            for i, model in enumerate(self.models):
+                for _ in range(self.redraw_sweeps):
+                    self.values[i] = reference.bellman_sweep(
+                        model, d.reward, d.succ, self.values[i], d.gamma
+                    )
+
+
+class ReferenceImplicitImitation:
+    """EGNBI: ε-greedy, augmented backup with the confidence test, mentor-action estimate."""
+
+    def __init__(self, domain: Domain, epsilon, confidence_z, ps_backups, ps_threshold):
+        self.domain = domain
+        self.epsilon = np.float32(epsilon)
+        self.z, self.ps_backups, self.ps_threshold = confidence_z, ps_backups, ps_threshold
+        self.posterior = ReferencePosterior(domain)
+        self.mentor_counts = np.zeros(domain.prior.shape[::2])  # [S, T]
+        self.values = np.zeros(domain.succ.shape[0])
+        self.priority = initial_priority(domain, self.posterior.mean())
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self.posterior.counts
+
+    def mentor_model(self) -> np.ndarray:
+        """P̂_m [S, T]: Dirichlet mean of prior max_a n(s, a) + c_m; 0 where never seen."""
+        alpha = self.domain.prior.max(axis=1) + self.mentor_counts
+        seen = self.mentor_counts.sum(axis=1, keepdims=True) > 0
+        return np.where(seen, alpha / alpha.sum(axis=1, keepdims=True), 0.0)
+
+    def terms(self, values, s):
+        """(Q_o(s, ·) [A], Q_m(s), whether the mentor term counts) by loops."""
+        d = self.domain
+        num_actions, num_slots = d.prior[s].shape
+        x = np.array([d.reward[s, j] + d.gamma * values[d.succ[s, j]] for j in range(num_slots)])
+
+        def moments(alpha):
+            m = alpha / alpha.sum()
+            mean = sum(m[j] * x[j] for j in range(len(x)))
+            second = sum(m[j] * x[j] ** 2 for j in range(len(x)))
+            return mean, max(second - mean**2, 0.0) / (alpha.sum() + 1)
+
+        alpha_o = d.prior[s] + self.counts[s]
+        q_o, var_o = np.array([moments(alpha_o[a]) for a in range(num_actions)]).T
+        q_m, var_m = moments(d.prior[s].max(axis=0) + self.mentor_counts[s])
+        lower_o = max(q - self.z * np.sqrt(v) for q, v in zip(q_o, var_o, strict=True))
+        counts = self.mentor_counts[s].sum() > 0 and q_m + self.z * np.sqrt(var_m) >= lower_o
+        return np.array(q_o), q_m, counts
+
+    def backup(self, values, s):
+        q_o, q_m, counts = self.terms(values, s)
+        return max(q_o.max(), q_m) if counts else q_o.max()
+
+    def act(self, key, s: int) -> int:
+        q_o, q_m, counts = self.terms(self.values, s)
+        scores = q_o
+        if counts and q_m > q_o.max():
+            observer_rows = self.posterior.mean()[s]
+            scores = -np.abs(observer_rows - self.mentor_model()[s]).sum(axis=1)
+        u = _uniform(key, (len(scores) + 1,))
+        if u[0] < self.epsilon:
+            scores = np.zeros_like(scores)
+        return argmax_among_ties(scores, u[1:])
+
+    def update(self, key, s, a, slot, observer_valid, mentors) -> None:
+        states, refresh = self.posterior.observe(key, s, a, slot, observer_valid, mentors)
+        if mentors:
+            ((m, m_slot, m_valid),) = mentors
+            if m_valid:
+                self.mentor_counts[m, m_slot] += 1
+            states, refresh = [s, m], [True, m_valid]
+        probs = np.concatenate([self.posterior.mean(), self.mentor_model()[:, None]], axis=1)
+        self.values, self.priority = sweep_after_step(
+            self.domain, self.backup, probs, self.values, self.priority, states, refresh,
+            self.ps_backups, self.ps_threshold,
+        )  # fmt: skip
+
+
+def _reference_posterior(dynamics: DynamicsPosterior, learner: Domain) -> ReferencePosterior:
+    return ReferencePosterior(
+        learner,
+        imitation=dynamics.imitation,
+        likelihood=dynamics.mentor_likelihood,
+        num_samples=dynamics.num_likelihood_samples,
+        coupled=dynamics.coupled,
+    )
+
+
+def reference_agent(agent, learner: Domain, key_init):
+    """The reference of a JAX agent of `ppl_imitation.agents`, with its settings.
+
+    `key_init` is the key the harness gives `agent.init`.
+    """
     if isinstance(agent, Oracle):
         return ReferenceOracle(learner)
     if isinstance(agent, EpsilonGreedy) and isinstance(agent.planner, FullSweep):
@@ -112,6 +381,26 @@ def reference_agent(agent, learner: Domain):
             learner,
             float(agent.epsilon),
             "prioritized",
+            ps_backups=agent.planner.num_backups,
+            ps_threshold=float(agent.planner.threshold),
+            posterior=_reference_posterior(agent.posterior, learner),
+        )
+    if isinstance(agent, BayesianExploration):
+        return ReferenceBayesianExploration(
+            learner,
+            key_init,
+            _reference_posterior(agent.posterior, learner),
+            num_mdps=agent.num_mdps,
+            resample_every=int(agent.resample_every),
+            redraw_sweeps=agent.redraw_sweeps,
+            ps_backups=agent.planner.num_backups,
+            ps_threshold=float(agent.planner.threshold),
+        )
+    if isinstance(agent, ImplicitImitation):
+        return ReferenceImplicitImitation(
+            learner,
+            float(agent.epsilon),
+            float(agent.confidence_z),
             ps_backups=agent.planner.num_backups,
             ps_threshold=float(agent.planner.threshold),
         )
@@ -143,7 +432,7 @@ def run_reference(key, agent, learner: Domain, mentor, *, num_steps: int) -> Ref
     mentor_domains = [mentor] if isinstance(mentor, Domain) else list(mentor or [])
     key_env, key_mentor, key_agent = jax.random.split(key, 3)
     u = _uniform(key_env, (num_steps,))
-    _, key_act, key_update = jax.random.split(key_agent, 3)
+    key_init, key_act, key_update = jax.random.split(key_agent, 3)
     act_keys = jax.random.split(key_act, num_steps)
     update_keys = jax.random.split(key_update, num_steps)
     mentor_act_keys, mentor_u = [], []
@@ -151,22 +440,22 @@ def run_reference(key, agent, learner: Domain, mentor, *, num_steps: int) -> Ref
         _, key_mentor_act, key_mentor_env = jax.random.split(k, 3)
         mentor_act_keys.append(jax.random.split(key_mentor_act, num_steps))
         mentor_u.append(_uniform(key_mentor_env, (num_steps,)))
-    learner_agent = reference_agent(agent, learner)
+    learner_agent = reference_agent(agent, learner, key_init)
     mentors = [ReferenceOracle(m) for m in mentor_domains]
     s, mentor_s = learner.start, [m.start for m in mentor_domains]
     trace = {"s": [], "a": [], "slot": [], "r": [], "mentor_s": []}
     for i in range(num_steps):
         a = learner_agent.act(act_keys[i], s)
         slot = step_environment(u[i], learner, s, a)
-        mentor_transitions = []  # (s, slot in the learner's succ) of each observed mentor step
+        mentor_transitions = []  # (s, slot in the learner's succ, valid) of each mentor
         for j, (m, domain) in enumerate(zip(mentors, mentor_domains, strict=True)):
             m_a = m.act(mentor_act_keys[j][i], mentor_s[j])
             m_t = domain.succ[
                 mentor_s[j], step_environment(mentor_u[j][i], domain, mentor_s[j], m_a)
             ]
-            if not (domain.reset[mentor_s[j]] or learner.reset[mentor_s[j]]):
-                learner_slot = list(learner.succ[mentor_s[j]]).index(m_t)
-                mentor_transitions.append((mentor_s[j], learner_slot))
+            valid = not (domain.reset[mentor_s[j]] or learner.reset[mentor_s[j]])
+            learner_slot = list(learner.succ[mentor_s[j]]).index(m_t) if valid else 0
+            mentor_transitions.append((mentor_s[j], learner_slot, valid))
             trace["mentor_s"].append(mentor_s[j])
             mentor_s[j] = int(m_t)
         learner_agent.update(update_keys[i], s, a, slot, not learner.reset[s], mentor_transitions)

@@ -35,7 +35,7 @@ def test_agent_matches_numpy_reference_in_lockstep(domain_name, agent_name):
     # policy-iteration solution, about 4e-6 relative at tol 1e-7).
     np.testing.assert_allclose(_values(carry.agent_state), ref.agent.values, rtol=1e-5, atol=1e-5)
     if agent_name != "Oracle":
-        np.testing.assert_array_equal(carry.agent_state.observer_counts, ref.agent.counts)
+        np.testing.assert_array_equal(carry.agent_state.posterior.observer_counts, ref.agent.counts)
     # Not a vacuous comparison: the run earned reward and its values moved off 0.
     assert ref.r.sum() > 0 and np.abs(ref.agent.values).max() > 0
 
@@ -69,7 +69,7 @@ def test_epsilon_greedy_explores_with_probability_epsilon(epsilon):
 
 def test_registry_builds_every_agent_with_its_default_settings():
     learner = domains.make_domain("chain")
-    assert agents.AGENT_NAMES == ("Oracle", "EGBS", "EGPS")
+    assert agents.AGENT_NAMES == ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
     assert agents.agent_settings("EGBS") == {"epsilon": 0.1}
     assert agents.agent_settings("EGPS") == {
         "epsilon": 0.1,
@@ -86,7 +86,7 @@ def test_registry_builds_every_agent_with_its_default_settings():
 @pytest.mark.parametrize(
     "name, settings, message",
     [
-        ("Nobody", {}, "valid choices: Oracle, EGBS, EGPS"),
+        ("Nobody", {}, "valid choices: Oracle, EGBS, EGPS, BE, BEBI, EGBI, EGNBI"),
         ("EGBS", {"ps_backups": 3}, "valid choices: epsilon"),
         ("Oracle", {"epsilon": 0.1}, "valid choices: none"),
         ("EGPS", {"epsilon": 1.5}, "epsilon must lie in [0, 1]"),

@@ -56,20 +56,40 @@ def test_render_flagworld_shows_the_map(capsys):
     assert "#" in out and "S" in out and "G" in out
 
 
-@pytest.mark.parametrize("name", list(EXPERIMENTS))
-def test_reproduce_testing_preset_writes_all_outputs(name, tmp_path):
-    result = _cli("reproduce", name, "--testing", "--out", str(tmp_path))
+def _check_outputs(result, folder, experiment, agent_names):
     assert result.returncode == 0, result.stderr
-    folder = tmp_path / name
     with xr.open_dataset(folder / "results.nc", engine="h5netcdf") as ds:
-        experiment = EXPERIMENTS[name]
         assert dict(ds.sizes) == {
-            "agent": len(experiment.agents),
+            "agent": len(agent_names),
             "run": experiment.testing.runs,
             "step": experiment.testing.steps,
         }
-        assert ds.attrs["experiment"] == name
+        assert list(ds["agent"].values) == list(agent_names)
+        assert ds.attrs["experiment"] == experiment.name
     assert (folder / "curves.png").stat().st_size > 10_000
     summary = (folder / "summary.txt").read_text()
-    assert all(agent in summary for agent in experiment.agents)
+    assert all(agent in summary for agent in agent_names)
     assert "Oracle" in result.stdout  # the summary is printed
+
+
+def test_reproduce_flagworld_testing_preset_with_every_agent(tmp_path):
+    experiment = EXPERIMENTS["flagworld"]
+    result = _cli("reproduce", "flagworld", "--testing", "--out", str(tmp_path))
+    _check_outputs(result, tmp_path / "flagworld", experiment, experiment.agents)
+
+
+# Every experiment with two agents (one Bayesian imitator) keeps the default suite fast;
+# the slow variant runs every agent on every experiment.
+@pytest.mark.parametrize("name", [n for n in EXPERIMENTS if n != "flagworld"])
+def test_reproduce_testing_preset_writes_all_outputs(name, tmp_path):
+    names = ("Oracle", "BEBI")
+    result = _cli("reproduce", name, "--testing", "--agents", *names, "--out", str(tmp_path))
+    _check_outputs(result, tmp_path / name, EXPERIMENTS[name], names)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_reproduce_testing_preset_with_every_agent(name, tmp_path):
+    experiment = EXPERIMENTS[name]
+    result = _cli("reproduce", name, "--testing", "--out", str(tmp_path))
+    _check_outputs(result, tmp_path / name, experiment, experiment.agents)

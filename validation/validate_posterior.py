@@ -611,7 +611,7 @@ def main(argv=None):
         figures=["oracle_errors.png", "sbc_ecdf_pit.png", "sampled_weights.png"],
         seconds=seconds,
     )
-    (args.out / "report.json").write_text(json.dumps(_finite(report), indent=2, allow_nan=False))
+    (args.out / "report.json").write_text(json.dumps(finite(report), indent=2, allow_nan=False))
     print(
         f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} problems; "
         f"report in {args.out} ({seconds:.0f} s)",
@@ -620,12 +620,12 @@ def main(argv=None):
     return report
 
 
-def _finite(x):
+def finite(x):
     """`x` with NaN and infinities replaced by None (strict JSON)."""
     if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
+        return {k: finite(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_finite(v) for v in x]
+        return [finite(v) for v in x]
     if isinstance(x, float | np.floating):
         return float(x) if np.isfinite(x) else None
     if isinstance(x, np.integer):

@@ -242,7 +242,8 @@ def plan(
         backup: for `PrioritizedSweep` (default: greedy in `probs`).
 
     Each mentor state that changed is backed up and its predecessors queued
-    (`PrioritizedSweep.queue`); then the planner plans from `states[0]` as usual.
+    (`PrioritizedSweep.queue`; so `FullSweep` plans only without a mentor); then the
+    planner plans from `states[0]` as usual.
     """
     for c in range(1, states.shape[0]):
         queued = planner.queue(sweep, probs, knowledge, states[c], backup)
@@ -267,7 +268,7 @@ def set_rows(model: jax.Array, states: jax.Array, refresh: jax.Array, rows: jax.
     return model
 
 
-def single_mentor(obs: Observation, agent: str) -> bool:
+def single_mentor(obs: Observation, who: str) -> bool:
     """Whether `obs` holds one mentor (`J = 1`) rather than none; ValueError for `J > 1`.
 
     The imitators of SPEC 3 model one mentor (SPEC 1.2); several (SPEC 1.4) are not
@@ -276,13 +277,21 @@ def single_mentor(obs: Observation, agent: str) -> bool:
     num_mentors = obs.mentor_s.shape[0]
     if num_mentors > 1:
         raise ValueError(
-            f"{agent} imitates one mentor (SPEC 1.2), got {num_mentors} mentors; several "
+            f"{who} models one mentor (SPEC 1.2), got {num_mentors} mentors; several "
             "mentors (SPEC 1.4) are not implemented"
         )
     return num_mentors == 1
 
 
-def initial_sweep(knowledge: Knowledge) -> planning.SweepState:
-    """Values and priorities all 0 (SPEC 3: values start at 0)."""
+def initial_sweep(knowledge: Knowledge, probs: jax.Array) -> planning.SweepState:
+    """Values 0 (SPEC 3), each state queued with the change its first backup would make.
+
+    The priority of `s` is `|max_a Q(s, a)|` at `V = 0` in the model `probs [S, A, T]`, so
+    the states where the known reward pays are queued from the start (**reconstructed**:
+    Moore & Atkeson's queue starts empty because their rewards are learned; with an empty
+    queue and `V = 0`, a known reward that the agent has not yet collected never enters
+    its values, e.g. at a goal only the mentor has reached).
+    """
     zeros = jnp.zeros(knowledge.succ.shape[0], knowledge.reward.dtype)
-    return planning.SweepState(values=zeros, priority=zeros)
+    q = planning.q_values(probs, knowledge.reward, knowledge.succ, zeros, knowledge.gamma)
+    return planning.SweepState(values=zeros, priority=jnp.abs(jnp.max(q, axis=-1)))

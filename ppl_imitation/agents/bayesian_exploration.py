@@ -95,13 +95,13 @@ class BayesianExploration:
     redraw_sweeps: int = static(1)
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> BayesianExplorationState:
-        """MDPs drawn from the prior with `key`; values 0."""
+        """MDPs drawn from the prior with `key`; values 0 (`base.initial_sweep`)."""
         posterior = self.posterior.init(knowledge)
-        sweep = initial_sweep(knowledge)
+        models = self.posterior.sample_all(key, posterior, knowledge, self.num_mdps)
         return BayesianExplorationState(
             posterior=posterior,
-            models=self.posterior.sample_all(key, posterior, knowledge, self.num_mdps),
-            sweeps=jax.tree.map(lambda x: jnp.stack([x] * self.num_mdps), sweep),
+            models=models,
+            sweeps=jax.vmap(initial_sweep, in_axes=(None, 0))(knowledge, models),
             step=jnp.zeros((), jnp.int32),
         )
 

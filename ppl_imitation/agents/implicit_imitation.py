@@ -88,13 +88,14 @@ class ImplicitImitation:
     name: str = static("EGNBI")
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> ImplicitImitationState:
-        num_states, num_actions, num_slots = knowledge.prior.shape
+        num_states, _, num_slots = knowledge.prior.shape
         unseen = jnp.zeros((num_states, 1, num_slots), knowledge.prior.dtype)
+        model = jnp.concatenate([dirichlet_mean(knowledge.prior), unseen], axis=1)
         return ImplicitImitationState(
             posterior=OBSERVER.init(knowledge),
             mentor_counts=jnp.zeros((num_states, num_slots), knowledge.prior.dtype),
-            model=jnp.concatenate([dirichlet_mean(knowledge.prior), unseen], axis=1),
-            sweep=initial_sweep(knowledge),
+            model=model,
+            sweep=initial_sweep(knowledge, model[:, :-1]),
         )
 
     def terms(

@@ -60,12 +60,8 @@ class EpsilonGreedy:
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> EpsilonGreedyState:
         posterior = self.posterior.init(knowledge)
-        every_state = jnp.arange(knowledge.prior.shape[0])
-        return EpsilonGreedyState(
-            posterior=posterior,
-            model=self.posterior.mean(posterior, knowledge, every_state),
-            sweep=initial_sweep(knowledge),
-        )
+        model = self.posterior.mean(posterior, knowledge, jnp.arange(knowledge.prior.shape[0]))
+        return EpsilonGreedyState(posterior, model, initial_sweep(knowledge, model))
 
     def act(
         self, key: jax.Array, state: EpsilonGreedyState, knowledge: Knowledge, s: jax.Array

@@ -1,0 +1,226 @@
+"""BE, BEBI, EGBI, EGNBI (issue 4, tests 1-4): lockstep with the NumPy reference, VPI by hand,
+imitation of an Oracle beats BE early, BEBI without mentor observations is BE."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ppl_imitation import agents, domains, harness, planning
+from ppl_imitation.agents.bayesian_exploration import BayesianExplorationState
+from tests import reference_agents
+
+LOCKSTEP_STEPS = 300  # past the first full redraw (every 200 steps) of BE and BEBI
+
+
+def _values(state) -> np.ndarray:
+    return np.asarray(state.sweeps.values if hasattr(state, "sweeps") else state.sweep.values)
+
+
+def _mentor_counts(agent_or_state) -> np.ndarray:
+    """EGNBI keeps the mentor's counts itself, the Bayesian imitators in their posterior."""
+    if hasattr(agent_or_state, "mentor_counts"):
+        return np.asarray(agent_or_state.mentor_counts)
+    return np.asarray(agent_or_state.posterior.mentor_counts)
+
+
+@pytest.mark.parametrize(
+    "agent_name, domain_name, settings",
+    [
+        ("BE", "chain", {}),
+        ("BEBI", "chain", {}),  # sampled w (Eq. 5), coupled draws
+        ("BEBI", "loop", {"mentor_likelihood": "exact", "coupled": False}),
+        ("EGBI", "chain", {}),
+        ("EGBI", "loop", {"mentor_likelihood": "exact"}),
+        ("EGNBI", "chain", {}),
+        ("EGNBI", "nosouth", {}),
+        pytest.param("BE", "loop", {}, marks=pytest.mark.slow),
+        pytest.param("BEBI", "nosouth", {}, marks=pytest.mark.slow),
+        pytest.param("EGNBI", "flagworld", {}, marks=pytest.mark.slow),
+    ],
+)
+def test_agent_matches_numpy_reference_in_lockstep(agent_name, domain_name, settings):
+    learner = domains.make_domain(domain_name)
+    mentor = domains.make_domain(domains.mentor_domain(domain_name))
+    agent = agents.make_agent(agent_name, learner, **settings)
+    key = jax.random.key(0)
+    carry, trajectory = harness.rollout(key, agent, learner, mentor, LOCKSTEP_STEPS)
+    ref = reference_agents.run_reference(key, agent, learner, mentor, num_steps=LOCKSTEP_STEPS)
+
+    np.testing.assert_array_equal(trajectory.obs.s, ref.s)
+    np.testing.assert_array_equal(trajectory.obs.a, ref.a)
+    np.testing.assert_array_equal(trajectory.r, ref.r)
+    # float32 JAX against float64 NumPy, on the same float32 Dirichlet draws.
+    np.testing.assert_allclose(_values(carry.agent_state), ref.agent.values, rtol=1e-5, atol=1e-5)
+    state = carry.agent_state
+    np.testing.assert_array_equal(state.posterior.observer_counts, ref.agent.counts)
+    if agent_name != "BE":
+        mentor_counts = _mentor_counts(state)
+        np.testing.assert_array_equal(mentor_counts, _mentor_counts(ref.agent))
+        assert np.sum(mentor_counts) > LOCKSTEP_STEPS / 2  # the mentor was watched
+    if agent_name in ("BEBI", "EGBI"):
+        weights = ref.agent.posterior.weights
+        np.testing.assert_allclose(state.posterior.weights, weights, rtol=1e-4, atol=1e-6)
+        assert np.abs(weights - 1 / weights.shape[1]).max() > 0.1  # w moved off uniform
+    # Not a vacuous comparison: the values moved off 0, and where the goal is within reach
+    # of 300 steps (not No-South's) the run earned reward.
+    assert np.abs(ref.agent.values).max() > 0
+    assert ref.r.sum() > 0 or domain_name == "nosouth"
+
+
+# Hand-made Q samples [M, A]: the means tie at 2, so a1 = 0 and a2 = 1 (lower index first).
+Q_TIED = np.array([[4.0, 1.0, 0.0], [0.0, 3.0, 1.0], [2.0, 2.0, 5.0], [2.0, 2.0, 2.0]])
+# gain(a1 = 0) = max(2 - Q_i(0), 0) = [0, 2, 0, 0]; gain(a) = max(Q_i(a) - 2, 0) otherwise.
+VPI_TIED = np.array([2.0 / 4, 1.0 / 4, 3.0 / 4])
+# Means [4, 2, 3]: a1 = 0, a2 = 2; gain(0) = max(3 - Q_i(0), 0) = [0, 2, 0]; others none.
+Q_SPREAD = np.array([[6.0, 1.0, 3.0], [1.0, 4.0, 2.0], [5.0, 1.0, 4.0]])
+VPI_SPREAD = np.array([2.0 / 3, 0.0, 0.0])
+
+
+def _one_state_knowledge(num_actions: int) -> agents.Knowledge:
+    """One state whose three slots all return to it; slot 1 pays 8, so with values 0,
+    `Q_i(0, a) = 8 P_i(0, a, 1)`."""
+    succ = np.zeros((1, 3), np.int32)
+    return agents.Knowledge(
+        succ=jnp.asarray(succ),
+        reward=jnp.array([[0.0, 8.0, 0.0]]),
+        prior=jnp.ones((1, num_actions, 3)),
+        reset=jnp.zeros(1, bool),
+        start=jnp.zeros((), jnp.int32),
+        gamma=jnp.asarray(0.9),
+        preds=planning.Predecessors(*map(jnp.asarray, planning.predecessors(succ))),
+    )
+
+
+def _state_with_q(q: np.ndarray) -> BayesianExplorationState:
+    """A BE state on `_one_state_knowledge` whose sampled MDPs give the Q samples `q [M, A]`."""
+    p = q / 8.0  # exact in binary for these integers
+    models = np.stack([1 - p, p, np.zeros_like(p)], axis=-1)[:, None]  # [M, 1, A, 3]
+    zeros = jnp.zeros((q.shape[0], 1))
+    return BayesianExplorationState(
+        posterior=None,
+        models=jnp.asarray(models, jnp.float32),
+        sweeps=planning.SweepState(values=zeros, priority=zeros),
+        step=jnp.zeros((), jnp.int32),
+    )
+
+
+@pytest.mark.parametrize(
+    "q, vpi, action", [(Q_TIED, VPI_TIED, 2), (Q_SPREAD, VPI_SPREAD, 0)], ids=["tied", "spread"]
+)
+def test_myopic_vpi_and_action_match_a_hand_computation(q, vpi, action):
+    np.testing.assert_allclose(agents.myopic_vpi(jnp.asarray(q)), vpi, rtol=1e-6)
+    np.testing.assert_allclose(reference_agents.myopic_vpi(q), vpi, rtol=1e-12)
+    knowledge = _one_state_knowledge(q.shape[1])
+    be = agents.make_agent("BE", domains.make_domain("chain"), num_mdps=q.shape[0])
+    state = _state_with_q(q)
+    np.testing.assert_allclose(be.q_samples(state, knowledge, 0), q, rtol=1e-6)
+    # Tied means (2, 2, 2): VPI alone decides, without a random tie (scores 2.5, 2.25, 2.75).
+    picks = [be.act(k, state, knowledge, 0) for k in jax.random.split(jax.random.key(0), 8)]
+    assert picks == [action] * 8
+
+
+def test_identical_samples_have_zero_vpi_and_be_acts_greedily():
+    q = np.tile([[1.0, 5.0, 3.0]], (5, 1))  # every sampled MDP agrees
+    np.testing.assert_array_equal(agents.myopic_vpi(jnp.asarray(q)), 0.0)
+    knowledge = _one_state_knowledge(3)
+    be = agents.make_agent("BE", domains.make_domain("chain"))
+    picks = {int(be.act(k, _state_with_q(q), knowledge, 0)) for k in jax.random.split(
+        jax.random.key(1), 16
+    )}  # fmt: skip
+    assert picks == {1}
+    # With tied greedy actions and no disagreement, ties are broken at random.
+    tied = np.tile([[5.0, 5.0, 3.0]], (5, 1))
+    keys = jax.random.split(jax.random.key(2), 64)
+    picks = np.array([be.act(k, _state_with_q(tied), knowledge, 0) for k in keys])
+    assert set(picks) == {0, 1}
+
+
+def test_bebi_without_mentor_observations_is_be():
+    """Same seed, same actions and values: with `mentor_valid` all False (a mentor whose
+    every state is a reset state) and with no mentor at all."""
+    chain = domains.make_domain("chain")
+    never_valid = chain._replace(reset=np.ones_like(chain.reset))
+    be = agents.make_agent("BE", chain)
+    bebi = agents.make_agent("BEBI", chain)
+    key = jax.random.key(0)
+    runs = {
+        "BE": harness.rollout(key, be, chain, never_valid, LOCKSTEP_STEPS),
+        "BEBI, mentor never valid": harness.rollout(key, bebi, chain, never_valid, LOCKSTEP_STEPS),
+        "BEBI, no mentor": harness.rollout(key, bebi, chain, None, LOCKSTEP_STEPS),
+    }
+    (be_carry, be_trajectory), *others = runs.values()
+    assert not np.asarray(runs["BEBI, mentor never valid"][1].obs.mentor_valid).any()
+    for carry, trajectory in others:
+        np.testing.assert_array_equal(trajectory.obs.a, be_trajectory.obs.a)
+        np.testing.assert_array_equal(carry.agent_state.models, be_carry.agent_state.models)
+        np.testing.assert_array_equal(_values(carry.agent_state), _values(be_carry.agent_state))
+    assert len(set(np.asarray(be_trajectory.obs.a))) == 2  # both actions tried
+
+
+# FlagWorld, the Oracle as mentor: windowed reward (last 200 steps) at an early step.
+IMITATION_RUNS, IMITATION_STEPS = 8, 800
+
+
+def test_bebi_imitating_an_oracle_beats_be_early_on_flagworld():
+    flagworld = domains.make_domain("flagworld")
+    key = jax.random.key(3)  # paired seeds: the same runs for both agents
+    final = {
+        name: harness.windowed(
+            harness.run_many(
+                key,
+                agents.make_agent(name, flagworld),
+                flagworld,
+                flagworld,
+                num_runs=IMITATION_RUNS,
+                num_steps=IMITATION_STEPS,
+            )
+        )[:, -1]
+        for name in ("BE", "BEBI")
+    }
+    gain = final["BEBI"] - final["BE"]  # per run, paired
+    se = gain.std(ddof=1) / np.sqrt(IMITATION_RUNS)
+    # Measured on other seeds: gain about 4.5 per 200 steps, t = gain / se about 7.
+    assert gain.mean() > 2 * se, (gain.mean(), se, final)
+
+
+@pytest.mark.parametrize(
+    "name, settings, message",
+    [
+        ("BE", {"num_mdps": 0}, "num_mdps must be an integer >= 1"),
+        ("BE", {"resample_every": 2.5}, "resample_every must be an integer >= 1"),
+        ("BE", {"mentor_likelihood": "exact"}, "valid choices: num_mdps, resample_every"),
+        ("BEBI", {"mentor_likelihood": "guess"}, "mentor_likelihood must be one of exact, sampled"),
+        ("BEBI", {"num_likelihood_samples": 0}, "num_likelihood_samples must be an integer"),
+        ("EGBI", {"coupled": "yes"}, "coupled must be True or False"),
+        ("EGBI", {"epsilon": -0.1}, "epsilon must lie in"),
+        ("EGNBI", {"confidence_z": -1.0}, "confidence_z must be >= 0"),
+        ("EGNBI", {"num_mdps": 5}, "valid choices: epsilon, ps_backups, ps_threshold"),
+    ],
+)
+def test_registry_rejects_bad_settings_of_the_bayesian_agents(name, settings, message):
+    with pytest.raises(ValueError, match=message):
+        agents.make_agent(name, domains.make_domain("chain"), **settings)
+
+
+def test_registry_settings_reach_the_agents():
+    chain = domains.make_domain("chain")
+    bebi = agents.make_agent(
+        "BEBI", chain, num_mdps=3, mentor_likelihood="exact", coupled=False, ps_backups=4
+    )
+    assert (bebi.num_mdps, bebi.planner.num_backups) == (3, 4)
+    assert bebi.posterior == agents.DynamicsPosterior(
+        imitation=True, mentor_likelihood="exact", num_likelihood_samples=10, coupled=False
+    )
+    assert agents.make_agent("BE", chain).posterior == agents.DynamicsPosterior()
+    egbi = agents.make_agent("EGBI", chain, epsilon=0.05)
+    assert egbi.epsilon == 0.05 and egbi.posterior.imitation
+    assert agents.make_agent("EGNBI", chain, confidence_z=1.0).confidence_z == 1.0
+    for name in ("BE", "BEBI", "EGBI", "EGNBI"):
+        assert agents.make_agent(name, chain).name == name
+
+
+def test_imitators_reject_several_mentors():
+    chain = domains.make_domain("chain")
+    with pytest.raises(ValueError, match="models one mentor"):
+        harness.run(jax.random.key(0), agents.make_agent("EGNBI", chain), chain, [chain] * 2, 5)

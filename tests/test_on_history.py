@@ -1,0 +1,70 @@
+"""The oracle on real histories (`validation/validate_on_history.py`) end to end, `--quick`.
+
+A BEBI run on FlagWorld (120 steps); NUTS on 6 states of its history at steps 60 and 120
+must match the closed form within the threshold of each run: 4 MCSE, or the Bonferroni
+bound of a 5% family-wise test over the run's entries when larger
+(`validate_posterior.threshold`). The report's history checks (counts, replay) raise inside
+the script, so a zero exit status means they passed.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+MAX_MCSE = 4.0
+
+
+def test_quick_report_on_a_bebi_history(tmp_path):
+    out = tmp_path / "on_history"
+    run = subprocess.run(
+        # -W error: the report must run without warnings, as the tests do.
+        [sys.executable, "-W", "error", "-m", "validation.validate_on_history", "--quick"]
+        + ["--out", str(out), "--seed", "0"],
+        cwd=ROOT,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr[-4000:]
+    assert "report in" in run.stdout  # progress is printed
+
+    report = json.loads((out / "report.json").read_text())  # strict JSON: no NaN
+    assert set(report["figures"]) == {"oracle_errors.png", "agent_weights.png"}
+    for name in report["figures"]:
+        data = (out / name).read_bytes()
+        assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000, name
+    assert report["config"]["quick"] is True and report["config"]["seed"] == 0
+
+    history = report["histories"]["flagworld"]
+    assert history["counts_match_agent"] and history["replay_matches_agent"]
+    assert history["steps"] == [60, 120]
+    assert history["observer_transitions"][0] < history["observer_transitions"][1] <= 120
+
+    assert [r["step"] for r in report["oracle"]] == [60, 120]
+    for record in report["oracle"]:
+        assert set(record["errors"]) == {"mean", "var", "freq"}
+        assert all(math.isfinite(v) and v >= 0 for v in record["errors"].values())
+        assert record["num_entries"]["mean"] > 0 and record["num_entries"]["freq"] > 0
+        # NUTS on the agent's history matches the closed form (fixed keys; the threshold
+        # is 4 MCSE or the Bonferroni bound over the run's entries, whichever is larger).
+        assert record["threshold"] >= MAX_MCSE
+        assert record["max_error"] < record["threshold"], record["errors"]
+        assert record["within_threshold"]
+        diagnostics = record["diagnostics"]
+        assert diagnostics["max_rhat"] < 1.05 and diagnostics["min_ess_bulk"] > 100
+        assert diagnostics["num_divergences"] == 0
+        # The states checked have mentor data NUTS can mix on, or observer data only.
+        assert 2 <= len(record["states"]) <= report["config"]["max_states"]
+        assert set(record["state_categories"]) <= {"overlapping", "decided", "observer_only"}
+        assert "overlapping" in record["state_categories"]
+        weights = record["agent_weights"]
+        # The agent's exact path is the closed form; its sampled weights are a real estimate.
+        assert weights["exact_path_max_abs"] < 1e-5
+        assert 0 < weights["mean_tv"] <= weights["max_tv"] <= 1
+    assert report["all_within_threshold"]

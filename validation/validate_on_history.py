@@ -1,0 +1,574 @@
+"""The NumPyro oracle on real histories: a BEBI run's posterior against NUTS (SPEC 1.5, issue 4).
+
+    python -m validation.validate_on_history [--out results/on_history] [--quick] [--seed 0]
+
+One BEBI run (the paper's agent: Eq. 5 weights from 10 samples) per domain (FlagWorld and
+No-South, the Oracle as mentor) gives the observer's and the mentor's histories. At a few
+steps `t` of the run, the counts of the first `t` transitions are the data of the joint
+model; NUTS on a subset of states (`model.run_nuts(states=...)`, exact there: the posterior
+factorises over states) is compared with the closed form (Eq. 3-4) on the same counts:
+means and variances of `D`, `infer_discrete` frequencies of `π_m`, errors in Monte Carlo
+standard errors (`validate_posterior.oracle_errors`). Then the weights the agent held at `t`
+(sampled, Eq. 5) are compared with the exact ones and with the NUTS frequencies.
+
+The histories are checked: the counts from the trajectory's observations equal the agent's
+counts in the final carry, and a replay of the agent's posterior updates over the
+observations (the harness's and `BayesianExploration`'s key splits) reproduces its final
+weights bit for bit; the replay gives the agent's weights at the earlier steps. Replaying
+with `mentor_likelihood="exact"` checks that the agent's exact path is the closed form.
+
+States run by NUTS, at most `max_states` per step. NUTS is a local sampler: where two of the
+mentor's candidate actions both keep posterior mass and the mentor counts are large, the
+posterior of `D` has separated modes (the counts sit on one row or the other) that NUTS
+does not cross, and its `π_m` frequencies are those of the mode it started in. Such states
+(`separated`) are left out of the check, a priori from the closed form; the states checked
+are those with mentor data that are either `decided` (the minority actions hold at most
+`DECIDED_MASS` of the posterior, too little to matter at these sample sizes) or
+`overlapping` (at most `OVERLAP_COUNTS` mentor transitions, so the modes overlap), the most
+split first, then `observer_only` states (observer data only; `w` is the prior there).
+
+Threshold: per NUTS run, 4 MCSE or the Bonferroni bound of a 5% family-wise test over the
+run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is larger
+(`validate_posterior.threshold`).
+
+Writes to `--out`: `report.json` (per domain and step: the states and their categories, the
+errors, the NUTS diagnostics, the agent's weight errors), `oracle_errors.png` (the error
+table in MCSE units, one row per domain and step) and `agent_weights.png` (the agent's
+sampled weights and the NUTS frequencies against the exact weights).
+"""
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import arviz as az
+import jax
+import jax.numpy as jnp
+import matplotlib
+import numpy as np
+
+from ppl_imitation import harness, model, posterior, results
+from ppl_imitation.agents import make_agent, make_knowledge
+from ppl_imitation.domains import make_domain, mentor_domain
+from validation.validate_posterior import MAX_MCSE, closed_form, finite, plot_errors, threshold
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+DECIDED_MASS = 1e-3  # 1 - max_a w(a) at most this: one mode holds the posterior
+OVERLAP_COUNTS = 8  # mentor transitions at most this: the modes of D overlap
+MIN_EXPECTED_COUNT = 5  # π_m entries expected fewer times in the draws are rare events
+CATEGORIES = ("overlapping", "decided", "observer_only", "separated")
+
+
+class Settings(NamedTuple):
+    """Sizes of the report."""
+
+    steps: dict[str, tuple[int, ...]]  # domain -> the steps t compared (the run is max(t) long)
+    max_states: int  # states per NUTS run
+    max_observer_only: int  # of which at most this many with observer data only
+    nuts: dict  # num_warmup, num_samples, num_chains (vectorised)
+
+
+DEFAULT = Settings(
+    steps={"flagworld": (200, 1000, 5000), "nosouth": (200, 1000, 3000)},
+    max_states=24,
+    max_observer_only=4,
+    nuts=dict(num_warmup=500, num_samples=1000, num_chains=4),
+)
+QUICK = Settings(  # < 1 minute of CPU, for the tests: FlagWorld only, a short history
+    steps={"flagworld": (60, 120)},
+    max_states=6,
+    max_observer_only=2,
+    nuts=dict(num_warmup=300, num_samples=500, num_chains=2),
+)
+
+
+# ---------------------------------------------------------------------------------------------
+# Histories
+# ---------------------------------------------------------------------------------------------
+
+
+class History(NamedTuple):
+    """One BEBI run and what the agent held at the steps compared.
+
+    Fields:
+      domain: the learner's `Domain`.
+      steps: int `[P]` the steps `t` (transitions counted: the first `t`).
+      observer_counts: `[P, S, A, T]` from the trajectory.
+      mentor_counts: `[P, J, S, T]` from the trajectory (`J = 1`).
+      agent_weights: `[P, S, A]` the agent's `w` after `t` steps (its Eq. 5 estimates).
+      exact_path_weights: `[P, S, A]` the same replay with `mentor_likelihood="exact"`.
+      total_reward: the learner's reward over the run.
+    """
+
+    domain: object
+    steps: np.ndarray
+    observer_counts: np.ndarray
+    mentor_counts: np.ndarray
+    agent_weights: np.ndarray
+    exact_path_weights: np.ndarray
+    total_reward: float
+
+
+def history_counts(obs, num_steps, shape):
+    """Counts of the first `num_steps` transitions of a trajectory's `Observation` [N, ...].
+
+    Returns:
+      `observer_counts [S, A, T]`, `mentor_counts [J, S, T]` (invalid transitions, i.e.
+      from reset states, are not counted).
+    """
+    S, A, T = shape
+    o = jax.tree.map(lambda x: np.asarray(x)[:num_steps], obs)
+    observer = np.zeros((S, A, T))
+    valid = o.observer_valid
+    np.add.at(observer, (o.s[valid], o.a[valid], o.slot[valid]), 1.0)
+    num_mentors = o.mentor_s.shape[1]
+    mentor = np.zeros((num_mentors, S, T))
+    for j in range(num_mentors):
+        valid = o.mentor_valid[:, j]
+        np.add.at(mentor[j], (o.mentor_s[valid, j], o.mentor_slot[valid, j]), 1.0)
+    return observer, mentor
+
+
+@jax.jit
+def _replay(key, dynamics, knowledge, obs, steps):
+    """The agent's `PosteriorState` after each of `steps [P]`, and after the last observation.
+
+    Keys as the harness (run key -> `key_agent` -> `key_update` -> one per step) and
+    `BayesianExploration.update` (step key -> `key_posterior` first).
+    """
+    num_steps = obs.s.shape[0]
+    _, _, key_agent = jax.random.split(key, 3)
+    _, _, key_update = jax.random.split(key_agent, 3)
+
+    def step(carry, xs):
+        state, snapshots = carry
+        i, key_i, obs_i = xs
+        key_posterior, _, _ = jax.random.split(key_i, 3)
+        state, _, _ = dynamics.observe(key_posterior, state, knowledge, obs_i)
+        take = steps == i + 1
+        snapshots = jax.tree.map(
+            lambda snap, x: jnp.where(take.reshape((-1,) + (1,) * x.ndim), x, snap),
+            snapshots,
+            state,
+        )
+        return (state, snapshots), None
+
+    init = dynamics.init(knowledge)
+    snapshots = jax.tree.map(lambda x: jnp.zeros(steps.shape + x.shape, x.dtype), init)
+    xs = (jnp.arange(num_steps), jax.random.split(key_update, num_steps), obs)
+    (final, snapshots), _ = jax.lax.scan(step, (init, snapshots), xs)
+    return final, snapshots
+
+
+def make_history(key, domain_name, steps):
+    """One BEBI run of `max(steps)` steps (paper settings), checked, and its counts at `steps`.
+
+    Raises:
+      RuntimeError: when the trajectory's counts or the replayed weights disagree with the
+        agent's final state.
+    """
+    domain = make_domain(domain_name)
+    agent = make_agent("BEBI", domain)  # mentor_likelihood="sampled", K = 10 (the paper)
+    num_steps = max(steps)
+    carry, trajectory = harness.rollout(
+        key, agent, domain, make_domain(mentor_domain(domain_name)), num_steps
+    )
+    final = jax.tree.map(np.asarray, carry.agent_state.posterior)
+    counts = [history_counts(trajectory.obs, t, domain.prior.shape) for t in steps]
+    observer_counts = np.stack([c[0] for c in counts])
+    mentor_counts = np.stack([c[1] for c in counts])
+    last = history_counts(trajectory.obs, num_steps, domain.prior.shape)
+    if not (
+        np.array_equal(last[0], final.observer_counts)
+        and np.array_equal(last[1][0], final.mentor_counts)
+    ):
+        raise RuntimeError(f"{domain_name}: trajectory counts differ from the agent's counts")
+
+    knowledge = make_knowledge(domain)
+    steps_array = jnp.asarray(steps)
+    replayed, snapshots = _replay(key, agent.posterior, knowledge, trajectory.obs, steps_array)
+    if not all(
+        np.array_equal(np.asarray(x), y) for x, y in zip(replayed, final, strict=True)
+    ) or not np.array_equal(np.asarray(snapshots.observer_counts), observer_counts):
+        raise RuntimeError(f"{domain_name}: the replay does not reproduce the agent's posterior")
+    exact_path = dataclasses.replace(agent.posterior, mentor_likelihood="exact")
+    _, exact_snapshots = _replay(key, exact_path, knowledge, trajectory.obs, steps_array)
+    return History(
+        domain=domain,
+        steps=np.asarray(steps),
+        observer_counts=observer_counts,
+        mentor_counts=mentor_counts,
+        agent_weights=np.asarray(snapshots.weights, np.float64),
+        exact_path_weights=np.asarray(exact_snapshots.weights, np.float64),
+        total_reward=float(np.sum(trajectory.r)),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# States for NUTS
+# ---------------------------------------------------------------------------------------------
+
+
+def categorise(observer_counts, mentor_counts, weights):
+    """Each state's category (`CATEGORIES`, or "" without data) for the NUTS check.
+
+    Args:
+      observer_counts: `[S, A, T]`; mentor_counts: `[S, T]`; weights: exact `[S, A]`.
+
+    Returns:
+      str `[S]`.
+    """
+    mentor_steps = mentor_counts.sum(-1)
+    minority = 1 - weights.max(-1)
+    category = np.full(len(weights), "", dtype=object)
+    category[observer_counts.sum((1, 2)) > 0] = "observer_only"
+    has_mentor = mentor_steps > 0
+    category[has_mentor] = "separated"
+    category[has_mentor & (minority <= DECIDED_MASS)] = "decided"
+    category[has_mentor & (mentor_steps <= OVERLAP_COUNTS)] = "overlapping"
+    return category
+
+
+def choose_states(observer_counts, mentor_counts, weights, max_states, max_observer_only):
+    """The states NUTS runs on: mentor states it can check, the most split first, then the
+    observer-only states with the most data (at least two states: `run_nuts` needs them).
+
+    Returns:
+      `(states, category)`: int `[S']` and the category of every state `[S]`.
+    """
+    category = categorise(observer_counts, mentor_counts, weights)
+    minority = 1 - weights.max(-1)
+    checkable = np.flatnonzero(np.isin(category, ["overlapping", "decided"]))
+    checkable = checkable[np.argsort(-minority[checkable], kind="stable")]
+    observer_only = np.flatnonzero(category == "observer_only")
+    observer_only = observer_only[np.argsort(-observer_counts[observer_only].sum((1, 2)))]
+    num_mentor = min(len(checkable), max_states - min(max_observer_only, len(observer_only)))
+    states = list(checkable[:num_mentor])
+    states += list(observer_only[: max_states - len(states)])
+    if len(states) < 2:  # pad with states without data (the prior)
+        states += [s for s in np.flatnonzero(category == "") if s not in states][: 2 - len(states)]
+    return np.sort(np.asarray(states, int)), category
+
+
+# ---------------------------------------------------------------------------------------------
+# One step of one history
+# ---------------------------------------------------------------------------------------------
+
+
+def weight_errors(agent_weights, exact, mentor_states):
+    """The agent's weights against the exact ones at `mentor_states`.
+
+    Returns:
+      dict: total-variation distances per state (mean, median, max), the largest `|ŵ - w|`,
+      and, over the states with an exact top action (`max_a w(a) >= 0.5`), the fraction
+      where the agent's top action is another.
+    """
+    if len(mentor_states) == 0:
+        return dict(num_states=0)
+    w, e = agent_weights[mentor_states], exact[mentor_states]
+    tv = 0.5 * np.abs(w - e).sum(-1)
+    clear = e.max(-1) >= 0.5  # an exact top action (no ties)
+    return dict(
+        num_states=len(mentor_states),
+        mean_tv=float(tv.mean()),
+        median_tv=float(np.median(tv)),
+        max_tv=float(tv.max()),
+        max_abs=float(np.abs(w - e).max()),
+        num_clear=int(clear.sum()),
+        top_action_differs=float(np.mean(w[clear].argmax(-1) != e[clear].argmax(-1)))
+        if clear.any()
+        else 0.0,
+    )
+
+
+def _max_abs(x, y):
+    return float(np.abs(x - y).max()) if np.size(x) else 0.0
+
+
+def mean_shift(prior, observer_counts, mentor_counts, agent_weights, exact, mentor_states):
+    """Largest shift of the Eq. 3 mean of `D` from the agent's weights, in posterior sds."""
+    if len(mentor_states) == 0:
+        return 0.0
+    args = (prior[mentor_states], observer_counts[mentor_states], mentor_counts[mentor_states])
+    mean_agent, _ = posterior.posterior_moments(*args, agent_weights[mentor_states])
+    mean_exact, var_exact = map(np.asarray, posterior.posterior_moments(*args, exact))
+    varying = var_exact > 0
+    shift = np.abs(np.asarray(mean_agent) - mean_exact)[varying] / np.sqrt(var_exact[varying])
+    return float(shift.max())
+
+
+def state_errors(result, exact):
+    """Errors (MCSE units) of a `NutsResult` against the closed form, the largest per state.
+
+    Means and variances over the entries of `D` that are not constant; `π_m` frequencies
+    over the entries whose expected count `N min(w, 1 - w)` in the `N` draws is at least
+    `MIN_EXPECTED_COUNT` (the others are rare events: one draw of an action with `w = 1e-5`
+    is 7 "MCSE" from it, so their MCSE is no normal error bar; their draws are counted).
+
+    Args:
+      result: `NutsResult` on the states `S'`.
+      exact: `closed_form` at those states (`mean`, `var` `[S', A, T]`, `weights [1, S', A]`).
+
+    Returns:
+      `(errors, num_entries, rare)`: dicts quantity -> `[S']` largest error per state (0
+      without entries) and -> number of entries compared; `rare`: the rare entries' number,
+      draws of them and expected draws.
+    """
+    chains = result.num_chains
+
+    def by_chain(x):
+        return x.reshape((chains, -1) + x.shape[1:])
+
+    D = by_chain(result.D)  # [C, N, S', A, T]
+    varying = exact["var"] > 0
+    errors = {
+        "mean": np.where(varying, model.mcse_errors(D, exact["mean"], "mean"), 0.0),
+        "var": np.where(varying, model.mcse_errors(D, exact["var"], "var"), 0.0),
+    }
+    entries = {"mean": int(varying.sum()), "var": int(varying.sum())}
+    weights = exact["weights"][0]  # [S', A]
+    indicators = by_chain(result.mentor_action)[:, :, 0, :, None] == np.arange(weights.shape[-1])
+    num_draws = result.mentor_action.shape[0]
+    rare = num_draws * np.minimum(weights, 1 - weights) < MIN_EXPECTED_COUNT
+    errors["freq"] = np.where(rare, 0.0, model.mcse_errors(indicators, weights, "freq"))
+    entries["freq"] = int((~rare).sum())
+    errors = {k: v.reshape(len(v), -1).max(-1) for k, v in errors.items()}
+    hits = indicators.sum((0, 1))
+    rare_draws = np.where(weights < 0.5, hits, num_draws - hits)[rare]
+    expected = num_draws * np.minimum(weights, 1 - weights)[rare]
+    rare_summary = dict(
+        num_entries=int(rare.sum()),
+        draws=int(rare_draws.sum()),
+        expected_draws=float(expected.sum()),
+    )
+    return errors, entries, rare_summary
+
+
+def state_rhat(result, prior):
+    """The largest R-hat per state over its entries of `D` that are not constant: `[S']`."""
+    D = result.D.reshape((result.num_chains, -1) + result.D.shape[1:])
+    support = prior > 0
+    varying = support & (support.sum(-1, keepdims=True) > 1)
+    rhat = np.zeros(D.shape[2])
+    for i in range(D.shape[2]):
+        if varying[i].any():
+            rhat[i] = np.max(np.asarray(az.rhat(D[:, :, i][:, :, varying[i]])))
+    return rhat
+
+
+def compare_step(key, history, p, settings):
+    """NUTS and the agent's weights against the closed form at `history.steps[p]`."""
+    domain = history.domain
+    t = int(history.steps[p])
+    problem = dict(
+        prior=domain.prior,
+        observer_counts=history.observer_counts[p],
+        mentor_counts=history.mentor_counts[p],
+    )
+    exact = closed_form(problem)  # all states: weights [1, S, A], mean, var [S, A, T]
+    weights = exact["weights"][0]
+    states, category = choose_states(
+        problem["observer_counts"],
+        problem["mentor_counts"][0],
+        weights,
+        settings.max_states,
+        settings.max_observer_only,
+    )
+    print(
+        f"[{domain.name} t={t}] "
+        + ", ".join(f"{c} {np.sum(category == c)}" for c in CATEGORIES)
+        + f"; NUTS on {len(states)} states",
+        flush=True,
+    )
+    start = time.perf_counter()
+    result = model.run_nuts(key, **problem, states=states, **settings.nuts)
+    seconds = time.perf_counter() - start
+    at_states = dict(mean=exact["mean"][states], var=exact["var"][states])
+    at_states["weights"] = exact["weights"][:, states]
+    errors, entries, rare = state_errors(result, at_states)
+    rhat = state_rhat(result, domain.prior[states])
+    S, A, T = domain.prior.shape
+    record = dict(
+        kind=f"{domain.name} t={t}",
+        sizes=dict(S=len(states), A=A, T=T, J=1),
+        errors={k: float(v.max()) for k, v in errors.items()},
+        num_entries=entries,
+        max_error=max(float(v.max()) for v in errors.values()),
+        threshold=threshold(sum(entries.values())),
+        diagnostics=result.diagnostics._asdict(),
+        rare_frequencies=rare,
+        seconds=seconds,
+    )
+    record["within_threshold"] = record["max_error"] < record["threshold"]
+    worst = int(np.argmax(np.max(np.stack(list(errors.values())), 0)))
+    d = result.diagnostics
+    print(
+        f"  NUTS: max error {record['max_error']:.2f} MCSE (threshold "
+        f"{record['threshold']:.2f}; "
+        + ", ".join(f"{k} {v:.2f}" for k, v in record["errors"].items())
+        + f"; worst at state {states[worst]}, {category[states[worst]]}); R-hat "
+        f"{d.max_rhat:.3f}, bulk ESS {d.min_ess_bulk:.0f}, {d.num_divergences} divergences; "
+        f"{rare['num_entries']} rare π_m entries: {rare['draws']} draws, "
+        f"{rare['expected_draws']:.1f} expected; {seconds:.1f} s",
+        flush=True,
+    )
+
+    mentor_states = np.flatnonzero(problem["mentor_counts"][0].sum(-1) > 0)
+    agent = history.agent_weights[p]
+    frequencies = np.mean(result.mentor_action[:, 0, :, None] == np.arange(weights.shape[-1]), 0)
+    checked = np.isin(states, mentor_states)  # [S'], the NUTS states with mentor data
+    record.update(
+        domain=domain.name,
+        step=t,
+        states=states.tolist(),
+        state_categories=[category[s] for s in states],
+        state_errors={k: v.tolist() for k, v in errors.items()},
+        state_rhat=rhat.tolist(),
+        category_counts={c: int(np.sum(category == c)) for c in CATEGORIES},
+        mentor_steps=[int(problem["mentor_counts"][0, s].sum()) for s in states],
+        exact_weights=weights[states].tolist(),
+        nuts_frequencies=frequencies.tolist(),
+        agent_weights=dict(
+            **weight_errors(agent, weights, mentor_states),
+            max_mean_shift_sd=mean_shift(
+                domain.prior,
+                problem["observer_counts"],
+                problem["mentor_counts"][0],
+                agent,
+                weights[mentor_states],
+                mentor_states,
+            ),
+            # On the NUTS states with mentor data: the agent's and NUTS's largest |error|.
+            nuts_states_max_abs=_max_abs(agent[states][checked], weights[states][checked]),
+            vs_nuts_max_abs=_max_abs(agent[states][checked], frequencies[checked]),
+            nuts_vs_exact_max_abs=_max_abs(frequencies[checked], weights[states][checked]),
+            exact_path_max_abs=float(np.abs(history.exact_path_weights[p] - weights).max()),
+        ),
+    )
+    a = record["agent_weights"]
+    print(
+        f"  agent's sampled weights at {a['num_states']} mentor states: TV mean "
+        f"{a.get('mean_tv', 0):.3f}, max {a.get('max_tv', 0):.3f}; top action wrong at "
+        f"{100 * a.get('top_action_differs', 0):.0f}% of {a.get('num_clear', 0)}; "
+        f"on the NUTS states max |error| {a['nuts_states_max_abs']:.3f} "
+        f"(NUTS: {a['nuts_vs_exact_max_abs']:.3f}); "
+        f"exact path vs closed form {a['exact_path_max_abs']:.1e}",
+        flush=True,
+    )
+    scatter = dict(
+        exact=weights[mentor_states].ravel(),
+        agent=agent[mentor_states].ravel(),
+        nuts_exact=weights[states[checked]].ravel(),
+        nuts=frequencies[checked].ravel(),
+    )
+    return record, scatter
+
+
+# ---------------------------------------------------------------------------------------------
+# Figure
+# ---------------------------------------------------------------------------------------------
+
+
+def plot_weights(scatters, path):
+    """Per domain: the agent's sampled weights and the NUTS frequencies against exact `w`."""
+    domains = list(dict.fromkeys(d for d, _ in scatters))
+    fig, axes = plt.subplots(1, len(domains), figsize=(5.2 * len(domains), 4.8), squeeze=False)
+    for ax, name in zip(axes[0], domains, strict=True):
+        keys = [k for k in scatters if k[0] == name]
+        for n, (_, t) in enumerate(keys):
+            points = scatters[name, t]
+            label = f"agent (Eq. 5, K=10), t={t}"
+            ax.scatter(points["exact"], points["agent"], s=14, alpha=0.6, c=f"C{n}", label=label)
+            label = f"NUTS frequency, t={t}"
+            ax.scatter(
+                points["nuts_exact"], points["nuts"], s=22, marker="x", c=f"C{n}", label=label
+            )
+        ax.plot([0, 1], [0, 1], "k-", lw=0.6)
+        ax.set(xlim=(-0.03, 1.03), ylim=(-0.03, 1.03), xlabel="exact w_s(a) (Eq. 4)")
+        ax.set(ylabel="estimate", title=f"{name}: mentor-action weights at mentor states")
+        ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+# Main
+# ---------------------------------------------------------------------------------------------
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("results/on_history"))
+    parser.add_argument("--quick", action="store_true", help="the < 1 minute version")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    settings = QUICK if args.quick else DEFAULT
+    args.out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    key_runs, key_nuts = jax.random.split(jax.random.key(args.seed))
+
+    records, scatters, histories = [], {}, {}
+    for d, name in enumerate(settings.steps):
+        steps = settings.steps[name]
+        print(f"BEBI on {name}: one run of {max(steps)} steps", flush=True)
+        run_start = time.perf_counter()
+        history = make_history(jax.random.fold_in(key_runs, d), name, steps)
+        histories[name] = dict(
+            steps=list(steps),
+            total_reward=history.total_reward,
+            observer_transitions=[int(c.sum()) for c in history.observer_counts],
+            mentor_transitions=[int(c.sum()) for c in history.mentor_counts],
+            counts_match_agent=True,  # make_history raises otherwise
+            replay_matches_agent=True,
+            seconds=time.perf_counter() - run_start,
+        )
+        for p, t in enumerate(steps):
+            key = jax.random.fold_in(jax.random.fold_in(key_nuts, d), p)
+            record, scatter = compare_step(key, history, p, settings)
+            records.append(record)
+            scatters[(name, t)] = scatter
+
+    plot_errors(records, args.out / "oracle_errors.png")
+    plot_weights(scatters, args.out / "agent_weights.png")
+    seconds = time.perf_counter() - start
+    report = dict(
+        config=dict(
+            seed=args.seed,
+            quick=args.quick,
+            agent="BEBI (mentor_likelihood='sampled', num_likelihood_samples=10)",
+            steps=settings.steps,
+            max_states=settings.max_states,
+            max_observer_only=settings.max_observer_only,
+            nuts=settings.nuts,
+            decided_mass=DECIDED_MASS,
+            overlap_counts=OVERLAP_COUNTS,
+            threshold_mcse=MAX_MCSE,
+            float64=bool(jnp.result_type(float) == jnp.float64),
+            versions=results.package_versions(),
+        ),
+        histories=histories,
+        oracle=records,
+        max_error_mcse=max(r["max_error"] for r in records),
+        all_within_threshold=all(r["within_threshold"] for r in records),
+        agent_max_tv=max(r["agent_weights"].get("max_tv", 0.0) for r in records),
+        figures=["oracle_errors.png", "agent_weights.png"],
+        seconds=seconds,
+    )
+    (args.out / "report.json").write_text(json.dumps(finite(report), indent=2, allow_nan=False))
+    print(
+        f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} NUTS runs "
+        f"(all within threshold: {report['all_within_threshold']}); the agent's weights up "
+        f"to TV {report['agent_max_tv']:.3f} from exact; report in {args.out} ({seconds:.0f} s)",
+        flush=True,
+    )
+    return report
+
+
+if __name__ == "__main__":
+    main()
