@@ -1,8 +1,10 @@
 """The command line: listing, rendering, bad input (one line, exit 2), reproduce end to end."""
 
+import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -93,3 +95,66 @@ def test_reproduce_testing_preset_with_every_agent(name, tmp_path):
     experiment = EXPERIMENTS[name]
     result = _cli("reproduce", name, "--testing", "--out", str(tmp_path))
     _check_outputs(result, tmp_path / name, experiment, experiment.agents)
+
+
+def test_tune_testing_preset_picks_the_best_epsilon_and_writes_nothing(monkeypatch, capsys):
+    """`tune --testing` end to end: one choice per ε-greedy agent, from SPEC's grid, the
+    argmax of the scores it prints; `tuned_epsilons.json` is left alone."""
+    from ppl_imitation import experiments, reproduce
+
+    monkeypatch.setenv("PPL_IMITATION_CACHE", "")  # keep the test session's compile cache
+    before = experiments.TUNED_EPSILONS_PATH.read_bytes()
+    assert cli.main(["tune", "loop", "--testing", "--agents", "EGPS", "EGNBI"]) == 0
+    out = capsys.readouterr().out
+    assert experiments.TUNED_EPSILONS_PATH.read_bytes() == before
+    for name in ("EGPS", "EGNBI"):
+        line = next(x for x in out.splitlines() if x.startswith(f"{name}: ε = "))
+        chosen = float(line.split("ε = ")[1].split()[0])
+        scores = dict(
+            (float(e), float(v))
+            for e, v in (pair.split(": ") for pair in line.split("step ")[1][:-1].split(", "))
+        )
+        assert set(scores) == set(experiments.EPSILON_GRID)
+        assert scores[chosen] == max(scores.values())
+    # Agents without ε are skipped, not an error.
+    assert (
+        reproduce.tune(
+            EXPERIMENTS["loop"], runs=1, steps=5, agent_names=("BE",), seed=0, write=False
+        )
+        == {}
+    )
+
+
+def test_tune_writes_the_choice_and_its_command_where_agents_read_it(monkeypatch, tmp_path):
+    """`tune(write=True)` merges its choice into the stored file (other entries kept) and
+    `agent_settings` then uses it; the scores are recomputed here with `run_agents`."""
+    from ppl_imitation import experiments, reproduce
+
+    path = tmp_path / "tuned_epsilons.json"
+    path.write_text('{"epsilons": {"chain": {"EGBS": 0.05}}, "commands": {"chain": {}}}')
+    monkeypatch.setattr(experiments, "TUNED_EPSILONS_PATH", path)
+    monkeypatch.setattr(reproduce, "TUNED_EPSILONS_PATH", path)
+    experiment = EXPERIMENTS["loop"]
+    chosen = reproduce.tune(
+        experiment, runs=2, steps=60, agent_names=("EGBS",), seed=3, progress=lambda _: None
+    )
+    scores = {
+        e: np.mean(
+            reproduce.run_agents(
+                experiment,
+                experiments.tuning_key(3),
+                runs=2,
+                steps=60,
+                agent_names=("EGBS",),
+                overrides={"EGBS": {"epsilon": e}},
+                progress=lambda _: None,
+            )["EGBS"]
+        )
+        for e in experiments.EPSILON_GRID
+    }
+    assert chosen == {"EGBS": max(scores, key=scores.get)}
+    stored = experiments.tuned_epsilons()
+    assert stored == {"chain": {"EGBS": 0.05}, "loop": chosen}
+    assert experiments.agent_settings(experiment, "EGBS") == {"epsilon": chosen["EGBS"]}
+    command = json.loads(path.read_text())["commands"]["loop"]["EGBS"]
+    assert command == "ppl-imitation tune loop --agents EGBS --runs 2 --steps 60 --seed 3"

@@ -16,11 +16,17 @@ A notebook fails if a cell raises or writes to stderr (where the kernel's warnin
 Committed notebooks carry no outputs, execution counts, timings or widget state. To strip them:
 
     .venv/bin/python -m tests.test_notebooks --strip [FILE.ipynb ...]   # default: all of them
+
+The README's thumbnails (`docs/figures/notebooks/`, one key figure per notebook, QUICK mode):
+
+    .venv/bin/python -m tests.test_notebooks --thumbnails
 """
 
+import base64
 import json
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import nbformat
@@ -32,6 +38,16 @@ NOTEBOOKS = sorted(path for name in NOTEBOOK_DIRS for path in (ROOT / name).glob
 QUICK_SWITCH = "PPL_IMITATION_QUICK"
 KERNEL_NAME = "ppl-imitation-test"
 CELL_TIMEOUT_S = 600  # per cell; QUICK notebooks take well under a minute in all
+THUMBNAIL_DIR = ROOT / "docs" / "figures" / "notebooks"
+THUMBNAILS = {  # notebook -> index of its key figure among its PNG outputs
+    "01_dirichlet_updates.ipynb": 1,
+    "02_imitation_by_hand.ipynb": 1,
+    "03_numpyro_joint_model.ipynb": 3,
+    "04_agents_in_flagworld.ipynb": 1,
+    "05_misleading_priors_nosouth.ipynb": 1,
+    "on_history_check.ipynb": 0,
+    "posterior_validation.ipynb": 1,
+}
 
 
 def _ids(paths):
@@ -69,7 +85,10 @@ def strip(nb):
 @pytest.fixture(scope="session")
 def jupyter_path(tmp_path_factory):
     """A Jupyter data directory with one kernel spec: `sys.executable -m ipykernel_launcher`."""
-    root = tmp_path_factory.mktemp("jupyter")
+    return _kernel_spec(tmp_path_factory.mktemp("jupyter"))
+
+
+def _kernel_spec(root: Path) -> Path:
     spec_dir = root / "kernels" / KERNEL_NAME
     spec_dir.mkdir(parents=True)
     spec = {
@@ -110,6 +129,7 @@ def _execute(path: Path, jupyter_path: Path, *, quick: bool):
         if output.output_type == "stream" and output.name == "stderr"
     ]
     assert not stderr, f"{path.name} wrote to stderr:\n" + "\n".join(stderr)
+    return nb
 
 
 def test_notebooks_found():
@@ -142,8 +162,34 @@ def test_notebook_runs_full(path, jupyter_path):
     _execute(path, jupyter_path, quick=False)
 
 
+def write_thumbnails() -> None:
+    """Run every notebook (QUICK) and write its key figure to `THUMBNAIL_DIR/<name>.png`."""
+    THUMBNAIL_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as root:
+        jupyter = _kernel_spec(Path(root))
+        for path in NOTEBOOKS:
+            print(f"running {path.relative_to(ROOT)}", flush=True)
+            nb = _execute(path, jupyter, quick=True)
+            images = [
+                output.data["image/png"]
+                for cell in nb.cells
+                if cell.cell_type == "code"
+                for output in cell.outputs
+                if "image/png" in output.get("data", {})
+            ]
+            index = THUMBNAILS.get(path.name, 0)
+            if index >= len(images):
+                raise SystemExit(f"{path.name}: {len(images)} figures, no figure {index}")
+            target = THUMBNAIL_DIR / f"{path.stem}.png"
+            target.write_bytes(base64.b64decode(images[index]))
+            print(f"  figure {index} of {len(images)} -> {target.relative_to(ROOT)}")
+
+
 def main(argv: list[str]) -> int:
-    """`python -m tests.test_notebooks --strip [FILE...]`: strip notebooks (default: all)."""
+    """`--strip [FILE...]`: strip notebooks (default: all); `--thumbnails`: README figures."""
+    if argv == ["--thumbnails"]:
+        write_thumbnails()
+        return 0
     if not argv or argv[0] != "--strip":
         print(__doc__)
         return 2

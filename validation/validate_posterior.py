@@ -463,7 +463,11 @@ def plot_errors(records, path):
     ax.set_xticks(range(len(quantities)), quantities, rotation=30, ha="right")
     ax.set_yticks(range(len(records)), labels, fontsize=8)
     fig.colorbar(image, ax=ax, label="max |NUTS − closed form| / MCSE")
-    ax.set_title("NumPyro oracle vs closed form: max error per problem and quantity (MCSE)")
+    ax.set_title(
+        "NumPyro oracle vs closed form: max error per problem and quantity\n"
+        "in MCSE units (red: at or over the run's threshold)",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
