@@ -238,17 +238,29 @@ def myopic_vpi(q: np.ndarray) -> np.ndarray:
 
 
 class ReferenceBayesianExploration:
-    """BE (BEBI with imitation): sampled MDPs, PS in each, argmax E[Q] + VPI; keys as in JAX."""
+    """BE (BEBI with imitation; PSRL, PSBI with one held sample): sampled MDPs, PS in each,
+    argmax E[Q] + VPI; keys as in JAX."""
 
     def __init__(self, domain: Domain, key_init, posterior, num_mdps, resample_every,
-                 redraw_sweeps, ps_backups, ps_threshold):  # fmt: skip
+                 redraw_sweeps, ps_backups, ps_threshold, hold_sample=False):  # fmt: skip
         self.domain, self.posterior, self.num_mdps = domain, posterior, num_mdps
         self.resample_every, self.redraw_sweeps = resample_every, redraw_sweeps
         self.ps_backups, self.ps_threshold = ps_backups, ps_threshold
+        self.hold_sample = hold_sample  # PSRL / PSBI: no row redraws; every draw solved
         self.models = posterior.sample_all(key_init, num_mdps)  # [M, S, A, T]
         self.values = np.zeros((num_mdps, domain.succ.shape[0]))
         self.priority = np.array([initial_priority(domain, model) for model in self.models])
         self.step = 0
+        if hold_sample:
+            self.sweep_values()
+
+    def sweep_values(self) -> None:
+        d = self.domain
+        for i, model in enumerate(self.models):
+            for _ in range(self.redraw_sweeps):
+                self.values[i] = reference.bellman_sweep(
+                    model, d.reward, d.succ, self.values[i], d.gamma
+                )
 
     @property
     def counts(self) -> np.ndarray:
@@ -269,7 +281,7 @@ class ReferenceBayesianExploration:
         states, refresh = self.posterior.observe(key_posterior, s, a, slot, observer_valid, mentors)
         row_keys = jax.random.split(key_rows, 2)  # the observer's state, then the mentor's
         for c, (state, changed) in enumerate(zip(states, refresh, strict=True)):
-            if changed:
+            if changed and not self.hold_sample:
                 self.models[:, state] = self.posterior.sample(row_keys[c], state, self.num_mdps)
         for i, model in enumerate(self.models):
             backup = reference.greedy_backup(model, d.reward, d.succ, d.gamma)
@@ -280,11 +292,7 @@ class ReferenceBayesianExploration:
         self.step += 1
         if self.step % self.resample_every == 0:
             self.models = self.posterior.sample_all(key_redraw, self.num_mdps)
-            for i, model in enumerate(self.models):
-                for _ in range(self.redraw_sweeps):
-                    self.values[i] = reference.bellman_sweep(
-                        model, d.reward, d.succ, self.values[i], d.gamma
-                    )
+            self.sweep_values()
 
 
 class ReferenceImplicitImitation:
@@ -395,6 +403,7 @@ def reference_agent(agent, learner: Domain, key_init):
             redraw_sweeps=agent.redraw_sweeps,
             ps_backups=agent.planner.num_backups,
             ps_threshold=float(agent.planner.threshold),
+            hold_sample=agent.hold_sample,
         )
     if isinstance(agent, ImplicitImitation):
         return ReferenceImplicitImitation(

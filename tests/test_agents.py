@@ -69,7 +69,9 @@ def test_epsilon_greedy_explores_with_probability_epsilon(epsilon):
 
 def test_registry_builds_every_agent_with_its_default_settings():
     learner = domains.make_domain("chain")
-    assert agents.AGENT_NAMES == ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
+    assert agents.AGENT_NAMES == (
+        "Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI", "PSRL", "PSBI"
+    )  # fmt: skip
     assert agents.agent_settings("EGBS") == {"epsilon": 0.1}
     assert agents.agent_settings("EGPS") == {
         "epsilon": 0.1,
@@ -86,7 +88,7 @@ def test_registry_builds_every_agent_with_its_default_settings():
 @pytest.mark.parametrize(
     "name, settings, message",
     [
-        ("Nobody", {}, "valid choices: Oracle, EGBS, EGPS, BE, BEBI, EGBI, EGNBI"),
+        ("Nobody", {}, "valid choices: Oracle, EGBS, EGPS, BE, BEBI, EGBI, EGNBI, PSRL, PSBI"),
         ("EGBS", {"ps_backups": 3}, "valid choices: epsilon"),
         ("Oracle", {"epsilon": 0.1}, "valid choices: none"),
         ("EGPS", {"epsilon": 1.5}, "epsilon must lie in [0, 1]"),

@@ -1,5 +1,6 @@
-"""BE, BEBI, EGBI, EGNBI (issue 4, tests 1-4): lockstep with the NumPy reference, VPI by hand,
-imitation of an Oracle beats BE early, BEBI without mentor observations is BE."""
+"""BE, BEBI, EGBI, EGNBI (issue 4, tests 1-4), PSRL and PSBI (issue 6): lockstep with the NumPy
+reference, VPI by hand, imitation of an Oracle beats BE early, BEBI without mentor observations
+is BE."""
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +35,8 @@ def _mentor_counts(agent_or_state) -> np.ndarray:
         ("EGBI", "loop", {"mentor_likelihood": "exact"}),
         ("EGNBI", "chain", {}),
         ("EGNBI", "nosouth", {}),
+        ("PSRL", "chain", {}),
+        ("PSBI", "loop", {"mentor_likelihood": "exact", "resample_every": 40}),
         pytest.param("BE", "loop", {}, marks=pytest.mark.slow),
         pytest.param("BEBI", "nosouth", {}, marks=pytest.mark.slow),
         pytest.param("EGNBI", "flagworld", {}, marks=pytest.mark.slow),
@@ -54,11 +57,11 @@ def test_agent_matches_numpy_reference_in_lockstep(agent_name, domain_name, sett
     np.testing.assert_allclose(_values(carry.agent_state), ref.agent.values, rtol=1e-5, atol=1e-5)
     state = carry.agent_state
     np.testing.assert_array_equal(state.posterior.observer_counts, ref.agent.counts)
-    if agent_name != "BE":
+    if agent_name not in ("BE", "PSRL"):
         mentor_counts = _mentor_counts(state)
         np.testing.assert_array_equal(mentor_counts, _mentor_counts(ref.agent))
         assert np.sum(mentor_counts) > LOCKSTEP_STEPS / 2  # the mentor was watched
-    if agent_name in ("BEBI", "EGBI"):
+    if agent_name in ("BEBI", "EGBI", "PSBI"):
         weights = ref.agent.posterior.weights
         np.testing.assert_allclose(state.posterior.weights, weights, rtol=1e-4, atol=1e-6)
         assert np.abs(weights - 1 / weights.shape[1]).max() > 0.1  # w moved off uniform

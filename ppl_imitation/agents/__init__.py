@@ -58,6 +58,14 @@ __all__ = [
 ]
 
 
+# Posterior sampling (beyond the paper): a fresh sample every 10 steps (**reconstructed**:
+# Strens 2000 redraws each episode or every fixed number of steps; on FlagWorld, 4 runs x
+# 2000 steps, holding a sample for 50 or 200 steps left PSRL near 0 reward, 10 steps did
+# about as well as BE), solved by 500 sweeps from the previous values (γ^500 < 0.007 at 0.99).
+PSRL_RESAMPLE_EVERY = 10
+PSRL_REDRAW_SWEEPS = 500
+
+
 def _check_epsilon(epsilon: float) -> float:
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
@@ -96,7 +104,14 @@ def _imitation_posterior(
 
 
 def _bayesian_exploration(
-    name, posterior, num_mdps, resample_every, redraw_sweeps, ps_backups, ps_threshold
+    name,
+    posterior,
+    num_mdps,
+    resample_every,
+    redraw_sweeps,
+    ps_backups,
+    ps_threshold,
+    hold_sample=False,
 ) -> BayesianExploration:
     return BayesianExploration(
         name=name,
@@ -105,6 +120,7 @@ def _bayesian_exploration(
         num_mdps=_check_int("num_mdps", num_mdps, 1),
         resample_every=_check_int("resample_every", resample_every, 1),
         redraw_sweeps=_check_int("redraw_sweeps", redraw_sweeps, 0),
+        hold_sample=hold_sample,
     )
 
 
@@ -171,6 +187,51 @@ def _bebi(
     )
 
 
+def _psrl(
+    learner: Domain,
+    *,
+    resample_every: int = PSRL_RESAMPLE_EVERY,
+    redraw_sweeps: int = PSRL_REDRAW_SWEEPS,
+    ps_backups: int = 10,
+    ps_threshold: float = 1e-3,
+) -> BayesianExploration:
+    """One sampled MDP, held and solved between redraws, greedy (Strens 2000)."""
+    return _bayesian_exploration(
+        "PSRL",
+        DynamicsPosterior(),
+        1,
+        resample_every,
+        redraw_sweeps,
+        ps_backups,
+        ps_threshold,
+        hold_sample=True,
+    )
+
+
+def _psbi(
+    learner: Domain,
+    *,
+    resample_every: int = PSRL_RESAMPLE_EVERY,
+    redraw_sweeps: int = PSRL_REDRAW_SWEEPS,
+    ps_backups: int = 10,
+    ps_threshold: float = 1e-3,
+    mentor_likelihood: str = "sampled",
+    num_likelihood_samples: int = 10,
+    coupled: bool = True,
+) -> BayesianExploration:
+    """PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5)."""
+    return _bayesian_exploration(
+        "PSBI",
+        _imitation_posterior(mentor_likelihood, num_likelihood_samples, coupled),
+        1,
+        resample_every,
+        redraw_sweeps,
+        ps_backups,
+        ps_threshold,
+        hold_sample=True,
+    )
+
+
 def _egbi(
     learner: Domain,
     *,
@@ -216,6 +277,8 @@ _FACTORIES: dict[str, Callable[..., Agent]] = {
     "BEBI": _bebi,
     "EGBI": _egbi,
     "EGNBI": _egnbi,
+    "PSRL": _psrl,
+    "PSBI": _psbi,
 }
 
 AGENT_NAMES: tuple[str, ...] = tuple(_FACTORIES)
