@@ -494,6 +494,85 @@ def test_joint_with_two_mentors_matches_enumeration(with_none):
     np.testing.assert_allclose(marginals[0], np.asarray(joint).sum(-1), rtol=1e-12)
 
 
+@pytest.mark.parametrize("tied_prior", ["uniform", "skewed"])
+def test_two_tied_mentors_reduce_to_one_mentor_with_summed_counts(tied_prior):
+    """Tied policies (SPEC 1.4 with `π^1 = π^2 = π`, prior `P(π(s) = a)`): both mentors' counts
+    fall on the row of `a`, the other rows' ratios are 1, so
+    `P(a | H) ∝ P(a) B(α_a + c^1 + c^2) / B(α_a)`: Eq. 4 on the summed counts. The joint of
+    independent policies with priors `(P, uniform)` is `∝ P(a_1) Π_a B(α_a + Σ_{j: a_j = a} c^j)
+    / B(α_a)`, which on the diagonal `a_1 = a_2 = a` is that same expression (over `A`), so
+    the diagonal of the joint, renormalised, is the tied posterior."""
+    prior, observer_counts, mentors = two_mentor_problem()
+    num_actions = prior.shape[-2]
+    uniform = np.full(num_actions, 1 / num_actions)
+    tied = uniform if tied_prior == "uniform" else np.array([0.5, 0.2, 0.3])
+    joint = posterior.joint_mentor_posterior(
+        prior, observer_counts, mentors, action_prior=np.stack([tied, uniform])[:, None]
+    )
+    diagonal = np.diagonal(np.asarray(joint, float), axis1=-2, axis2=-1)  # [S, A]
+    diagonal = diagonal / diagonal.sum(-1, keepdims=True)
+    summed = posterior.mentor_action_posterior(
+        prior, observer_counts, mentors.sum(0), action_prior=tied
+    )
+    np.testing.assert_allclose(diagonal, summed, rtol=1e-9 if X64 else 1e-4, atol=ATOL)
+    # Not vacuous: the tied posterior differs from each mentor's alone.
+    for mentor in mentors:
+        alone = posterior.mentor_action_posterior(prior, observer_counts, mentor, action_prior=tied)
+        assert np.abs(np.asarray(alone) - np.asarray(summed)).max() > 0.01
+
+
+SHARED_BEHAVIOUR = np.array([0.6, 0.3, 0.1])  # both mentors' successor frequencies
+
+
+def test_independent_mentors_with_identical_behaviour_concentrate_on_equal_assignments():
+    """One state, three actions, three slots, flat prior, no observer data; both mentors
+    produce `N q` (the same counts). Odds of an unequal assignment `(a, b)` against an equal
+    one: `R = B(α + Nq)² / (B(α + 2Nq) B(α))`. By Stirling,
+    `log B(α + Nq) = N Σ q log q + Σ (α_t - 1/2) log q_t - (T-1)/2 log N + (T-1)/2 log 2π
+    + O(1/N)`, so `R → Π_t q_t^{α_t - 1/2} (4π / N)^{(T-1)/2} / B(α)`: one shared row beats
+    two free ones at the rate `N^{-(T-1)/2}`, and the mass on equal assignments
+    `3 / (3 + 6R)` goes to 1."""
+    num_actions, num_slots = 3, 3
+    alpha = np.ones(num_slots)
+    prior = np.ones((num_actions, num_slots))
+    log_b = np_log_beta(alpha)
+    equal_mass = []
+    for n in (10, 100, 1_000, 10_000):
+        counts = n * SHARED_BEHAVIOUR
+        joint = np.asarray(
+            posterior.joint_mentor_posterior(prior, np.zeros_like(prior), np.stack([counts] * 2)),
+            float,
+        )
+        odds = joint[0, 1] / joint[0, 0]
+        asymptote = np.exp(
+            np.sum((alpha - 0.5) * np.log(SHARED_BEHAVIOUR))
+            + (num_slots - 1) / 2 * np.log(4 * np.pi / n)
+            - log_b
+        )
+        exact = np.exp(2 * np_log_beta(alpha + counts) - np_log_beta(alpha + 2 * counts) - log_b)
+        np.testing.assert_allclose(odds, exact, rtol=1e-8 if X64 else 5e-3)
+        if n >= 1_000:  # the O(1/N) term of Stirling: about 1/N relative
+            np.testing.assert_allclose(exact, asymptote, rtol=20 / n)
+        equal_mass.append(np.trace(joint))
+    assert np.all(np.diff(equal_mass) > 0) and equal_mass[0] < 0.9 and equal_mass[-1] > 0.999
+
+
+def test_identical_mentors_concentrate_on_the_true_shared_action_with_observer_data():
+    """With observer data that tell the actions apart, identical mentors end on the one
+    action whose observed row matches their behaviour, for both mentors at once."""
+    observer_rows = np.array([SHARED_BEHAVIOUR, [0.1, 0.3, 0.6], [0.3, 0.4, 0.3]])
+    prior = np.ones((3, 3))
+    observer_counts = 20 * observer_rows
+    masses = []
+    for n in (5, 50, 500):
+        mentors = np.stack([n * SHARED_BEHAVIOUR] * 2)
+        joint = np.asarray(posterior.joint_mentor_posterior(prior, observer_counts, mentors))
+        expected = np_joint(prior, observer_counts, mentors, np.full((2, 3), 1 / 3))
+        np.testing.assert_allclose(joint, expected, rtol=1e-8 if X64 else 2e-4, atol=ATOL)
+        masses.append(joint[0, 0])
+    assert np.all(np.diff(masses) > 0) and masses[-1] > 0.99
+
+
 # ---------------------------------------------------------------- 7. bad input
 
 
