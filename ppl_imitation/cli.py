@@ -97,7 +97,7 @@ def _run(args: argparse.Namespace) -> None:
         steps = args.steps or preset.steps
         if args.command == "reproduce":
             agent_names = tuple(args.agents or experiment.agents)
-            reproduce.check_agents(agent_names)
+            reproduce.check_agents(agent_names, experiment)
             runs = args.runs or preset.runs
             print(f"{experiment.name}: {len(agent_names)} agents, {runs} runs x {steps} steps")
             paths = reproduce.reproduce(
@@ -112,7 +112,7 @@ def _run(args: argparse.Namespace) -> None:
                 print(f"{what}: {path}")
         else:
             agent_names = tuple(args.agents or experiment.agents)
-            reproduce.check_agents(agent_names)
+            reproduce.check_agents(agent_names, experiment)
             runs = preset.runs if args.testing else args.runs
             reproduce.tune(
                 experiment,

@@ -1,9 +1,12 @@
 """The experiments of SPEC section 4, as data.
 
 One registry drives the command line, the tests and the notebooks. Each experiment names its
-learner domain (the mentor acts in `domains.mentor_domain(domain)`), the default horizon
+learner domain and its mentors' domains (default: one mentor in
+`domains.mentor_domain(domain)`), the default horizon
 (**reconstructed**: SPEC 4), the number of runs, the agents with their settings, and a tiny
-`testing` preset that runs in seconds. Tuned ε values (SPEC 4) live in `tuned_epsilons.json`
+`testing` preset that runs in seconds. An experiment may name *variants*: labels for a
+registry agent with fixed settings (e.g. `BEBI-1-mentor`), run and plotted as agents of their
+own. Tuned ε values (SPEC 4) live in `tuned_epsilons.json`
 beside this file, written by `ppl-imitation tune`.
 """
 
@@ -12,6 +15,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import jax
+
+from ppl_imitation.domains import mentor_domain
 
 PAPER_AGENTS = ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
 EPSILON_GREEDY_AGENTS = ("EGBS", "EGPS", "EGBI", "EGNBI")
@@ -37,7 +42,10 @@ class Experiment(NamedTuple):
       testing: a tiny preset for CI and notebooks.
       agents: agent names run by default, in plotting order.
       settings: per-agent keyword settings passed to `agents.make_agent`.
-      finding: what the seed reports, to compare against.
+      finding: what the seed reports, to compare against (or, beyond the paper, the question).
+      mentors: the mentors' domains, one mentor each (None: `domains.mentor_domain(domain)`).
+      variants: label -> (registry agent, settings): agents of this experiment that are a
+        registry agent with fixed settings (`settings[label]` is added on top).
     """
 
     name: str
@@ -47,6 +55,8 @@ class Experiment(NamedTuple):
     agents: tuple[str, ...]
     settings: dict[str, dict]
     finding: str
+    mentors: tuple[str, ...] | None = None
+    variants: dict[str, tuple[str, dict]] = {}
 
 
 def _paper(name: str, steps: int, finding: str, domain: str | None = None) -> Experiment:
@@ -92,6 +102,54 @@ EXPERIMENTS: dict[str, Experiment] = {
     )
 }
 
+# Beyond the paper: one learner watching two mentors at once (SPEC 1.4), exact joint weights.
+_ONE_MENTOR = {"num_mentors": 1, "mentor_likelihood": "exact"}
+_TWO_MENTORS = {"num_mentors": 2, "mentor_likelihood": "exact"}
+EXPERIMENTS["flagworld-two-mentors"] = Experiment(
+    name="flagworld-two-mentors",
+    domain="flagworld",
+    default=Preset(runs=50, steps=5000),
+    testing=Preset(runs=4, steps=400),
+    agents=("Oracle", "BE", "BEBI-1-mentor", "BEBI", "PSBI-1-mentor", "PSBI"),
+    settings={"BEBI": _TWO_MENTORS, "PSBI": _TWO_MENTORS},
+    finding="Beyond the paper (SPEC 1.4): the learner's goal is G1; one mentor goes to G1, a "
+    "second to G2. Does watching both (exact joint assignment posterior) beat watching the "
+    "G1 mentor alone (the -1-mentor variants)?",
+    mentors=("flagworld", "flagworld-moved-goal"),
+    variants={"BEBI-1-mentor": ("BEBI", _ONE_MENTOR), "PSBI-1-mentor": ("PSBI", _ONE_MENTOR)},
+)
+
+# Beyond the paper: a mentor that also moves diagonally, which no N/E/S/W move of the
+# learner reproduces (SPEC 1.3); BEBI with and without "none of the above".
+EXPERIMENTS["flagworld-diagonal"] = Experiment(
+    name="flagworld-diagonal",
+    domain="flagworld",
+    default=Preset(runs=50, steps=5000),
+    testing=Preset(runs=4, steps=400),
+    agents=("Oracle", "BE", "BEBI", "BEBI-none", "PSBI", "PSBI-none"),
+    settings={},
+    finding="Beyond the paper (SPEC 1.3): the mentor (G1) also moves diagonally. Does BEBI "
+    "with the ⊥ option (the -none variants) keep the diagonal moves out of its dynamics, "
+    "and what do they cost BEBI without it?",
+    mentors=("flagworld-diagonal",),
+    variants={
+        "BEBI-none": ("BEBI", {"none_of_the_above": True}),
+        "PSBI-none": ("PSBI", {"none_of_the_above": True}),
+    },
+)
+
+
+def mentor_domains(experiment: Experiment) -> tuple[str, ...]:
+    """The domains of the experiment's mentors, one per mentor."""
+    if experiment.mentors is None:
+        return (mentor_domain(experiment.domain),)
+    return experiment.mentors
+
+
+def registry_agent(experiment: Experiment, label: str) -> str:
+    """The registry name (`agents.AGENT_NAMES`) of the experiment's agent `label`."""
+    return experiment.variants[label][0] if label in experiment.variants else label
+
 
 def get_experiment(name: str) -> Experiment:
     """The registered experiment `name`; ValueError listing the valid names otherwise."""
@@ -110,9 +168,11 @@ def tuned_epsilons() -> dict[str, dict[str, float]]:
 
 
 def agent_settings(experiment: Experiment, agent: str) -> dict:
-    """Keyword settings for `agents.make_agent`: the experiment's, plus the tuned ε."""
-    settings = dict(experiment.settings.get(agent, {}))
-    if agent in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
+    """Keyword settings for `agents.make_agent`: the variant's and the experiment's, plus the
+    tuned ε (`agent` is a registry name or a variant label)."""
+    settings = dict(experiment.variants.get(agent, ("", {}))[1])
+    settings |= experiment.settings.get(agent, {})
+    if registry_agent(experiment, agent) in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
         tuned = tuned_epsilons().get(experiment.name, {})
         settings["epsilon"] = tuned.get(agent, DEFAULT_EPSILON)
     return settings

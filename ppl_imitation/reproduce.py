@@ -19,6 +19,8 @@ from ppl_imitation.experiments import (
     Experiment,
     agent_settings,
     evaluation_key,
+    mentor_domains,
+    registry_agent,
     tuned_epsilons,
     tuning_key,
 )
@@ -26,13 +28,14 @@ from ppl_imitation.experiments import (
 TUNING_RUNS = 10
 
 
-def check_agents(names: tuple[str, ...]) -> None:
-    """ValueError naming the valid agents if any of `names` is unknown."""
-    unknown = [n for n in names if n not in agents.AGENT_NAMES]
+def check_agents(names: tuple[str, ...], experiment: Experiment | None = None) -> None:
+    """ValueError naming the valid agents (and the experiment's variants) if any of `names`
+    is unknown."""
+    valid = agents.AGENT_NAMES + tuple(experiment.variants if experiment else ())
+    unknown = [n for n in names if n not in valid]
     if unknown:
         raise ValueError(
-            f"agents: unknown {', '.join(unknown)}; expected some of "
-            f"{', '.join(agents.AGENT_NAMES)}"
+            f"agents: unknown {', '.join(unknown)}; expected some of {', '.join(valid)}"
         )
 
 
@@ -47,15 +50,15 @@ def run_agents(
     progress: Callable[[str], None] = print,
 ) -> dict[str, np.ndarray]:
     """Rewards `[runs, steps]` per agent; every agent gets the same run keys (paired seeds)."""
-    check_agents(agent_names)
+    check_agents(agent_names, experiment)
     if runs < 1 or steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
     learner = domains.make_domain(experiment.domain)
-    mentor = domains.make_domain(domains.mentor_domain(experiment.domain))
+    mentor = [domains.make_domain(name) for name in mentor_domains(experiment)]
     rewards = {}
     for i, name in enumerate(agent_names, 1):
         settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
-        agent = agents.make_agent(name, learner, **settings)
+        agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
         start = time.perf_counter()
         rewards[name] = harness.run_many(
             key, agent, learner, mentor, num_runs=runs, num_steps=steps
@@ -91,7 +94,7 @@ def reproduce(
     config = {
         "experiment": experiment.name,
         "domain": experiment.domain,
-        "mentor_domain": domains.mentor_domain(experiment.domain),
+        "mentor_domains": list(mentor_domains(experiment)),
         "runs": runs,
         "steps": steps,
         "agents": {name: agent_settings(experiment, name) for name in agent_names},

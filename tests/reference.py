@@ -72,13 +72,19 @@ F . . . . . #
 """
 
 
-def _grid_domain(rows, goal, flags, slip, south_only_in_first_column, reward_of) -> DenseDomain:
-    """Grid dynamics by loops: state = flag set · C + free cell (cells numbered row by row)."""
+def _grid_domain(
+    rows, goal, flags, slip, south_only_in_first_column, reward_of, diagonal=False
+) -> DenseDomain:
+    """Grid dynamics by loops: state = flag set · C + free cell (cells numbered row by row).
+
+    `diagonal`: four more actions NE, SE, SW, NW (`4 + d` moves by directions `d` and
+    `d + 1 mod 4` at once, into a free cell, else stays; it slips to either part w.p. slip).
+    """
     height, width = len(rows), len(rows[0])
     cells = [(x, y) for y in range(height) for x in range(width) if rows[y][x] != "#"]
     num_cells, num_subsets = len(cells), 2 ** len(flags)
     num_states = num_cells * num_subsets
-    probs = np.zeros((num_states, 4, num_states))
+    probs = np.zeros((num_states, 8 if diagonal else 4, num_states))
     reward = np.zeros((num_states, num_states))
     support = np.zeros((num_states, num_states), dtype=bool)
     reset = np.zeros(num_states, dtype=bool)
@@ -112,17 +118,25 @@ def _grid_domain(rows, goal, flags, slip, south_only_in_first_column, reward_of)
                 probs[s, a, state(move(cell, a), held)] += 1 - 2 * slip
                 for b in PERPENDICULAR[a]:
                     probs[s, a, state(move(cell, b), held)] += slip
+            for d in range(4 if diagonal else 0):
+                (dx1, dy1), (dx2, dy2) = STEP[d], STEP[(d + 1) % 4]
+                target = (cell[0] + dx1 + dx2, cell[1] + dy1 + dy2)
+                target = target if target in cells else cell
+                probs[s, 4 + d, state(target, held)] += 1 - 2 * slip
+                for b in (d, (d + 1) % 4):
+                    probs[s, 4 + d, state(move(cell, b), held)] += slip
             for other in cells:
                 if abs(other[0] - cell[0]) <= 1 and abs(other[1] - cell[1]) <= 1:
                     support[s, state(other, held)] = True
     return DenseDomain(probs, reward, support, reset, 0)
 
 
-def flagworld(goal=(6, 0), slip=0.05) -> DenseDomain:
+def flagworld(goal=(6, 0), slip=0.05, diagonal=False) -> DenseDomain:
     """FlagWorld from the SPEC map; the goal pays the number of flags held."""
     rows = [line.split() for line in FLAGWORLD_MAP.strip().splitlines()]
     flags = ((0, 5), (2, 0), (6, 4))
-    return _grid_domain(rows, goal, flags, slip, False, lambda held: bin(held).count("1"))
+    reward_of = lambda held: bin(held).count("1")  # noqa: E731
+    return _grid_domain(rows, goal, flags, slip, False, reward_of, diagonal)
 
 
 def nosouth(size=8, slip=0.05) -> DenseDomain:
@@ -175,6 +189,7 @@ DOMAINS = {
     "chain": chain,
     "flagworld": flagworld,
     "flagworld-moved-goal": lambda: flagworld(goal=(3, 5)),
+    "flagworld-diagonal": lambda: flagworld(diagonal=True),
     "tutoring": tutoring,
     "nosouth": nosouth,
 }

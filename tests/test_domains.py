@@ -18,6 +18,7 @@ SHAPES = {
     "chain": (5, 2, 5),
     "flagworld": (264, 4, 9),
     "flagworld-moved-goal": (264, 4, 9),
+    "flagworld-diagonal": (264, 8, 9),
     "tutoring": (243, 5, 243),
     "nosouth": (64, 4, 9),
 }
@@ -91,7 +92,14 @@ def test_reset_rows_are_known_point_masses(domain):
     np.testing.assert_array_equal(domain.prior[domain.reset], probs)
 
 
-NUM_RESETS = {"loop": 0, "chain": 0, "flagworld": 8, "flagworld-moved-goal": 8, "tutoring": 1}
+NUM_RESETS = {
+    "loop": 0,
+    "chain": 0,
+    "flagworld": 8,
+    "flagworld-moved-goal": 8,
+    "flagworld-diagonal": 8,
+    "tutoring": 1,
+}
 
 
 def test_reset_states_and_rewards(domain):

@@ -87,19 +87,26 @@ def _prioritized_sweep(ps_backups: int, ps_threshold: float) -> PrioritizedSweep
 
 
 def _imitation_posterior(
-    mentor_likelihood: str, num_likelihood_samples: int, coupled: bool
+    mentor_likelihood: str,
+    num_likelihood_samples: int,
+    coupled: bool,
+    num_mentors: int,
+    none_of_the_above: bool,
 ) -> DynamicsPosterior:
     if mentor_likelihood not in METHODS:
         raise ValueError(
             f"mentor_likelihood must be one of {', '.join(METHODS)}, got {mentor_likelihood!r}"
         )
-    if not isinstance(coupled, bool):
-        raise ValueError(f"coupled must be True or False, got {coupled!r}")
+    for name, flag in (("coupled", coupled), ("none_of_the_above", none_of_the_above)):
+        if not isinstance(flag, bool):
+            raise ValueError(f"{name} must be True or False, got {flag!r}")
     return DynamicsPosterior(
         imitation=True,
         mentor_likelihood=mentor_likelihood,
         num_likelihood_samples=_check_int("num_likelihood_samples", num_likelihood_samples, 1),
         coupled=coupled,
+        num_mentors=_check_int("num_mentors", num_mentors, 1),
+        none_of_the_above=none_of_the_above,
     )
 
 
@@ -174,11 +181,15 @@ def _bebi(
     mentor_likelihood: str = "sampled",
     num_likelihood_samples: int = 10,
     coupled: bool = True,
+    num_mentors: int = 1,
+    none_of_the_above: bool = False,
 ) -> BayesianExploration:
     """BE on the imitation posterior (Price & Boutilier 2003, Eq. 3-5)."""
     return _bayesian_exploration(
         "BEBI",
-        _imitation_posterior(mentor_likelihood, num_likelihood_samples, coupled),
+        _imitation_posterior(
+            mentor_likelihood, num_likelihood_samples, coupled, num_mentors, none_of_the_above
+        ),
         num_mdps,
         resample_every,
         redraw_sweeps,
@@ -218,11 +229,15 @@ def _psbi(
     mentor_likelihood: str = "sampled",
     num_likelihood_samples: int = 10,
     coupled: bool = True,
+    num_mentors: int = 1,
+    none_of_the_above: bool = False,
 ) -> BayesianExploration:
     """PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5)."""
     return _bayesian_exploration(
         "PSBI",
-        _imitation_posterior(mentor_likelihood, num_likelihood_samples, coupled),
+        _imitation_posterior(
+            mentor_likelihood, num_likelihood_samples, coupled, num_mentors, none_of_the_above
+        ),
         1,
         resample_every,
         redraw_sweeps,
@@ -241,13 +256,17 @@ def _egbi(
     mentor_likelihood: str = "sampled",
     num_likelihood_samples: int = 10,
     coupled: bool = True,
+    num_mentors: int = 1,
+    none_of_the_above: bool = False,
 ) -> EpsilonGreedy:
     """Imitation-posterior mean (Eq. 3), prioritized sweeping, ε-greedy."""
     return EpsilonGreedy(
         name="EGBI",
         planner=_prioritized_sweep(ps_backups, ps_threshold),
         epsilon=_check_epsilon(epsilon),
-        posterior=_imitation_posterior(mentor_likelihood, num_likelihood_samples, coupled),
+        posterior=_imitation_posterior(
+            mentor_likelihood, num_likelihood_samples, coupled, num_mentors, none_of_the_above
+        ),
     )
 
 

@@ -21,7 +21,7 @@ of `a` in sampled MDP `i`; `E[Q(s, a)]` is its mean over `i`.
 
 Keys: `init` draws the first MDPs with its key. `update` splits its key into
 `key_posterior, key_rows, key_redraw`; `key_rows` splits into one key per changed state
-(the observer's first, the mentor's second), so the observer's draws are the same with or
+(the observer's first, then the mentors'), so the observer's draws are the same with or
 without a mentor (BEBI without mentor observations is BE, step for step).
 """
 
@@ -44,7 +44,9 @@ from ppl_imitation.agents.base import (
 )
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 
-MAX_CHANGED_STATES = 2  # the observer's state and one mentor's
+# Row keys split from `key_rows`: at least 2 (the observer's state and one mentor's), so the
+# observer's key is the same with or without one mentor; one per state with more mentors.
+MIN_ROW_KEYS = 2
 
 
 def myopic_vpi(q: jax.Array) -> jax.Array:
@@ -144,7 +146,8 @@ class BayesianExploration:
         )
         models = state.models
         if not self.hold_sample:
-            keys = jax.random.split(key_rows, MAX_CHANGED_STATES)[: states.shape[0]]
+            num_keys = max(MIN_ROW_KEYS, states.shape[0])
+            keys = jax.random.split(key_rows, num_keys)[: states.shape[0]]
             rows = self.posterior.sample(keys, posterior, knowledge, states, self.num_mdps)
             models = jax.vmap(set_rows, in_axes=(0, None, None, 1))(models, states, refresh, rows)
         sweeps = jax.vmap(plan, in_axes=(None, 0, 0, None, None, None))(

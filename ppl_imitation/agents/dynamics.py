@@ -7,11 +7,17 @@ mathematics is `ppl_imitation.posterior`'s (Eq. 3-5: `mentor_action_posterior`,
 
 Without imitation the mentor counts are 0 and the weights uniform, where SPEC 1.2 reduces to
 1.1; draws go through `sample_dynamics` either way, so that BE and BEBI share one sampler.
-The imitation posterior models one mentor: mentor 0 of the observations (`J = 1`); with no
-mentor (`J = 0`) it is the observer-only posterior, and `J > 1` raises ValueError.
+The imitation posterior models the first `num_mentors` mentors of the observations (`J`,
+default 1); with no mentor in the observations it is the observer-only posterior. With
+`J = 1` the weights are Eq. 4's `[S, A']`; with `J >= 2` (SPEC 1.4) they are the exact joint
+assignment posterior `[S, A', ..., A']` (`joint_mentor_posterior`, one axis per mentor),
+and the mean and draws use it directly. `none_of_the_above` adds ⊥ (SPEC 1.3) as the last
+candidate, `A' = A + 1`, with the prior `Dir(n_⊥^s)`, `n_⊥^s = max_a n^{s,a}` (the locally
+uniform prior of the state: every successor some action may reach, at `prior_strength`).
 """
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import jax
@@ -23,7 +29,6 @@ from ppl_imitation.agents.base import (
     Observation,
     dirichlet_mean,
     set_rows,
-    single_mentor,
     static,
 )
 
@@ -31,9 +36,11 @@ from ppl_imitation.agents.base import (
 class PosteriorState(NamedTuple):
     """Fields:
     observer_counts: [S, A, T] the observer's transition counts `c_o`.
-    mentor_counts: [S, T] the mentor's, `c_m` (None without imitation).
-    weights: [S, A] `w_s(a) = P(π_m(s) = a | H)` (Eq. 4) as last computed at `s`: after
-        each change of the counts at `s`; uniform until then (None without imitation).
+    mentor_counts: [S, T] the mentor's, `c_m`; [J, S, T] for `J >= 2` mentors (None
+        without imitation).
+    weights: [S, A'] `w_s(a) = P(π_m(s) = a | H)` (Eq. 4), or the joint [S, A', ..., A']
+        for `J >= 2`, as last computed at `s`: after each change of the counts at `s`;
+        uniform until then (None without imitation). `A' = A + 1` with ⊥ (last).
     """
 
     observer_counts: jax.Array
@@ -51,22 +58,42 @@ class DynamicsPosterior:
         mentor_likelihood: how `w` is computed, "sampled" (Eq. 5, the paper) or "exact".
         num_likelihood_samples: `K` of Eq. 5 (the paper: 10).
         coupled: draws from the exact joint (one mentor action per state) or factored.
+        num_mentors: `J`, the mentors modelled (the first `J` of the observations); `J >= 2`
+            needs `mentor_likelihood="exact"` (the joint posterior is exact only).
+        none_of_the_above: add ⊥ to the mentor's candidate actions (SPEC 1.3).
     """
 
     imitation: bool = static(False)
     mentor_likelihood: str = static("sampled")
     num_likelihood_samples: int = static(10)
     coupled: bool = static(True)
+    num_mentors: int = static(1)
+    none_of_the_above: bool = static(False)
+
+    def __post_init__(self):
+        if self.num_mentors < 1:
+            raise ValueError(f"num_mentors must be an integer >= 1, got {self.num_mentors!r}")
+        if self.num_mentors > 1 and self.mentor_likelihood != "exact":
+            raise ValueError(
+                f"mentor_likelihood must be 'exact' with num_mentors = {self.num_mentors} "
+                f"(the joint posterior of several mentors is exact only), got "
+                f"{self.mentor_likelihood!r}"
+            )
 
     def init(self, knowledge: Knowledge) -> PosteriorState:
         """No counts; uniform weights."""
         num_states, num_actions, num_slots = knowledge.prior.shape
         if not self.imitation:
             return PosteriorState(jnp.zeros_like(knowledge.prior), None, None)
+        dtype, num_mentors = knowledge.prior.dtype, self.num_mentors
+        choices = (num_actions + self.none_of_the_above,) * num_mentors
+        counts_shape = (
+            (num_states, num_slots) if num_mentors == 1 else (num_mentors, num_states, num_slots)
+        )
         return PosteriorState(
             observer_counts=jnp.zeros_like(knowledge.prior),
-            mentor_counts=jnp.zeros((num_states, num_slots), knowledge.prior.dtype),
-            weights=jnp.full((num_states, num_actions), 1 / num_actions, knowledge.prior.dtype),
+            mentor_counts=jnp.zeros(counts_shape, dtype),
+            weights=jnp.full((num_states, *choices), 1 / math.prod(choices), dtype),
         )
 
     def observe(
@@ -74,33 +101,48 @@ class DynamicsPosterior:
     ) -> tuple[PosteriorState, jax.Array, jax.Array]:
         """Count the step's transitions and recompute `w` where the counts changed.
 
-        `key` draws the Eq. 5 samples (one call for both states).
+        `key` draws the Eq. 5 samples (one call for all states).
 
         Returns:
             The new state; `states`, int32 [C], the states whose rows the step may change:
-            `[s]`, or `[s, mentor_s]` with a mentor; `refresh`, bool [C], whether they did:
-            True for `s` (at a reset state its rows are known exactly, so refreshing them
-            changes nothing), `mentor_valid` for `mentor_s`.
+            `[s]`, or `[s, mentor_s^1, ..., mentor_s^J]` with mentors; `refresh`, bool [C],
+            whether they did: True for `s` (at a reset state its rows are known exactly, so
+            refreshing them changes nothing), `mentor_valid` for the mentors' states.
         """
         observer_counts = state.observer_counts.at[obs.s, obs.a, obs.slot].add(obs.observer_valid)
         state = state._replace(observer_counts=observer_counts)
-        if not (self.imitation and single_mentor(obs, "the imitation posterior")):
+        num_seen, num_mentors = obs.mentor_s.shape[0], self.num_mentors
+        if not self.imitation or num_seen == 0:
             return state, obs.s[None], jnp.ones(1, bool)
-        m, m_valid = obs.mentor_s[0], obs.mentor_valid[0]
-        mentor_counts = state.mentor_counts.at[m, obs.mentor_slot[0]].add(m_valid)
-        states = jnp.stack([obs.s, m])
-        weights = closed_form.mentor_action_posterior(
-            knowledge.prior[states],
-            observer_counts[states],
-            mentor_counts[states],
-            method=self.mentor_likelihood,
-            key=key,
-            num_samples=self.num_likelihood_samples,
+        if num_seen < num_mentors:
+            raise ValueError(
+                f"num_mentors: the posterior models {num_mentors} mentors, the observations "
+                f"hold {num_seen}"
+            )
+        m, slot, m_valid = (
+            x[:num_mentors] for x in (obs.mentor_s, obs.mentor_slot, obs.mentor_valid)
         )
-        changed = jnp.stack([obs.observer_valid, m_valid])
+        if num_mentors == 1:
+            mentor_counts = state.mentor_counts.at[m[0], slot[0]].add(m_valid[0])
+        else:
+            mentor_counts = state.mentor_counts.at[jnp.arange(num_mentors), m, slot].add(m_valid)
+        states = jnp.concatenate([obs.s[None], m])
+        args = (knowledge.prior[states], observer_counts[states], self._at(mentor_counts, states))
+        none_prior = self._none_prior(knowledge, states)
+        if num_mentors == 1:
+            weights = closed_form.mentor_action_posterior(
+                *args,
+                none_prior=none_prior,
+                method=self.mentor_likelihood,
+                key=key,
+                num_samples=self.num_likelihood_samples,
+            )
+        else:
+            weights = closed_form.joint_mentor_posterior(*args, none_prior=none_prior)
+        changed = jnp.concatenate([obs.observer_valid[None], m_valid])
         weights = set_rows(state.weights, states, changed, weights)
         state = PosteriorState(observer_counts, mentor_counts, weights)
-        return state, states, jnp.stack([jnp.ones((), bool), m_valid])
+        return state, states, jnp.concatenate([jnp.ones(1, bool), m_valid])
 
     def mean(self, state: PosteriorState, knowledge: Knowledge, states: jax.Array) -> jax.Array:
         """The posterior mean rows [C, A, T] of `states [C]` (Eq. 3's mixture mean)."""
@@ -109,7 +151,7 @@ class DynamicsPosterior:
         mean, _ = closed_form.posterior_moments(
             knowledge.prior[states],
             state.observer_counts[states],
-            state.mentor_counts[states],
+            self._at(state.mentor_counts, states),
             state.weights[states],
         )
         return mean
@@ -133,7 +175,7 @@ class DynamicsPosterior:
                 key,
                 knowledge.prior[s],
                 state.observer_counts[s],
-                mentor_counts[s],
+                self._at(mentor_counts, s),
                 weights[s],
                 num_samples=num_samples,
                 coupled=self.coupled,
@@ -166,3 +208,13 @@ class DynamicsPosterior:
             jnp.zeros((num_states, num_slots), dtype),
             jnp.full((num_states, num_actions), 1 / num_actions, dtype),
         )
+
+    def _at(self, mentor_counts: jax.Array, states: jax.Array) -> jax.Array:
+        """The mentor counts of `states`: `[..., T]`, or `[J, ..., T]` for `J >= 2`."""
+        return mentor_counts[states] if mentor_counts.ndim == 2 else mentor_counts[:, states]
+
+    def _none_prior(self, knowledge: Knowledge, states: jax.Array) -> jax.Array | None:
+        """⊥'s Dirichlet prior `[C, T]` at `states` (`max_a n^{s,a}`), None without ⊥."""
+        if not self.none_of_the_above:
+            return None
+        return jnp.max(knowledge.prior[states], axis=-2)

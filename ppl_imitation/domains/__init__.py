@@ -9,7 +9,11 @@ from collections.abc import Callable
 
 from ppl_imitation.domains.base import Domain, GridLayout, dense_transitions
 from ppl_imitation.domains.chain import make_chain
-from ppl_imitation.domains.flagworld import make_flagworld, make_flagworld_moved_goal
+from ppl_imitation.domains.flagworld import (
+    make_flagworld,
+    make_flagworld_diagonal,
+    make_flagworld_moved_goal,
+)
 from ppl_imitation.domains.grid import render
 from ppl_imitation.domains.loop import make_loop
 from ppl_imitation.domains.nosouth import make_nosouth
@@ -30,6 +34,7 @@ _MAKERS: dict[str, Callable[..., Domain]] = {
     "chain": make_chain,
     "flagworld": make_flagworld,
     "flagworld-moved-goal": make_flagworld_moved_goal,
+    "flagworld-diagonal": make_flagworld_diagonal,
     "tutoring": make_tutoring,
     "nosouth": make_nosouth,
 }

@@ -10,6 +10,10 @@ supports `(c', f | bit(c'))` for the free cells `c'` of the 3×3 block around `c
 `flagworld` has the goal G1 = (6, 0); `flagworld-moved-goal` the learner's goal G2
 (reconstructed: (3, 5)), where G1 is an ordinary cell. Both share the state indexing, so
 the mentor's transitions in `flagworld` are transitions between the learner's states.
+`flagworld-diagonal` (beyond the paper, SPEC 1.3) is G1's FlagWorld for an agent that can
+also move diagonally (`A = 8`): a heterogeneous mentor, whose diagonal moves no N/E/S/W
+learner can make. Its slots and prior are `flagworld`'s (the diagonal neighbours are in
+the 3×3 block already).
 """
 
 import numpy as np
@@ -20,7 +24,13 @@ from ppl_imitation.domains.base import (
     check_probability,
     slot_domain,
 )
-from ppl_imitation.domains.grid import block_neighbours, cell_moves, free_cells, slip_dynamics
+from ppl_imitation.domains.grid import (
+    block_neighbours,
+    cell_moves,
+    diagonal_dynamics,
+    free_cells,
+    slip_dynamics,
+)
 
 MAP = [
     "S#F.#.G",
@@ -63,8 +73,19 @@ def make_flagworld_moved_goal(
     return _flagworld("flagworld-moved-goal", goal, slip, gamma, prior_strength)
 
 
-def _flagworld(name, goal, slip, gamma, prior_strength) -> Domain:
-    """FlagWorld on `MAP` with its goal at `goal`, named `name`."""
+def make_flagworld_diagonal(
+    *,
+    goal: tuple[int, int] = GOAL,
+    slip: float = 0.05,
+    gamma: float = 0.99,
+    prior_strength: float = 1.0,
+) -> Domain:
+    """FlagWorld with eight actions, N, E, S, W, NE, SE, SW, NW (`grid.diagonal_dynamics`)."""
+    return _flagworld("flagworld-diagonal", goal, slip, gamma, prior_strength, diagonal=True)
+
+
+def _flagworld(name, goal, slip, gamma, prior_strength, diagonal=False) -> Domain:
+    """FlagWorld on `MAP` with its goal at `goal`, named `name` (`diagonal`: A = 8)."""
     walls = np.array([[ch == "#" for ch in row] for row in MAP])
     cells = free_cells(walls)
     cell_of = {(int(x), int(y)): c for c, (x, y) in enumerate(cells)}
@@ -83,10 +104,12 @@ def _flagworld(name, goal, slip, gamma, prior_strength) -> Domain:
     state_after = reached_flags * num_cells + np.arange(num_cells)[None, :]  # [S, C]
 
     cell_dynamics = slip_dynamics(cell_moves(walls), slip)  # [C, A, C]
-    num_states = len(f)
-    dense_probs = np.zeros((num_states, 4, num_states))
+    if diagonal:
+        cell_dynamics = np.concatenate([cell_dynamics, diagonal_dynamics(walls, slip)], axis=1)
+    num_states, num_actions = len(f), cell_dynamics.shape[1]
+    dense_probs = np.zeros((num_states, num_actions, num_states))
     s = np.arange(num_states)[:, None, None]
-    a = np.arange(4)[None, :, None]
+    a = np.arange(num_actions)[None, :, None]
     np.add.at(dense_probs, (s, a, state_after[:, None, :]), cell_dynamics[c])
 
     reset = c == cell_of[goal]

@@ -12,6 +12,8 @@ import numpy as np
 from ppl_imitation.domains.base import Domain
 
 MOVES = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]])  # [A, 2] (dx, dy) of N, E, S, W
+# NE, SE, SW, NW: diagonal move `d` is the sum of the moves `d` and `d + 1 (mod 4)`.
+DIAGONAL_MOVES = MOVES + np.roll(MOVES, -1, axis=0)
 ARROWS = "^>v<"
 
 
@@ -21,17 +23,19 @@ def free_cells(walls: np.ndarray) -> np.ndarray:
     return np.stack([x, y], axis=1)
 
 
-def cell_moves(walls: np.ndarray, blocked: np.ndarray | None = None) -> np.ndarray:
-    """int [C, 4] the free cell reached by each direction from each free cell.
+def cell_moves(
+    walls: np.ndarray, blocked: np.ndarray | None = None, moves: np.ndarray = MOVES
+) -> np.ndarray:
+    """int [C, D] the free cell reached by each direction (`moves [D, 2]`) from each free cell.
 
-    A move into a wall or off the grid, or one marked in `blocked` (bool [C, 4]), leaves
+    A move into a wall or off the grid, or one marked in `blocked` (bool [C, D]), leaves
     the cell unchanged.
     """
     height, width = walls.shape
     cells = free_cells(walls)
     index = np.full((height, width), -1)
     index[cells[:, 1], cells[:, 0]] = np.arange(len(cells))
-    target = cells[:, None, :] + MOVES[None]  # [C, 4, 2]
+    target = cells[:, None, :] + moves[None]  # [C, D, 2]
     inside = (
         (target[..., 0] >= 0)
         & (target[..., 0] < width)
@@ -57,6 +61,24 @@ def slip_dynamics(moves: np.ndarray, slip: float) -> np.ndarray:
     for a in range(4):
         for d, weight in ((a, 1 - 2 * slip), ((a + 1) % 4, slip), ((a - 1) % 4, slip)):
             np.add.at(dynamics, (c[:, 0], a, moves[:, d]), weight)
+    return dynamics
+
+
+def diagonal_dynamics(walls: np.ndarray, slip: float) -> np.ndarray:
+    """float [C, 4, C] the diagonal moves NE, SE, SW, NW: the intended move w.p. `1 − 2 slip`,
+    each of its two orthogonal parts (NE: N, E) with `slip`; into a wall or off the grid
+    the cell is unchanged (a diagonal move needs only its target cell free)."""
+    num_cells = int((~walls).sum())
+    c = np.arange(num_cells)
+    straight, diagonal = cell_moves(walls), cell_moves(walls, moves=DIAGONAL_MOVES)
+    dynamics = np.zeros((num_cells, 4, num_cells))
+    for d in range(4):
+        for target, weight in (
+            (diagonal[:, d], 1 - 2 * slip),
+            (straight[:, d], slip),
+            (straight[:, (d + 1) % 4], slip),
+        ):
+            np.add.at(dynamics, (c, d, target), weight)
     return dynamics
 
 
