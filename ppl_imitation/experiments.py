@@ -32,6 +32,21 @@ class Preset(NamedTuple):
     steps: int
 
 
+class Variant(NamedTuple):
+    """An agent of one experiment that is a registry agent with fixed settings.
+
+    Fields:
+      agent: the registry name (`agents.AGENT_NAMES`).
+      settings: keyword settings for `agents.make_agent`.
+      domain_params: keyword parameters of the learner's domain for this agent only
+        (`domains.make_domain`, e.g. `{"prior_strength": 10.0}`).
+    """
+
+    agent: str
+    settings: dict
+    domain_params: dict = {}
+
+
 class Experiment(NamedTuple):
     """One experiment of SPEC 4.
 
@@ -44,8 +59,8 @@ class Experiment(NamedTuple):
       settings: per-agent keyword settings passed to `agents.make_agent`.
       finding: what the seed reports, to compare against (or, beyond the paper, the question).
       mentors: the mentors' domains, one mentor each (None: `domains.mentor_domain(domain)`).
-      variants: label -> (registry agent, settings): agents of this experiment that are a
-        registry agent with fixed settings (`settings[label]` is added on top).
+      variants: label -> `Variant`: agents of this experiment that are a registry agent with
+        fixed settings (`settings[label]` is added on top) and learner-domain parameters.
     """
 
     name: str
@@ -56,7 +71,7 @@ class Experiment(NamedTuple):
     settings: dict[str, dict]
     finding: str
     mentors: tuple[str, ...] | None = None
-    variants: dict[str, tuple[str, dict]] = {}
+    variants: dict[str, Variant] = {}
 
 
 def _paper(name: str, steps: int, finding: str, domain: str | None = None) -> Experiment:
@@ -116,7 +131,10 @@ EXPERIMENTS["flagworld-two-mentors"] = Experiment(
     "second to G2. Does watching both (exact joint assignment posterior) beat watching the "
     "G1 mentor alone (the -1-mentor variants)?",
     mentors=("flagworld", "flagworld-moved-goal"),
-    variants={"BEBI-1-mentor": ("BEBI", _ONE_MENTOR), "PSBI-1-mentor": ("PSBI", _ONE_MENTOR)},
+    variants={
+        "BEBI-1-mentor": Variant("BEBI", _ONE_MENTOR),
+        "PSBI-1-mentor": Variant("PSBI", _ONE_MENTOR),
+    },
 )
 
 # Beyond the paper: a mentor that also moves diagonally, which no N/E/S/W move of the
@@ -133,10 +151,44 @@ EXPERIMENTS["flagworld-diagonal"] = Experiment(
     "and what do they cost BEBI without it?",
     mentors=("flagworld-diagonal",),
     variants={
-        "BEBI-none": ("BEBI", {"none_of_the_above": True}),
-        "PSBI-none": ("PSBI", {"none_of_the_above": True}),
+        "BEBI-none": Variant("BEBI", {"none_of_the_above": True}),
+        "PSBI-none": Variant("PSBI", {"none_of_the_above": True}),
     },
 )
+
+
+# Ablations of BEBI (beyond the paper), on FlagWorld and No-South at the paper's horizons:
+# exact vs the paper's sampled w; coupled vs factored draws; 1, 5, 20 sampled MDPs; prior
+# strength 0.1, 1, 10 (BE beside BEBI for the prior, which misleads both on No-South).
+_ABLATIONS = {
+    "likelihood": {
+        "BEBI-sampled": Variant("BEBI", {"mentor_likelihood": "sampled"}),
+        "BEBI-exact": Variant("BEBI", {"mentor_likelihood": "exact"}),
+    },
+    "sampling": {
+        "BEBI-coupled": Variant("BEBI", {"coupled": True}),
+        "BEBI-factored": Variant("BEBI", {"coupled": False}),
+    },
+    "num-mdps": {f"BEBI-M{m}": Variant("BEBI", {"num_mdps": m}) for m in (1, 5, 20)},
+    "prior": {
+        f"{agent}-prior-{strength:g}": Variant(agent, {}, {"prior_strength": strength})
+        for agent in ("BE", "BEBI")
+        for strength in (0.1, 1.0, 10.0)
+    },
+}
+for _domain, _steps in (("flagworld", 5000), ("nosouth", 3000)):
+    for _what, _variants in _ABLATIONS.items():
+        _name = f"{_domain}-ablation-{_what}"
+        EXPERIMENTS[_name] = Experiment(
+            name=_name,
+            domain=_domain,
+            default=Preset(runs=50, steps=_steps),
+            testing=Preset(runs=4, steps=400),
+            agents=("Oracle", *_variants),
+            settings={},
+            finding=f"Ablation (beyond the paper): BEBI's {_what} on {_domain}.",
+            variants=_variants,
+        )
 
 
 def mentor_domains(experiment: Experiment) -> tuple[str, ...]:
@@ -148,7 +200,12 @@ def mentor_domains(experiment: Experiment) -> tuple[str, ...]:
 
 def registry_agent(experiment: Experiment, label: str) -> str:
     """The registry name (`agents.AGENT_NAMES`) of the experiment's agent `label`."""
-    return experiment.variants[label][0] if label in experiment.variants else label
+    return experiment.variants[label].agent if label in experiment.variants else label
+
+
+def learner_params(experiment: Experiment, label: str) -> dict:
+    """The learner-domain parameters of the experiment's agent `label` (none but a variant's)."""
+    return dict(experiment.variants[label].domain_params) if label in experiment.variants else {}
 
 
 def get_experiment(name: str) -> Experiment:
@@ -170,7 +227,7 @@ def tuned_epsilons() -> dict[str, dict[str, float]]:
 def agent_settings(experiment: Experiment, agent: str) -> dict:
     """Keyword settings for `agents.make_agent`: the variant's and the experiment's, plus the
     tuned ε (`agent` is a registry name or a variant label)."""
-    settings = dict(experiment.variants.get(agent, ("", {}))[1])
+    settings = dict(experiment.variants[agent].settings) if agent in experiment.variants else {}
     settings |= experiment.settings.get(agent, {})
     if registry_agent(experiment, agent) in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
         tuned = tuned_epsilons().get(experiment.name, {})

@@ -19,6 +19,7 @@ from ppl_imitation.experiments import (
     Experiment,
     agent_settings,
     evaluation_key,
+    learner_params,
     mentor_domains,
     registry_agent,
     tuned_epsilons,
@@ -53,10 +54,10 @@ def run_agents(
     check_agents(agent_names, experiment)
     if runs < 1 or steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
-    learner = domains.make_domain(experiment.domain)
     mentor = [domains.make_domain(name) for name in mentor_domains(experiment)]
     rewards = {}
     for i, name in enumerate(agent_names, 1):
+        learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
         settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
         agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
         start = time.perf_counter()
@@ -98,6 +99,8 @@ def reproduce(
         "runs": runs,
         "steps": steps,
         "agents": {name: agent_settings(experiment, name) for name in agent_names},
+        "registry_agents": {name: registry_agent(experiment, name) for name in agent_names},
+        "learner_params": {name: learner_params(experiment, name) for name in agent_names},
     }
     ds = results.make_dataset(
         rewards, experiment=experiment.name, domain=experiment.domain, seed=seed, config=config

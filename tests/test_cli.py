@@ -1,5 +1,6 @@
 """The command line: listing, rendering, bad input (one line, exit 2), reproduce end to end."""
 
+import json
 import subprocess
 import sys
 
@@ -79,8 +80,11 @@ def test_reproduce_flagworld_testing_preset_with_every_agent(tmp_path):
 
 
 # Every experiment with two agents (one Bayesian imitator) keeps the default suite fast;
-# the slow variant runs every agent on every experiment.
-@pytest.mark.parametrize("name", [n for n in EXPERIMENTS if n != "flagworld"])
+# the slow variant runs every agent on every experiment. The ablations are tested through
+# one of them (their agents are variants, below).
+@pytest.mark.parametrize(
+    "name", [n for n in EXPERIMENTS if n != "flagworld" and "ablation" not in n]
+)
 def test_reproduce_testing_preset_writes_all_outputs(name, tmp_path):
     names = ("Oracle", "BEBI")
     result = _cli("reproduce", name, "--testing", "--agents", *names, "--out", str(tmp_path))
@@ -93,3 +97,17 @@ def test_reproduce_testing_preset_with_every_agent(name, tmp_path):
     experiment = EXPERIMENTS[name]
     result = _cli("reproduce", name, "--testing", "--out", str(tmp_path))
     _check_outputs(result, tmp_path / name, experiment, experiment.agents)
+
+
+def test_reproduce_runs_variants_with_their_settings_and_domain_parameters(tmp_path):
+    """Variant labels are agents of their experiment: `--agents` accepts them, their
+    learner-domain parameters and settings are recorded, and other experiments reject them."""
+    name, names = "nosouth-ablation-prior", ("Oracle", "BEBI-prior-10", "PSRL")
+    result = _cli("reproduce", name, "--testing", "--agents", *names, "--out", str(tmp_path))
+    _check_outputs(result, tmp_path / name, EXPERIMENTS[name], names)
+    with xr.open_dataset(tmp_path / name / "results.nc", engine="h5netcdf") as ds:
+        config = json.loads(ds.attrs["config"])
+    assert config["learner_params"]["BEBI-prior-10"] == {"prior_strength": 10.0}
+    assert config["registry_agents"]["BEBI-prior-10"] == "BEBI"
+    assert config["learner_params"]["PSRL"] == {}
+    assert cli.main(["reproduce", "nosouth", "--agents", "BEBI-prior-10"]) == 2
