@@ -112,6 +112,13 @@ def reproduce(
         "figure": folder / "curves.png",
         "summary": folder / "summary.txt",
     }
+    for name in agent_names:
+        if agent_settings(experiment, name).get("none_of_the_above"):
+            paths[f"none map {name}"] = folder / f"none_map_{name}.png"
+            run_key = jax.random.split(evaluation_key(seed), runs)[0]  # run 0 of `rewards`
+            none_weight_map(
+                experiment, name, run_key=run_key, steps=steps, path=paths[f"none map {name}"]
+            )
     ds.to_netcdf(paths["results"], engine="h5netcdf")
     plots.plot_learning_curves(ds, paths["figure"])
     table = results.format_summary(results.summarize(ds))
@@ -120,6 +127,36 @@ def reproduce(
     )
     progress(table)
     return paths
+
+
+def none_weight_map(
+    experiment: Experiment, name: str, *, run_key: jax.Array, steps: int, path: Path
+) -> np.ndarray:
+    """Where the ⊥ weight goes (SPEC 1.3): the final `w_s(⊥)` of the run `run_key` of agent
+    `name` (a ⊥-enabled imitator), averaged per cell over its states weighted by the
+    mentor's visits, drawn on the map. Returns the `[height, width]` map."""
+    learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
+    if learner.grid is None:
+        raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
+    mentor = [domains.make_domain(m) for m in mentor_domains(experiment)]
+    agent = agents.make_agent(
+        registry_agent(experiment, name), learner, **agent_settings(experiment, name)
+    )
+    carry, _ = harness.rollout(run_key, agent, learner, mentor, steps)
+    posterior = carry.agent_state.posterior
+    visits = np.asarray(posterior.mentor_counts).sum(-1)
+    visits = visits if visits.ndim == 1 else visits.sum(0)
+    none_weight = np.asarray(posterior.weights)[:, -1]
+    values = plots.cell_map(learner, none_weight, visits)
+    plots.plot_cell_map(
+        learner,
+        values,
+        path,
+        title=f"{experiment.name}, {name}: final P(mentor action = ⊥), run 0, {steps} steps "
+        "(mean over each cell's states, weighted by mentor visits)",
+        label="w(⊥)",
+    )
+    return values
 
 
 def tune(

@@ -5,7 +5,7 @@ import jax
 import numpy as np
 import pytest
 
-from ppl_imitation import agents, domains, harness, planning
+from ppl_imitation import agents, domains, harness, planning, plots
 from tests.test_posterior import np_joint, np_weights
 
 # A prior this strong puts the posterior on the true dynamics: the Dirichlet draws are within
@@ -271,3 +271,15 @@ def test_imitation_posterior_rejects_bad_mentor_settings():
     bebi = agents.make_agent("BEBI", chain, mentor_likelihood="exact", num_mentors=2)
     with pytest.raises(ValueError, match="num_mentors: the posterior models 2 mentors"):
         harness.run(jax.random.key(0), bebi, chain, chain, 5)
+
+
+def test_cell_map_averages_each_cells_states_by_weight():
+    flagworld = domains.make_domain("flagworld")
+    no_flags = (flagworld.grid.flags == 0).astype(float)  # 1 of each cell's 8 states
+    walls = flagworld.grid.walls
+    uniform = plots.cell_map(flagworld, no_flags, np.ones(264))
+    np.testing.assert_allclose(uniform[~walls], 1 / 8)
+    assert np.isnan(uniform[walls]).all()
+    weighted = plots.cell_map(flagworld, no_flags, 1 + 6 * no_flags)  # 7 : 7 x 1
+    np.testing.assert_allclose(weighted[~walls], 0.5)
+    assert np.isnan(plots.cell_map(flagworld, no_flags, np.zeros(264))).all()

@@ -111,3 +111,10 @@ def test_reproduce_runs_variants_with_their_settings_and_domain_parameters(tmp_p
     assert config["registry_agents"]["BEBI-prior-10"] == "BEBI"
     assert config["learner_params"]["PSRL"] == {}
     assert cli.main(["reproduce", "nosouth", "--agents", "BEBI-prior-10"]) == 2
+
+
+def test_reproduce_draws_where_the_none_weight_goes(tmp_path):
+    name, names = "flagworld-diagonal", ("Oracle", "BEBI-none")
+    result = _cli("reproduce", name, "--testing", "--agents", *names, "--out", str(tmp_path))
+    _check_outputs(result, tmp_path / name, EXPERIMENTS[name], names)
+    assert (tmp_path / name / "none_map_BEBI-none.png").stat().st_size > 10_000
