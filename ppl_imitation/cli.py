@@ -44,7 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("experiment", help="experiment id (see `ppl-imitation list`)")
     rep.add_argument("--runs", type=_positive, help="independent runs per agent (default 50)")
     rep.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
-    rep.add_argument("--agents", nargs="+", help="agents to run (default: all seven)")
+    rep.add_argument(
+        "--agents", nargs="+", help="agents to run (default: the experiment's; any of `list`)"
+    )
     rep.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     rep.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     rep.add_argument("--testing", action="store_true", help="use the tiny testing preset")
