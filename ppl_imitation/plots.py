@@ -82,7 +82,7 @@ def plot_cell_map(
     image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0)
     ax.imshow(np.where(grid.walls, 1.0, np.nan), cmap="Greys", vmin=0.0, vmax=1.5)
     for name, (x, y) in grid.marks.items():
-        ax.text(x, y, name, ha="center", va="center", color="white", fontsize=9, weight="bold")
+        ax.text(x, y, name, ha="center", va="center", color="red", fontsize=9, weight="bold")
     ax.set_xticks(range(grid.width))
     ax.set_yticks(range(grid.height))
     ax.set_title(title, fontsize="small")
