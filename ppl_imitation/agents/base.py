@@ -271,14 +271,14 @@ def set_rows(model: jax.Array, states: jax.Array, refresh: jax.Array, rows: jax.
 def single_mentor(obs: Observation, who: str) -> bool:
     """Whether `obs` holds one mentor (`J = 1`) rather than none; ValueError for `J > 1`.
 
-    The imitators of SPEC 3 model one mentor (SPEC 1.2); several (SPEC 1.4) are not
-    implemented.
+    Implicit imitation (EGNBI) models one mentor (SPEC 1.2); the Bayesian imitators model
+    several through `DynamicsPosterior.num_mentors` (SPEC 1.4).
     """
     num_mentors = obs.mentor_s.shape[0]
     if num_mentors > 1:
         raise ValueError(
             f"{who} models one mentor (SPEC 1.2), got {num_mentors} mentors; several "
-            "mentors (SPEC 1.4) are not implemented"
+            "mentors (SPEC 1.4) are implemented for the Bayesian imitators only"
         )
     return num_mentors == 1
 
