@@ -92,13 +92,16 @@ class ReferencePosterior:
     """
 
     def __init__(self, domain: Domain, imitation=False, likelihood="exact", num_samples=10,
-                 coupled=True):  # fmt: skip
+                 coupled=True, none_of_the_above=False):  # fmt: skip
         self.domain, self.imitation = domain, imitation
         self.likelihood, self.num_samples, self.coupled = likelihood, num_samples, coupled
+        # ⊥ (SPEC 1.3): one more candidate, last, with the prior max_a n^{s,a}.
+        self.none_prior = domain.prior.max(axis=1) if none_of_the_above else None
         num_states, num_actions, num_slots = domain.prior.shape
+        num_choices = num_actions + none_of_the_above
         self.counts = np.zeros_like(domain.prior)
         self.mentor_counts = np.zeros((num_states, num_slots))
-        self.weights = np.full((num_states, num_actions), 1 / num_actions)
+        self.weights = np.full((num_states, num_choices), 1 / num_choices)
 
     def observe(self, key, s, a, slot, observer_valid, mentors):
         """Count; returns the states whose rows may change, `[s]` or `[s, m]`, and whether
@@ -117,17 +120,23 @@ class ReferencePosterior:
         return [s, m], [True, m_valid]
 
     def mentor_weights(self, key, states) -> np.ndarray:
-        """`w [len(states), A]` at `states` from the current counts (uniform action prior)."""
+        """`w [len(states), A']` at `states` from the current counts (uniform action prior;
+        `A' = A + 1` with ⊥, whose candidate row is `Dir(n_⊥)` with no observer counts)."""
         prior = self.domain.prior[states]
         alpha, c_m = prior + self.counts[states], self.mentor_counts[states]
+        none_prior = None if self.none_prior is None else self.none_prior[states]
         if self.likelihood == "sampled":
             return np.asarray(
                 posterior.mentor_action_posterior(
                     np.float32(prior), np.float32(self.counts[states]), np.float32(c_m),
+                    none_prior=None if none_prior is None else np.float32(none_prior),
                     method="sampled", key=key, num_samples=self.num_samples,
                 ),
                 np.float64,
             )  # fmt: skip
+        if none_prior is not None:
+            prior = np.concatenate([prior, none_prior[:, None, :]], axis=1)
+            alpha = np.concatenate([alpha, none_prior[:, None, :]], axis=1)
         log_l = np.zeros(alpha.shape[:2])
         for i, a in itertools.product(range(alpha.shape[0]), range(alpha.shape[1])):
             support = prior[i, a] > 0
@@ -146,7 +155,7 @@ class ReferencePosterior:
         prior = self.domain.prior
         alpha = prior + self.counts
         with_mentor = np.where(prior > 0, alpha + self.mentor_counts[:, None, :], 0)
-        w = self.weights[:, :, None]
+        w = self.weights[:, : prior.shape[1], None]  # ⊥'s weight gives no action the counts
         return w * with_mentor / with_mentor.sum(axis=2, keepdims=True) + (
             1 - w
         ) * alpha / alpha.sum(axis=2, keepdims=True)
@@ -366,12 +375,15 @@ class ReferenceImplicitImitation:
 
 
 def _reference_posterior(dynamics: DynamicsPosterior, learner: Domain) -> ReferencePosterior:
+    if dynamics.num_mentors != 1:
+        raise ValueError(f"no reference for {dynamics.num_mentors} mentors")
     return ReferencePosterior(
         learner,
         imitation=dynamics.imitation,
         likelihood=dynamics.mentor_likelihood,
         num_samples=dynamics.num_likelihood_samples,
         coupled=dynamics.coupled,
+        none_of_the_above=dynamics.none_of_the_above,
     )
 
 
