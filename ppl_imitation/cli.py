@@ -1,4 +1,4 @@
-"""The `ppl-imitation` command line: list, reproduce, tune, render.
+"""The `ppl-imitation` command line: list, reproduce, tune, summarize, render.
 
 Bad names or values print one line (`ppl-imitation: error: ...`) and exit with status 2.
 """
@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--seed", type=int, default=0)
     tune.add_argument("--testing", action="store_true", help="tiny preset; nothing written")
 
+    summ = sub.add_parser("summarize", help="one summary table over several results.nc")
+    summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
+
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain")
     return parser
@@ -93,6 +96,16 @@ def _run(args: argparse.Namespace) -> None:
         _list()
     elif args.command == "render":
         print(domains.render(domains.make_domain(args.domain)))
+    elif args.command == "summarize":
+        import xarray as xr
+
+        from ppl_imitation import results
+
+        for path in args.results:
+            if not path.is_file():
+                raise ValueError(f"results: no file {str(path)!r}")
+        datasets = [xr.load_dataset(path, engine="h5netcdf") for path in args.results]
+        print(results.format_combined(datasets))
     else:
         experiment = get_experiment(args.experiment)
         preset = experiment.testing if args.testing else experiment.default

@@ -100,15 +100,31 @@ def summarize(ds: xr.Dataset, reference: str = "Oracle") -> list[SummaryRow]:
 
 def format_summary(rows: list[SummaryRow], window: int = WINDOW) -> str:
     """A plain-text table of `summarize` rows."""
+    width = max([10, *(len(r.agent) for r in rows)])  # variant labels can be long
     header = (
-        f"{'agent':<10} {f'last-{window} mean ± 95% CI':>26} {'total reward':>13} "
+        f"{'agent':<{width}} {f'last-{window} mean ± 95% CI':>26} {'total reward':>13} "
         f"{'step to 90% Oracle':>19}"
     )
     lines = [header, "-" * len(header)]
     for r in rows:
         reach = "never" if r.steps_to_90 is None else str(r.steps_to_90)
         lines.append(
-            f"{r.agent:<10} {f'{r.final_mean:9.2f} ± {r.final_ci:6.2f}':>26} "
+            f"{r.agent:<{width}} {f'{r.final_mean:9.2f} ± {r.final_ci:6.2f}':>26} "
             f"{r.auc:13.1f} {reach:>19}"
         )
+    return "\n".join(lines)
+
+
+def format_combined(datasets: list[xr.Dataset], window: int = WINDOW) -> str:
+    """One plain-text table over several experiments (e.g. the ablations): `summarize` of
+    each, with its experiment and size as the first columns."""
+    rows = [
+        (f"{ds.attrs['experiment']} ({ds.sizes['run']}x{ds.sizes['step']})", r)
+        for ds in datasets
+        for r in summarize(ds)
+    ]
+    first = max([10, *(len(e) for e, _ in rows)])
+    table = format_summary([r for _, r in rows], window).splitlines()
+    lines = [f"{'experiment':<{first}} {table[0]}", "-" * (first + 1 + len(table[1]))]
+    lines += [f"{e:<{first}} {line}" for (e, _), line in zip(rows, table[2:], strict=True)]
     return "\n".join(lines)

@@ -45,3 +45,26 @@ def test_summary_matches_hand_computation():
     assert rows["L"].auc == pytest.approx(learner.sum(-1).mean())
     assert rows["L"].steps_to_90 is None  # never reaches 180
     assert "never" in results.format_summary(list(rows.values()))
+
+
+def test_combined_summary_has_one_row_per_experiment_and_agent(tmp_path):
+    first = _dataset({"Oracle": np.ones((4, 300)), "L": np.zeros((4, 300))})
+    second = results.make_dataset(
+        {"Oracle": np.ones((2, 300)), "BEBI-prior-10": np.full((2, 300), 0.5)},
+        experiment="other",
+        domain="chain",
+        seed=0,
+        config={},
+    )
+    lines = results.format_combined([first, second]).splitlines()
+    assert lines[0].startswith("experiment") and "agent" in lines[0]
+    assert len(lines) == 2 + 4
+    assert lines[2].startswith("toy (4x300)") and lines[5].startswith("other (2x300)")
+    # Final window 0.5 x 200; total 0.5 x 300; never 90% of the Oracle's 200.
+    assert lines[5].split()[2:] == ["BEBI-prior-10", "100.00", "±", "0.00", "150.0", "never"]
+    for path, ds in ((tmp_path / "a.nc", first), (tmp_path / "b.nc", second)):
+        ds.to_netcdf(path, engine="h5netcdf")
+    from ppl_imitation import cli
+
+    assert cli.main(["summarize", str(tmp_path / "a.nc"), str(tmp_path / "b.nc")]) == 0
+    assert cli.main(["summarize", str(tmp_path / "missing.nc")]) == 2
