@@ -21,6 +21,8 @@ AGENT_STYLE = {
     "PSRL": dict(color="tab:purple"),
     "PSBI": dict(color="tab:pink"),
 }
+# Experiment variants (e.g. "BEBI-none") take these, in order, so no two curves share a colour.
+VARIANT_COLORS = ("tab:cyan", "tab:olive", "gold", "navy", "teal", "crimson", "darkviolet")
 
 
 def plot_learning_curves(ds: xr.Dataset, path: str | Path | None = None, ax=None):
@@ -33,11 +35,15 @@ def plot_learning_curves(ds: xr.Dataset, path: str | Path | None = None, ax=None
         fig, ax = plt.subplots(figsize=(8, 4.8), layout="constrained")
     steps = ds["step"].values
     runs = ds.sizes["run"]
+    variants = [str(a) for a in ds["agent"].values if str(a) not in AGENT_STYLE]
     for agent in ds["agent"].values:
         curves = ds["windowed"].sel(agent=agent).values
         mean = curves.mean(axis=0)
         half = Z95 * curves.std(axis=0, ddof=1) / np.sqrt(runs) if runs > 1 else 0 * mean
-        style = AGENT_STYLE.get(str(agent), {})
+        style = AGENT_STYLE.get(str(agent)) or dict(
+            color=VARIANT_COLORS[variants.index(str(agent)) % len(VARIANT_COLORS)],
+            linestyle="-.",
+        )
         ax.plot(steps, mean, label=str(agent), linewidth=1.4, **style)
         ax.fill_between(steps, mean - half, mean + half, alpha=0.2, color=style.get("color"))
     ax.set_xlabel("step")
