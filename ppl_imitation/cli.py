@@ -1,4 +1,4 @@
-"""The `ppl-imitation` command line: list, reproduce, tune, render.
+"""The `ppl-imitation` command line: list, reproduce, tune, summarize, render.
 
 Bad names or values print one line (`ppl-imitation: error: ...`) and exit with status 2.
 """
@@ -44,7 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("experiment", help="experiment id (see `ppl-imitation list`)")
     rep.add_argument("--runs", type=_positive, help="independent runs per agent (default 50)")
     rep.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
-    rep.add_argument("--agents", nargs="+", help="agents to run (default: all seven)")
+    rep.add_argument(
+        "--agents", nargs="+", help="agents to run (default: the experiment's; any of `list`)"
+    )
     rep.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     rep.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     rep.add_argument("--testing", action="store_true", help="use the tiny testing preset")
@@ -56,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--agents", nargs="+", help="agents to tune (default: the ε-greedy ones)")
     tune.add_argument("--seed", type=int, default=0)
     tune.add_argument("--testing", action="store_true", help="tiny preset; nothing written")
+
+    summ = sub.add_parser("summarize", help="one summary table over several results.nc")
+    summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
 
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain")
@@ -91,13 +96,23 @@ def _run(args: argparse.Namespace) -> None:
         _list()
     elif args.command == "render":
         print(domains.render(domains.make_domain(args.domain)))
+    elif args.command == "summarize":
+        import xarray as xr
+
+        from ppl_imitation import results
+
+        for path in args.results:
+            if not path.is_file():
+                raise ValueError(f"results: no file {str(path)!r}")
+        datasets = [xr.load_dataset(path, engine="h5netcdf") for path in args.results]
+        print(results.format_combined(datasets))
     else:
         experiment = get_experiment(args.experiment)
         preset = experiment.testing if args.testing else experiment.default
         steps = args.steps or preset.steps
         if args.command == "reproduce":
             agent_names = tuple(args.agents or experiment.agents)
-            reproduce.check_agents(agent_names)
+            reproduce.check_agents(agent_names, experiment)
             runs = args.runs or preset.runs
             print(f"{experiment.name}: {len(agent_names)} agents, {runs} runs x {steps} steps")
             paths = reproduce.reproduce(
@@ -112,7 +127,7 @@ def _run(args: argparse.Namespace) -> None:
                 print(f"{what}: {path}")
         else:
             agent_names = tuple(args.agents or experiment.agents)
-            reproduce.check_agents(agent_names)
+            reproduce.check_agents(agent_names, experiment)
             runs = preset.runs if args.testing else args.runs
             reproduce.tune(
                 experiment,

@@ -1,9 +1,12 @@
 """The experiments of SPEC section 4, as data.
 
 One registry drives the command line, the tests and the notebooks. Each experiment names its
-learner domain (the mentor acts in `domains.mentor_domain(domain)`), the default horizon
+learner domain and its mentors' domains (default: one mentor in
+`domains.mentor_domain(domain)`), the default horizon
 (**reconstructed**: SPEC 4), the number of runs, the agents with their settings, and a tiny
-`testing` preset that runs in seconds. Tuned ε values (SPEC 4) live in `tuned_epsilons.json`
+`testing` preset that runs in seconds. An experiment may name *variants*: labels for a
+registry agent with fixed settings (e.g. `BEBI-1-mentor`), run and plotted as agents of their
+own. Tuned ε values (SPEC 4) live in `tuned_epsilons.json`
 beside this file, written by `ppl-imitation tune`.
 """
 
@@ -12,6 +15,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import jax
+
+from ppl_imitation.domains import mentor_domain
 
 PAPER_AGENTS = ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
 EPSILON_GREEDY_AGENTS = ("EGBS", "EGPS", "EGBI", "EGNBI")
@@ -27,6 +32,21 @@ class Preset(NamedTuple):
     steps: int
 
 
+class Variant(NamedTuple):
+    """An agent of one experiment that is a registry agent with fixed settings.
+
+    Fields:
+      agent: the registry name (`agents.AGENT_NAMES`).
+      settings: keyword settings for `agents.make_agent`.
+      domain_params: keyword parameters of the learner's domain for this agent only
+        (`domains.make_domain`, e.g. `{"prior_strength": 10.0}`).
+    """
+
+    agent: str
+    settings: dict
+    domain_params: dict = {}
+
+
 class Experiment(NamedTuple):
     """One experiment of SPEC 4.
 
@@ -37,7 +57,10 @@ class Experiment(NamedTuple):
       testing: a tiny preset for CI and notebooks.
       agents: agent names run by default, in plotting order.
       settings: per-agent keyword settings passed to `agents.make_agent`.
-      finding: what the seed reports, to compare against.
+      finding: what the seed reports, to compare against (or, beyond the paper, the question).
+      mentors: the mentors' domains, one mentor each (None: `domains.mentor_domain(domain)`).
+      variants: label -> `Variant`: agents of this experiment that are a registry agent with
+        fixed settings (`settings[label]` is added on top) and learner-domain parameters.
     """
 
     name: str
@@ -47,6 +70,8 @@ class Experiment(NamedTuple):
     agents: tuple[str, ...]
     settings: dict[str, dict]
     finding: str
+    mentors: tuple[str, ...] | None = None
+    variants: dict[str, Variant] = {}
 
 
 def _paper(name: str, steps: int, finding: str, domain: str | None = None) -> Experiment:
@@ -92,6 +117,96 @@ EXPERIMENTS: dict[str, Experiment] = {
     )
 }
 
+# Beyond the paper: one learner watching two mentors at once (SPEC 1.4), exact joint weights.
+_ONE_MENTOR = {"num_mentors": 1, "mentor_likelihood": "exact"}
+_TWO_MENTORS = {"num_mentors": 2, "mentor_likelihood": "exact"}
+EXPERIMENTS["flagworld-two-mentors"] = Experiment(
+    name="flagworld-two-mentors",
+    domain="flagworld",
+    default=Preset(runs=50, steps=5000),
+    testing=Preset(runs=4, steps=400),
+    agents=("Oracle", "BE", "BEBI-1-mentor", "BEBI", "PSBI-1-mentor", "PSBI"),
+    settings={"BEBI": _TWO_MENTORS, "PSBI": _TWO_MENTORS},
+    finding="Beyond the paper (SPEC 1.4): the learner's goal is G1; one mentor goes to G1, a "
+    "second to G2. Does watching both (exact joint assignment posterior) beat watching the "
+    "G1 mentor alone (the -1-mentor variants)?",
+    mentors=("flagworld", "flagworld-moved-goal"),
+    variants={
+        "BEBI-1-mentor": Variant("BEBI", _ONE_MENTOR),
+        "PSBI-1-mentor": Variant("PSBI", _ONE_MENTOR),
+    },
+)
+
+# Beyond the paper: a mentor that also moves diagonally, which no N/E/S/W move of the
+# learner reproduces (SPEC 1.3); BEBI with and without "none of the above".
+EXPERIMENTS["flagworld-diagonal"] = Experiment(
+    name="flagworld-diagonal",
+    domain="flagworld",
+    default=Preset(runs=50, steps=5000),
+    testing=Preset(runs=4, steps=400),
+    agents=("Oracle", "BE", "BEBI", "BEBI-none", "PSBI", "PSBI-none"),
+    settings={},
+    finding="Beyond the paper (SPEC 1.3): the mentor (G1) also moves diagonally. Does BEBI "
+    "with the ⊥ option (the -none variants) keep the diagonal moves out of its dynamics, "
+    "and what do they cost BEBI without it?",
+    mentors=("flagworld-diagonal",),
+    variants={
+        "BEBI-none": Variant("BEBI", {"none_of_the_above": True}),
+        "PSBI-none": Variant("PSBI", {"none_of_the_above": True}),
+    },
+)
+
+
+# Ablations of BEBI (beyond the paper), on FlagWorld and No-South at the paper's horizons:
+# exact vs the paper's sampled w; coupled vs factored draws; 1, 5, 20 sampled MDPs; prior
+# strength 0.1, 1, 10 (BE beside BEBI for the prior, which misleads both on No-South).
+_ABLATIONS = {
+    "likelihood": {
+        "BEBI-sampled": Variant("BEBI", {"mentor_likelihood": "sampled"}),
+        "BEBI-exact": Variant("BEBI", {"mentor_likelihood": "exact"}),
+    },
+    "sampling": {
+        "BEBI-coupled": Variant("BEBI", {"coupled": True}),
+        "BEBI-factored": Variant("BEBI", {"coupled": False}),
+    },
+    "num-mdps": {f"BEBI-M{m}": Variant("BEBI", {"num_mdps": m}) for m in (1, 5, 20)},
+    "prior": {
+        f"{agent}-prior-{strength:g}": Variant(agent, {}, {"prior_strength": strength})
+        for agent in ("BE", "BEBI")
+        for strength in (0.1, 1.0, 10.0)
+    },
+}
+for _domain, _steps in (("flagworld", 5000), ("nosouth", 3000)):
+    for _what, _variants in _ABLATIONS.items():
+        _name = f"{_domain}-ablation-{_what}"
+        EXPERIMENTS[_name] = Experiment(
+            name=_name,
+            domain=_domain,
+            default=Preset(runs=50, steps=_steps),
+            testing=Preset(runs=4, steps=400),
+            agents=("Oracle", *_variants),
+            settings={},
+            finding=f"Ablation (beyond the paper): BEBI's {_what} on {_domain}.",
+            variants=_variants,
+        )
+
+
+def mentor_domains(experiment: Experiment) -> tuple[str, ...]:
+    """The domains of the experiment's mentors, one per mentor."""
+    if experiment.mentors is None:
+        return (mentor_domain(experiment.domain),)
+    return experiment.mentors
+
+
+def registry_agent(experiment: Experiment, label: str) -> str:
+    """The registry name (`agents.AGENT_NAMES`) of the experiment's agent `label`."""
+    return experiment.variants[label].agent if label in experiment.variants else label
+
+
+def learner_params(experiment: Experiment, label: str) -> dict:
+    """The learner-domain parameters of the experiment's agent `label` (none but a variant's)."""
+    return dict(experiment.variants[label].domain_params) if label in experiment.variants else {}
+
 
 def get_experiment(name: str) -> Experiment:
     """The registered experiment `name`; ValueError listing the valid names otherwise."""
@@ -110,9 +225,11 @@ def tuned_epsilons() -> dict[str, dict[str, float]]:
 
 
 def agent_settings(experiment: Experiment, agent: str) -> dict:
-    """Keyword settings for `agents.make_agent`: the experiment's, plus the tuned ε."""
-    settings = dict(experiment.settings.get(agent, {}))
-    if agent in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
+    """Keyword settings for `agents.make_agent`: the variant's and the experiment's, plus the
+    tuned ε (`agent` is a registry name or a variant label)."""
+    settings = dict(experiment.variants[agent].settings) if agent in experiment.variants else {}
+    settings |= experiment.settings.get(agent, {})
+    if registry_agent(experiment, agent) in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
         tuned = tuned_epsilons().get(experiment.name, {})
         settings["epsilon"] = tuned.get(agent, DEFAULT_EPSILON)
     return settings

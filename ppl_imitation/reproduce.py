@@ -19,6 +19,9 @@ from ppl_imitation.experiments import (
     Experiment,
     agent_settings,
     evaluation_key,
+    learner_params,
+    mentor_domains,
+    registry_agent,
     tuned_epsilons,
     tuning_key,
 )
@@ -26,13 +29,14 @@ from ppl_imitation.experiments import (
 TUNING_RUNS = 10
 
 
-def check_agents(names: tuple[str, ...]) -> None:
-    """ValueError naming the valid agents if any of `names` is unknown."""
-    unknown = [n for n in names if n not in agents.AGENT_NAMES]
+def check_agents(names: tuple[str, ...], experiment: Experiment | None = None) -> None:
+    """ValueError naming the valid agents (and the experiment's variants) if any of `names`
+    is unknown."""
+    valid = agents.AGENT_NAMES + tuple(experiment.variants if experiment else ())
+    unknown = [n for n in names if n not in valid]
     if unknown:
         raise ValueError(
-            f"agents: unknown {', '.join(unknown)}; expected some of "
-            f"{', '.join(agents.AGENT_NAMES)}"
+            f"agents: unknown {', '.join(unknown)}; expected some of {', '.join(valid)}"
         )
 
 
@@ -47,15 +51,15 @@ def run_agents(
     progress: Callable[[str], None] = print,
 ) -> dict[str, np.ndarray]:
     """Rewards `[runs, steps]` per agent; every agent gets the same run keys (paired seeds)."""
-    check_agents(agent_names)
+    check_agents(agent_names, experiment)
     if runs < 1 or steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
-    learner = domains.make_domain(experiment.domain)
-    mentor = domains.make_domain(domains.mentor_domain(experiment.domain))
+    mentor = [domains.make_domain(name) for name in mentor_domains(experiment)]
     rewards = {}
     for i, name in enumerate(agent_names, 1):
+        learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
         settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
-        agent = agents.make_agent(name, learner, **settings)
+        agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
         start = time.perf_counter()
         rewards[name] = harness.run_many(
             key, agent, learner, mentor, num_runs=runs, num_steps=steps
@@ -91,10 +95,12 @@ def reproduce(
     config = {
         "experiment": experiment.name,
         "domain": experiment.domain,
-        "mentor_domain": domains.mentor_domain(experiment.domain),
+        "mentor_domains": list(mentor_domains(experiment)),
         "runs": runs,
         "steps": steps,
         "agents": {name: agent_settings(experiment, name) for name in agent_names},
+        "registry_agents": {name: registry_agent(experiment, name) for name in agent_names},
+        "learner_params": {name: learner_params(experiment, name) for name in agent_names},
     }
     ds = results.make_dataset(
         rewards, experiment=experiment.name, domain=experiment.domain, seed=seed, config=config
@@ -106,6 +112,13 @@ def reproduce(
         "figure": folder / "curves.png",
         "summary": folder / "summary.txt",
     }
+    for name in agent_names:
+        if agent_settings(experiment, name).get("none_of_the_above"):
+            paths[f"none map {name}"] = folder / f"none_map_{name}.png"
+            run_key = jax.random.split(evaluation_key(seed), runs)[0]  # run 0 of `rewards`
+            none_weight_map(
+                experiment, name, run_key=run_key, steps=steps, path=paths[f"none map {name}"]
+            )
     ds.to_netcdf(paths["results"], engine="h5netcdf")
     plots.plot_learning_curves(ds, paths["figure"])
     table = results.format_summary(results.summarize(ds))
@@ -114,6 +127,36 @@ def reproduce(
     )
     progress(table)
     return paths
+
+
+def none_weight_map(
+    experiment: Experiment, name: str, *, run_key: jax.Array, steps: int, path: Path
+) -> np.ndarray:
+    """Where the ⊥ weight goes (SPEC 1.3): the final `w_s(⊥)` of the run `run_key` of agent
+    `name` (a ⊥-enabled imitator), averaged per cell over its states weighted by the
+    mentor's visits, drawn on the map. Returns the `[height, width]` map."""
+    learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
+    if learner.grid is None:
+        raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
+    mentor = [domains.make_domain(m) for m in mentor_domains(experiment)]
+    agent = agents.make_agent(
+        registry_agent(experiment, name), learner, **agent_settings(experiment, name)
+    )
+    carry, _ = harness.rollout(run_key, agent, learner, mentor, steps)
+    posterior = carry.agent_state.posterior
+    visits = np.asarray(posterior.mentor_counts).sum(-1)
+    visits = visits if visits.ndim == 1 else visits.sum(0)
+    none_weight = np.asarray(posterior.weights)[:, -1]
+    values = plots.cell_map(learner, none_weight, visits)
+    plots.plot_cell_map(
+        learner,
+        values,
+        path,
+        title=f"{experiment.name}, {name}: final P(mentor action = ⊥), run 0, {steps} steps "
+        "(mean over each cell's states, weighted by mentor visits)",
+        label="w(⊥)",
+    )
+    return values
 
 
 def tune(
