@@ -72,9 +72,21 @@ SPEC_PER_200 = {
 
 
 def test_oracle_long_run_reward_matches_spec(domain, solved):
+    if domain.name not in SPEC_PER_200:
+        pytest.skip(f"SPEC gives no Oracle figure for {domain.name} (checked below)")
     _, policy = solved
     expected, tolerance = SPEC_PER_200[domain.name]
     assert 200 * average_reward_per_step(domain, policy) == pytest.approx(expected, abs=tolerance)
+
+
+def test_diagonal_mentor_does_at_least_as_well_as_the_four_move_oracle():
+    """`flagworld-diagonal` only adds actions to FlagWorld, so its optimum cannot be lower."""
+    rates = {}
+    for name in ("flagworld", "flagworld-diagonal"):
+        d = make_domain(name)
+        _, q = value_iteration(d.probs, d.reward, d.succ, d.gamma)
+        rates[name] = average_reward_per_step(d, np.asarray(q).argmax(1))
+    assert rates["flagworld-diagonal"] >= rates["flagworld"] - 1e-9
 
 
 def test_chain_oracle_first_1000_steps_match_spec():
