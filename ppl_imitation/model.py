@@ -728,9 +728,10 @@ def run_nuts(
 def _infer_mentor_actions(key, draws, kwargs):
     """One `infer_discrete` draw (temperature 1) of `mentor_action` per draw: `[draws, J, S]`."""
     num_mentors = kwargs["mentor_counts"].shape[0]
+    num_states = kwargs["prior"].shape[0]
     num_draws = draws["D"].shape[0]
     if num_mentors == 0:
-        return np.zeros((num_draws, 0, kwargs["prior"].shape[0]), np.int32)
+        return np.zeros((num_draws, 0, num_states), np.int32)
 
     def one(key, params):
         model = infer_discrete(
@@ -740,7 +741,8 @@ def _infer_mentor_actions(key, draws, kwargs):
             rng_key=key,
         )
         trace = numpyro.handlers.trace(model).get_trace(**kwargs)
-        return trace["mentor_action"]["value"][..., 0]
+        # [J, S, 1], with size-1 plate dims dropped (J = 1 or S = 1): reshape, not index.
+        return jnp.reshape(trace["mentor_action"]["value"], (num_mentors, num_states))
 
     keys = jax.random.split(key, num_draws)
     return jax.jit(jax.vmap(one))(keys, draws)

@@ -697,3 +697,23 @@ if __name__ == "__main__":
     # Run as a script (with JAX_ENABLE_X64=1) by test_log_density_matches_closed_form_float64.
     assert jnp.result_type(float) == jnp.float64, "run with JAX_ENABLE_X64=1"
     print(json.dumps(_log_density_cases()))
+
+
+def test_nuts_on_a_single_state_with_one_mentor():
+    """The smallest problem (S = 1, J = 1, where NumPyro drops both size-1 plate dims of the
+    `infer_discrete` draw) still gives `[N, J, S]` actions that match the closed form."""
+    prior = np.ones((1, 3, 4))
+    observer_counts = np.zeros((1, 3, 4))
+    observer_counts[0, 0, 1], observer_counts[0, 1, 2] = 3, 3
+    mentor_counts = np.zeros((1, 1, 4))
+    mentor_counts[0, 0, 1], mentor_counts[0, 0, 2] = 2, 1
+    result = model.run_nuts(
+        jax.random.key(11), prior, observer_counts, mentor_counts, **NUTS_SETTINGS
+    )
+    assert result.mentor_action.shape[1:] == (1, 1)
+    weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts[0])
+    assert np.all((np.asarray(weights) > 0.05) & (np.asarray(weights) < 0.95))  # mixed
+    mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts[0], weights)
+    errors = _errors(result, mean, var, np.asarray(weights)[None], np.arange(1))
+    assert max(errors.values()) < MAX_MCSE, errors
+    _check_diagnostics(result)
