@@ -74,15 +74,28 @@ class Experiment(NamedTuple):
     variants: dict[str, Variant] = {}
 
 
-def _paper(name: str, steps: int, finding: str, domain: str | None = None) -> Experiment:
+def _paper(
+    name: str,
+    steps: int,
+    finding: str,
+    *,
+    domain: str | None = None,
+    agents: tuple[str, ...] = PAPER_AGENTS,
+    settings: dict[str, dict] | None = None,
+    mentors: tuple[str, ...] | None = None,
+    variants: dict[str, Variant] | None = None,
+) -> Experiment:
+    """An experiment on the paper's protocol (50 runs of `steps`) with the 4 x 400 preset."""
     return Experiment(
         name=name,
         domain=domain or name,
         default=Preset(runs=50, steps=steps),
         testing=Preset(runs=4, steps=400),
-        agents=PAPER_AGENTS,
-        settings={},
+        agents=agents,
+        settings=settings or {},
         finding=finding,
+        mentors=mentors,
+        variants=variants or {},
     )
 
 
@@ -120,16 +133,15 @@ EXPERIMENTS: dict[str, Experiment] = {
 # Beyond the paper: one learner watching two mentors at once (SPEC 1.4), exact joint weights.
 _ONE_MENTOR = {"num_mentors": 1, "mentor_likelihood": "exact"}
 _TWO_MENTORS = {"num_mentors": 2, "mentor_likelihood": "exact"}
-EXPERIMENTS["flagworld-two-mentors"] = Experiment(
-    name="flagworld-two-mentors",
-    domain="flagworld",
-    default=Preset(runs=50, steps=5000),
-    testing=Preset(runs=4, steps=400),
-    agents=("Oracle", "BE", "BEBI-1-mentor", "BEBI", "PSBI-1-mentor", "PSBI"),
-    settings={"BEBI": _TWO_MENTORS, "PSBI": _TWO_MENTORS},
-    finding="Beyond the paper (SPEC 1.4): the learner's goal is G1; one mentor goes to G1, a "
+EXPERIMENTS["flagworld-two-mentors"] = _paper(
+    "flagworld-two-mentors",
+    5000,
+    "Beyond the paper (SPEC 1.4): the learner's goal is G1; one mentor goes to G1, a "
     "second to G2. Does watching both (exact joint assignment posterior) beat watching the "
     "G1 mentor alone (the -1-mentor variants)?",
+    domain="flagworld",
+    agents=("Oracle", "BE", "BEBI-1-mentor", "BEBI", "PSBI-1-mentor", "PSBI"),
+    settings={"BEBI": _TWO_MENTORS, "PSBI": _TWO_MENTORS},
     mentors=("flagworld", "flagworld-moved-goal"),
     variants={
         "BEBI-1-mentor": Variant("BEBI", _ONE_MENTOR),
@@ -139,16 +151,14 @@ EXPERIMENTS["flagworld-two-mentors"] = Experiment(
 
 # Beyond the paper: a mentor that also moves diagonally, which no N/E/S/W move of the
 # learner reproduces (SPEC 1.3); BEBI with and without "none of the above".
-EXPERIMENTS["flagworld-diagonal"] = Experiment(
-    name="flagworld-diagonal",
-    domain="flagworld",
-    default=Preset(runs=50, steps=5000),
-    testing=Preset(runs=4, steps=400),
-    agents=("Oracle", "BE", "BEBI", "BEBI-none", "PSBI", "PSBI-none"),
-    settings={},
-    finding="Beyond the paper (SPEC 1.3): the mentor (G1) also moves diagonally. Does BEBI "
+EXPERIMENTS["flagworld-diagonal"] = _paper(
+    "flagworld-diagonal",
+    5000,
+    "Beyond the paper (SPEC 1.3): the mentor (G1) also moves diagonally. Does BEBI "
     "with the ⊥ option (the -none variants) keep the diagonal moves out of its dynamics, "
     "and what do they cost BEBI without it?",
+    domain="flagworld",
+    agents=("Oracle", "BE", "BEBI", "BEBI-none", "PSBI", "PSBI-none"),
     mentors=("flagworld-diagonal",),
     variants={
         "BEBI-none": Variant("BEBI", {"none_of_the_above": True}),
@@ -179,14 +189,12 @@ _ABLATIONS = {
 for _domain, _steps in (("flagworld", 5000), ("nosouth", 3000)):
     for _what, _variants in _ABLATIONS.items():
         _name = f"{_domain}-ablation-{_what}"
-        EXPERIMENTS[_name] = Experiment(
-            name=_name,
+        EXPERIMENTS[_name] = _paper(
+            _name,
+            _steps,
+            f"Ablation (beyond the paper): BEBI's {_what} on {_domain}.",
             domain=_domain,
-            default=Preset(runs=50, steps=_steps),
-            testing=Preset(runs=4, steps=400),
             agents=("Oracle", *_variants),
-            settings={},
-            finding=f"Ablation (beyond the paper): BEBI's {_what} on {_domain}.",
             variants=_variants,
         )
 

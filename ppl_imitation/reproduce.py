@@ -40,6 +40,15 @@ def check_agents(names: tuple[str, ...], experiment: Experiment | None = None) -
         )
 
 
+def _build(experiment: Experiment, name: str, settings: dict):
+    """The experiment's agent `name` (a registry agent or a variant) with `settings`, its
+    learner domain (with the variant's parameters) and the mentors' domains."""
+    learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
+    mentor = [domains.make_domain(m) for m in mentor_domains(experiment)]
+    agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
+    return agent, learner, mentor
+
+
 def run_agents(
     experiment: Experiment,
     key: jax.Array,
@@ -54,12 +63,10 @@ def run_agents(
     check_agents(agent_names, experiment)
     if runs < 1 or steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
-    mentor = [domains.make_domain(name) for name in mentor_domains(experiment)]
     rewards = {}
     for i, name in enumerate(agent_names, 1):
-        learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
         settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
-        agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
+        agent, learner, mentor = _build(experiment, name, settings)
         start = time.perf_counter()
         rewards[name] = harness.run_many(
             key, agent, learner, mentor, num_runs=runs, num_steps=steps
@@ -135,13 +142,9 @@ def none_weight_map(
     """Where the ⊥ weight goes (SPEC 1.3): the final `w_s(⊥)` of the run `run_key` of agent
     `name` (a ⊥-enabled imitator), averaged per cell over its states weighted by the
     mentor's visits, drawn on the map. Returns the `[height, width]` map."""
-    learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
+    agent, learner, mentor = _build(experiment, name, agent_settings(experiment, name))
     if learner.grid is None:
         raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
-    mentor = [domains.make_domain(m) for m in mentor_domains(experiment)]
-    agent = agents.make_agent(
-        registry_agent(experiment, name), learner, **agent_settings(experiment, name)
-    )
     carry, _ = harness.rollout(run_key, agent, learner, mentor, steps)
     posterior = carry.agent_state.posterior
     visits = np.asarray(posterior.mentor_counts).sum(-1)

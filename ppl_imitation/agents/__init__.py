@@ -100,12 +100,17 @@ def _imitation_posterior(
     for name, flag in (("coupled", coupled), ("none_of_the_above", none_of_the_above)):
         if not isinstance(flag, bool):
             raise ValueError(f"{name} must be True or False, got {flag!r}")
+    if _check_int("num_mentors", num_mentors, 1) > 1 and mentor_likelihood != "exact":
+        raise ValueError(
+            f"mentor_likelihood must be 'exact' with num_mentors = {num_mentors} (the joint "
+            f"posterior of several mentors is exact only), got {mentor_likelihood!r}"
+        )
     return DynamicsPosterior(
         imitation=True,
         mentor_likelihood=mentor_likelihood,
         num_likelihood_samples=_check_int("num_likelihood_samples", num_likelihood_samples, 1),
         coupled=coupled,
-        num_mentors=_check_int("num_mentors", num_mentors, 1),
+        num_mentors=num_mentors,
         none_of_the_above=none_of_the_above,
     )
 

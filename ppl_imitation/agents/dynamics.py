@@ -70,16 +70,6 @@ class DynamicsPosterior:
     num_mentors: int = static(1)
     none_of_the_above: bool = static(False)
 
-    def __post_init__(self):
-        if self.num_mentors < 1:
-            raise ValueError(f"num_mentors must be an integer >= 1, got {self.num_mentors!r}")
-        if self.num_mentors > 1 and self.mentor_likelihood != "exact":
-            raise ValueError(
-                f"mentor_likelihood must be 'exact' with num_mentors = {self.num_mentors} "
-                f"(the joint posterior of several mentors is exact only), got "
-                f"{self.mentor_likelihood!r}"
-            )
-
     def init(self, knowledge: Knowledge) -> PosteriorState:
         """No counts; uniform weights."""
         num_states, num_actions, num_slots = knowledge.prior.shape
