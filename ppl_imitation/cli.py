@@ -1,4 +1,4 @@
-"""The `ppl-imitation` command line: list, reproduce, tune, summarize, render.
+"""The `ppl-imitation` command line: list, reproduce, tune, merge, summarize, render.
 
 Bad names or values print one line (`ppl-imitation: error: ...`) and exit with status 2.
 """
@@ -59,6 +59,12 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--seed", type=int, default=0)
     tune.add_argument("--testing", action="store_true", help="tiny preset; nothing written")
 
+    merge = sub.add_parser(
+        "merge", help="join results.nc of one experiment run agent by agent; write all outputs"
+    )
+    merge.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
+    merge.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+
     summ = sub.add_parser("summarize", help="one summary table over several results.nc")
     summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
 
@@ -96,7 +102,7 @@ def _run(args: argparse.Namespace) -> None:
         _list()
     elif args.command == "render":
         print(domains.render(domains.make_domain(args.domain)))
-    elif args.command == "summarize":
+    elif args.command in ("merge", "summarize"):
         import xarray as xr
 
         from ppl_imitation import results
@@ -105,7 +111,12 @@ def _run(args: argparse.Namespace) -> None:
             if not path.is_file():
                 raise ValueError(f"results: no file {str(path)!r}")
         datasets = [xr.load_dataset(path, engine="h5netcdf") for path in args.results]
-        print(results.format_combined(datasets))
+        if args.command == "summarize":
+            print(results.format_combined(datasets))
+        else:
+            paths = reproduce.write_results(results.merge(datasets), args.out)
+            for what, path in paths.items():
+                print(f"{what}: {path}")
     else:
         experiment = get_experiment(args.experiment)
         preset = experiment.testing if args.testing else experiment.default

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+import xarray as xr
 
 from ppl_imitation import agents, domains, harness, plots, results
 from ppl_imitation.experiments import (
@@ -40,7 +41,7 @@ def check_agents(names: tuple[str, ...], experiment: Experiment | None = None) -
         )
 
 
-def _build(experiment: Experiment, name: str, settings: dict):
+def build(experiment: Experiment, name: str, settings: dict):
     """The experiment's agent `name` (a registry agent or a variant) with `settings`, its
     learner domain (with the variant's parameters) and the mentors' domains."""
     learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
@@ -66,7 +67,7 @@ def run_agents(
     rewards = {}
     for i, name in enumerate(agent_names, 1):
         settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
-        agent, learner, mentor = _build(experiment, name, settings)
+        agent, learner, mentor = build(experiment, name, settings)
         start = time.perf_counter()
         rewards[name] = harness.run_many(
             key, agent, learner, mentor, num_runs=runs, num_steps=steps
@@ -113,24 +114,35 @@ def reproduce(
         rewards, experiment=experiment.name, domain=experiment.domain, seed=seed, config=config
     )
     folder = Path(out) / experiment.name
+    paths = {}
+    for name in agent_names:
+        if agent_settings(experiment, name).get("none_of_the_above"):
+            folder.mkdir(parents=True, exist_ok=True)
+            paths[f"none map {name}"] = folder / f"none_map_{name}.png"
+            run_key = jax.random.split(evaluation_key(seed), runs)[0]  # run 0 of `rewards`
+            none_weight_map(
+                experiment, name, run_key=run_key, steps=steps, path=paths[f"none map {name}"]
+            )
+    return write_results(ds, out, progress=progress) | paths
+
+
+def write_results(
+    ds: xr.Dataset, out: Path, progress: Callable[[str], None] = print
+) -> dict[str, Path]:
+    """Write `results.nc`, `curves.png` and `summary.txt` of `ds` under `out/<experiment>`."""
+    folder = Path(out) / ds.attrs["experiment"]
     folder.mkdir(parents=True, exist_ok=True)
     paths = {
         "results": folder / "results.nc",
         "figure": folder / "curves.png",
         "summary": folder / "summary.txt",
     }
-    for name in agent_names:
-        if agent_settings(experiment, name).get("none_of_the_above"):
-            paths[f"none map {name}"] = folder / f"none_map_{name}.png"
-            run_key = jax.random.split(evaluation_key(seed), runs)[0]  # run 0 of `rewards`
-            none_weight_map(
-                experiment, name, run_key=run_key, steps=steps, path=paths[f"none map {name}"]
-            )
     ds.to_netcdf(paths["results"], engine="h5netcdf")
     plots.plot_learning_curves(ds, paths["figure"])
     table = results.format_summary(results.summarize(ds))
     paths["summary"].write_text(
-        f"{experiment.name}: {runs} runs x {steps} steps, seed {seed}\n{table}\n"
+        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
+        f"seed {ds.attrs['seed']}\n{table}\n"
     )
     progress(table)
     return paths
@@ -142,7 +154,7 @@ def none_weight_map(
     """Where the ⊥ weight goes (SPEC 1.3): the final `w_s(⊥)` of the run `run_key` of agent
     `name` (a ⊥-enabled imitator), averaged per cell over its states weighted by the
     mentor's visits, drawn on the map. Returns the `[height, width]` map."""
-    agent, learner, mentor = _build(experiment, name, agent_settings(experiment, name))
+    agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
     if learner.grid is None:
         raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
     carry, _ = harness.rollout(run_key, agent, learner, mentor, steps)

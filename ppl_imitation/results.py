@@ -57,6 +57,49 @@ def make_dataset(
     )
 
 
+MERGED_CONFIG_KEYS = ("agents", "registry_agents", "learner_params")  # per-agent dicts
+
+
+def merge(datasets: list[xr.Dataset]) -> xr.Dataset:
+    """One dataset from results of the same experiment, seed, runs and steps that hold
+    different agents (e.g. a long experiment run one agent per process): rewards are
+    concatenated along `agent` in the given order, the per-agent configuration is joined.
+
+    Paired seeds make this the dataset one run with all agents would give. Raises
+    ValueError naming what differs."""
+    if len(datasets) < 2:
+        raise ValueError(f"datasets: expected at least two to merge, got {len(datasets)}")
+    first = datasets[0]
+    config = json.loads(first.attrs["config"])
+    seen = list(first["agent"].values)
+    for ds in datasets[1:]:
+        for what in ("experiment", "domain", "seed", "window", "versions"):
+            if ds.attrs[what] != first.attrs[what]:
+                raise ValueError(
+                    f"datasets: {what} differs ({first.attrs[what]!r} vs {ds.attrs[what]!r})"
+                )
+        for dim in ("run", "step"):
+            if ds.sizes[dim] != first.sizes[dim]:
+                raise ValueError(
+                    f"datasets: number of {dim}s differs ({first.sizes[dim]} vs {ds.sizes[dim]})"
+                )
+        twice = sorted(set(seen) & set(ds["agent"].values))
+        if twice:
+            raise ValueError(f"datasets: agents {twice} appear in more than one dataset")
+        seen += list(ds["agent"].values)
+        other = json.loads(ds.attrs["config"])
+        for key in set(config) | set(other):
+            if key in MERGED_CONFIG_KEYS:
+                config[key] = config.get(key, {}) | other.get(key, {})
+            elif config.get(key) != other.get(key):
+                raise ValueError(
+                    f"datasets: config {key!r} differs ({config.get(key)!r} vs {other.get(key)!r})"
+                )
+    merged = xr.concat(datasets, dim="agent", combine_attrs="override")
+    merged.attrs["config"] = json.dumps(config, sort_keys=True)
+    return merged
+
+
 class SummaryRow(NamedTuple):
     """One agent's line of the summary table.
 

@@ -5,9 +5,8 @@ import jax
 import numpy as np
 import pytest
 
-from ppl_imitation import agents, domains, harness, model, planning, plots, posterior
+from ppl_imitation import agents, domains, harness, planning, plots
 from tests.test_posterior import np_joint, np_weights
-from validation.validate_posterior import threshold
 
 # A prior this strong puts the posterior on the true dynamics: the Dirichlet draws are within
 # about sqrt(p (1 - p) / CONCENTRATED) ≈ 4e-4 of the true probabilities.
@@ -285,69 +284,3 @@ def test_cell_map_averages_each_cells_states_by_weight():
     np.testing.assert_allclose(weighted[~walls], 0.5)
     assert np.isnan(plots.cell_map(flagworld, no_flags, np.zeros(264))).all()
 
-
-@pytest.mark.slow
-@pytest.mark.parametrize("case", ["none-of-the-above", "two-mentors"])
-def test_numpyro_oracle_matches_the_agents_posterior_on_its_history(case):
-    """NUTS on the NumPyro model (SPEC 1.5, `π_m` enumerated, then `infer_discrete`) at three
-    mentor states of a BEBI history agrees with the agent's exact weights (`π_m` or joint
-    assignment frequencies) and Eq. 3 means, within the threshold of the on-history check (4
-    MCSE, or the Bonferroni bound over the entries). Heterogeneous: the diagonal mentor, ⊥
-    enabled; two mentors: G1 and G2, the exact joint."""
-    flagworld = domains.make_domain("flagworld")
-    if case == "none-of-the-above":
-        mentors = [domains.make_domain("flagworld-diagonal")]
-        settings = {"none_of_the_above": True}
-    else:
-        mentors = [flagworld, domains.make_domain("flagworld-moved-goal")]
-        settings = {"num_mentors": 2}
-    agent = agents.make_agent("BEBI", flagworld, mentor_likelihood="exact", **settings)
-    carry, _ = harness.rollout(jax.random.key(5), agent, flagworld, mentors, 150)
-    state = carry.agent_state.posterior
-    observer_counts = np.asarray(state.observer_counts, float)
-    mentor_counts = np.asarray(state.mentor_counts, float).reshape(-1, *flagworld.succ.shape)
-    weights = np.asarray(state.weights, float)
-    num_states, num_mentors = weights.shape[0], mentor_counts.shape[0]
-    flat_weights = weights.reshape(num_states, -1)  # [S, K] over joint assignments
-    # The three mentor states whose weights are least decided (the least vacuous check).
-    seen = mentor_counts.sum((0, -1)) > 0
-    states = np.argsort(np.where(seen, flat_weights.max(-1), np.inf))[:3]
-    none_prior = flagworld.prior.max(1) if settings.get("none_of_the_above") else None
-    chains = 2
-    result = model.run_nuts(
-        jax.random.key(6),
-        flagworld.prior,
-        observer_counts,
-        mentor_counts,
-        none_prior=none_prior,
-        states=states,
-        num_warmup=500,
-        num_samples=1000,
-        num_chains=chains,
-    )
-    num_choices = weights.shape[-1]
-    draws = result.mentor_action  # [N, J, S']
-    flat = np.ravel_multi_index(tuple(draws[:, j] for j in range(num_mentors)),
-                                (num_choices,) * num_mentors)  # fmt: skip
-    expected = flat_weights[states]  # [S', K]
-    indicators = flat[..., None] == np.arange(expected.shape[-1])
-    indicators = indicators.reshape(chains, -1, *expected.shape)
-    rare = len(draws) * np.minimum(expected, 1 - expected) < 5  # as validate_on_history
-    freq_errors = np.where(rare, 0.0, model.mcse_errors(indicators, expected, "freq"))
-    at = mentor_counts[0][states] if num_mentors == 1 else mentor_counts[:, states]
-    mean, var = posterior.posterior_moments(
-        flagworld.prior[states], observer_counts[states], at, weights[states]
-    )
-    varying = np.asarray(var) > 1e-10
-    D = result.D.reshape(chains, -1, *result.D.shape[1:])
-    mean_errors = model.mcse_errors(D, np.asarray(mean, float), "mean")[varying]
-    limit = threshold(int((~rare).sum()) + int(varying.sum()))
-    assert freq_errors.max() < limit and mean_errors.max() < limit, (
-        freq_errors.max(),
-        mean_errors.max(),
-        limit,
-    )
-    assert result.diagnostics.max_rhat < 1.05 and result.diagnostics.num_divergences == 0
-    assert (~rare).sum() >= 2  # some assignment probabilities were really compared
-    if none_prior is not None:
-        assert weights[seen, -1].max() > 0.5  # ⊥ took the weight somewhere

@@ -182,3 +182,27 @@ def test_reproduce_draws_where_the_none_weight_goes(tmp_path):
     result = _cli("reproduce", name, "--testing", "--agents", *names, "--out", str(tmp_path))
     _check_outputs(result, tmp_path / name, EXPERIMENTS[name], names)
     assert (tmp_path / name / "none_map_BEBI-none.png").stat().st_size > 10_000
+
+
+def test_merge_of_agent_by_agent_runs_equals_one_run_with_all(tmp_path):
+    """Paired seeds: running agents in separate processes and merging gives the same
+    results as one reproduce with all of them."""
+    names = ("Oracle", "EGPS", "BEBI")
+    for folder, agents in (("all", names), ("a", names[:1]), ("b", names[1:])):
+        result = _cli(
+            "reproduce", "chain", "--testing", "--agents", *agents, "--out", str(tmp_path / folder)
+        )
+        assert result.returncode == 0, result.stderr
+    parts = [str(tmp_path / f / "chain" / "results.nc") for f in ("a", "b")]
+    result = _cli("merge", *parts, "--out", str(tmp_path / "merged"))
+    _check_outputs(result, tmp_path / "merged" / "chain", EXPERIMENTS["chain"], names)
+    with (
+        xr.open_dataset(tmp_path / "merged" / "chain" / "results.nc", engine="h5netcdf") as got,
+        xr.open_dataset(tmp_path / "all" / "chain" / "results.nc", engine="h5netcdf") as want,
+    ):
+        np.testing.assert_array_equal(got["reward"].values, want["reward"].values)
+        assert json.loads(got.attrs["config"]) == json.loads(want.attrs["config"])
+    summary = (tmp_path / "merged" / "chain" / "summary.txt").read_text()
+    assert summary == (tmp_path / "all" / "chain" / "summary.txt").read_text()
+    result = _cli("merge", parts[0], parts[0], "--out", str(tmp_path / "twice"))
+    assert result.returncode == 2 and "more than one dataset" in result.stderr

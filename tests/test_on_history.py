@@ -1,7 +1,8 @@
 """The oracle on real histories (`validation/validate_on_history.py`) end to end, `--quick`.
 
-A BEBI run on FlagWorld (120 steps); NUTS on 6 states of its history at steps 60 and 120
-must match the closed form within the threshold of each run: 4 MCSE, or the Bonferroni
+BEBI runs on FlagWorld (120 steps): the paper's agent (NUTS at steps 60 and 120), BEBI with ⊥
+watching the diagonal mentor, and BEBI watching two mentors (step 120). NUTS on 6 states of
+each history must match the closed form within the threshold of each run: 4 MCSE, or the Bonferroni
 bound of a 5% family-wise test over the run's entries when larger
 (`validate_posterior.threshold`). The report's history checks (counts, replay) raise inside
 the script, so a zero exit status means they passed.
@@ -41,16 +42,37 @@ def test_quick_report_on_a_bebi_history(tmp_path):
         assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000, name
     assert report["config"]["quick"] is True and report["config"]["seed"] == 0
 
-    history = report["histories"]["flagworld"]
-    assert history["counts_match_agent"] and history["replay_matches_agent"]
-    assert history["steps"] == [60, 120]
+    histories = report["histories"]
+    assert list(histories) == [
+        "flagworld BEBI",
+        "flagworld-diagonal BEBI-none",
+        "flagworld-two-mentors BEBI",
+    ]
+    for history in histories.values():
+        assert history["counts_match_agent"] and history["replay_matches_agent"]
+    history = histories["flagworld BEBI"]
+    assert history["steps"] == [60, 120] and history["num_mentors"] == 1
     assert history["observer_transitions"][0] < history["observer_transitions"][1] <= 120
+    assert histories["flagworld-diagonal BEBI-none"]["none_of_the_above"]
+    assert histories["flagworld-two-mentors BEBI"]["num_mentors"] == 2
 
-    assert [r["step"] for r in report["oracle"]] == [60, 120]
+    assert [(r["case"], r["step"]) for r in report["oracle"]] == [
+        ("flagworld BEBI", 60),
+        ("flagworld BEBI", 120),
+        ("flagworld-diagonal BEBI-none", 120),
+        ("flagworld-two-mentors BEBI", 120),
+    ]
+    quantities = {
+        "flagworld BEBI": {"mean", "var", "freq"},
+        # ⊥ (SPEC 1.3): the mentor's ⊥ rows are compared too.
+        "flagworld-diagonal BEBI-none": {"mean", "var", "freq", "mean_none", "var_none"},
+        # Two mentors (SPEC 1.4): each mentor's marginal and the joint assignment.
+        "flagworld-two-mentors BEBI": {"mean", "var", "freq", "joint_freq"},
+    }
     for record in report["oracle"]:
-        assert set(record["errors"]) == {"mean", "var", "freq"}
+        assert set(record["errors"]) == quantities[record["case"]]
         assert all(math.isfinite(v) and v >= 0 for v in record["errors"].values())
-        assert record["num_entries"]["mean"] > 0 and record["num_entries"]["freq"] > 0
+        assert all(record["num_entries"][q] > 0 for q in record["errors"])
         # NUTS on the agent's history matches the closed form (fixed keys; the threshold
         # is 4 MCSE or the Bonferroni bound over the run's entries, whichever is larger).
         assert record["threshold"] >= MAX_MCSE
@@ -64,7 +86,11 @@ def test_quick_report_on_a_bebi_history(tmp_path):
         assert set(record["state_categories"]) <= {"overlapping", "decided", "observer_only"}
         assert "overlapping" in record["state_categories"]
         weights = record["agent_weights"]
-        # The agent's exact path is the closed form; its sampled weights are a real estimate.
+        # The agent's exact path is the closed form; its sampled weights are a real estimate
+        # (two mentors: the agent's joint posterior is exact).
         assert weights["exact_path_max_abs"] < 1e-5
-        assert 0 < weights["mean_tv"] <= weights["max_tv"] <= 1
+        if record["case"] == "flagworld-two-mentors BEBI":
+            assert weights["max_tv"] < 1e-5
+        else:
+            assert 0 < weights["mean_tv"] <= weights["max_tv"] <= 1
     assert report["all_within_threshold"]

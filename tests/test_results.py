@@ -68,3 +68,50 @@ def test_combined_summary_has_one_row_per_experiment_and_agent(tmp_path):
 
     assert cli.main(["summarize", str(tmp_path / "a.nc"), str(tmp_path / "b.nc")]) == 0
     assert cli.main(["summarize", str(tmp_path / "missing.nc")]) == 2
+
+
+def test_merge_joins_agents_and_their_settings():
+    rng = np.random.default_rng(2)
+    a, b, c = (rng.random((4, 300)) for _ in range(3))
+
+    def config(names):
+        return {"runs": 4, "agents": {n: {"epsilon": 0.1} for n in names}}
+
+    def part(rewards):
+        return results.make_dataset(
+            rewards, experiment="toy", domain="chain", seed=3, config=config(rewards)
+        )
+
+    merged = results.merge([part({"Oracle": a}), part({"EGPS": b, "BE": c})])
+    whole = part({"Oracle": a, "EGPS": b, "BE": c})
+    assert list(merged["agent"].values) == ["Oracle", "EGPS", "BE"]
+    np.testing.assert_array_equal(merged["reward"].values, whole["reward"].values)
+    np.testing.assert_array_equal(merged["windowed"].values, whole["windowed"].values)
+    assert json.loads(merged.attrs["config"]) == config(["Oracle", "EGPS", "BE"])
+    assert merged.attrs["seed"] == 3 and merged.attrs["experiment"] == "toy"
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"seed": 4}, "seed differs"),
+        ({"experiment": "other"}, "experiment differs"),
+        ({"runs": 5}, "number of runs differs"),
+        ({"agent": "Oracle"}, "more than one dataset"),
+        ({"config": {"runs": 5}}, "config 'runs' differs"),
+    ],
+)
+def test_merge_refuses_results_that_do_not_belong_together(change, match):
+    rng = np.random.default_rng(3)
+    first = _dataset({"Oracle": rng.random((4, 300))})
+    second = results.make_dataset(
+        {change.get("agent", "BE"): rng.random((change.get("runs", 4), 300))},
+        experiment=change.get("experiment", "toy"),
+        domain="chain",
+        seed=change.get("seed", 3),
+        config=change.get("config", {"runs": 4}),
+    )
+    with pytest.raises(ValueError, match=match):
+        results.merge([first, second])
+    with pytest.raises(ValueError, match="at least two"):
+        results.merge([first])

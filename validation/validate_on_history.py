@@ -1,15 +1,20 @@
-"""The NumPyro oracle on real histories: a BEBI run's posterior against NUTS (SPEC 1.5, issue 4).
+"""The NumPyro oracle on real histories: a BEBI run's posterior against NUTS (SPEC 1.5).
 
     python -m validation.validate_on_history [--out results/on_history] [--quick] [--seed 0]
 
-One BEBI run (the paper's agent: Eq. 5 weights from 10 samples) per domain (FlagWorld and
-No-South, the Oracle as mentor) gives the observer's and the mentor's histories. At a few
-steps `t` of the run, the counts of the first `t` transitions are the data of the joint
-model; NUTS on a subset of states (`model.run_nuts(states=...)`, exact there: the posterior
-factorises over states) is compared with the closed form (Eq. 3-4) on the same counts:
-means and variances of `D`, `infer_discrete` frequencies of `π_m`, errors in Monte Carlo
-standard errors (`validate_posterior.oracle_errors`). Then the weights the agent held at `t`
-(sampled, Eq. 5) are compared with the exact ones and with the NUTS frequencies.
+One run of a BEBI agent of the experiment registry per `Case` gives the observer's and the
+mentors' histories: the paper's BEBI (Eq. 5 weights from 10 samples, the Oracle as mentor)
+on FlagWorld and No-South (issue 4), and, beyond the paper (issue 6), BEBI with "none of the
+above" watching the diagonal mentor (`flagworld-diagonal`, `BEBI-none`, SPEC 1.3) and BEBI
+watching two mentors at once with the exact joint assignment posterior
+(`flagworld-two-mentors`, SPEC 1.4). At a few steps `t` of the run, the counts of the first
+`t` transitions are the data of the joint model; NUTS on a subset of states
+(`model.run_nuts(states=...)`, exact there: the posterior factorises over states) is
+compared with the closed form (Eq. 3-4, with ⊥ or `J = 2`) on the same counts: means and
+variances of `D` (and of the mentors' ⊥ rows), `infer_discrete` frequencies of each
+mentor's action (and of the joint assignment), errors in Monte Carlo standard errors. Then
+the weights the agent held at `t` (sampled, Eq. 5; exact for two mentors) are compared with
+the exact ones and with the NUTS frequencies.
 
 The histories are checked: the counts from the trajectory's observations equal the agent's
 counts in the final carry, and a replay of the agent's posterior updates over the
@@ -22,10 +27,11 @@ mentor's candidate actions both keep posterior mass and the mentor counts are la
 posterior of `D` has separated modes (the counts sit on one row or the other) that NUTS
 does not cross, and its `π_m` frequencies are those of the mode it started in. Such states
 (`separated`) are left out of the check, a priori from the closed form; the states checked
-are those with mentor data that are either `decided` (the minority actions hold at most
-`DECIDED_MASS` of the posterior, too little to matter at these sample sizes) or
-`overlapping` (at most `OVERLAP_COUNTS` mentor transitions, so the modes overlap), the most
-split first, then `observer_only` states (observer data only; `w` is the prior there).
+are those with mentor data that are either `decided` (for every mentor, the minority
+candidates, ⊥ included, hold at most `DECIDED_MASS` of the posterior, too little to matter
+at these sample sizes) or `overlapping` (at most `OVERLAP_COUNTS` transitions of every
+mentor, so the modes overlap), the most split first, then `observer_only` states (observer
+data only; `w` is the prior there).
 
 Threshold: per NUTS run, 4 MCSE or the Bonferroni bound of a 5% family-wise test over the
 run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is larger
@@ -51,8 +57,9 @@ import matplotlib
 import numpy as np
 
 from ppl_imitation import harness, model, posterior, results
-from ppl_imitation.agents import make_agent, make_knowledge
-from ppl_imitation.domains import make_domain, mentor_domain
+from ppl_imitation.agents import make_knowledge
+from ppl_imitation.experiments import EXPERIMENTS, agent_settings
+from ppl_imitation.reproduce import build
 from validation.validate_posterior import MAX_MCSE, closed_form, finite, plot_errors, threshold
 
 matplotlib.use("Agg")
@@ -64,23 +71,45 @@ MIN_EXPECTED_COUNT = 5  # π_m entries expected fewer times in the draws are rar
 CATEGORIES = ("overlapping", "decided", "observer_only", "separated")
 
 
+class Case(NamedTuple):
+    """One history: agent `agent` of registry experiment `experiment` (its settings, learner
+    and mentors), compared at `steps` (the run is `max(steps)` long)."""
+
+    experiment: str
+    agent: str
+    steps: tuple[int, ...]
+
+    @property
+    def label(self) -> str:
+        return f"{self.experiment} {self.agent}"
+
+
 class Settings(NamedTuple):
     """Sizes of the report."""
 
-    steps: dict[str, tuple[int, ...]]  # domain -> the steps t compared (the run is max(t) long)
+    cases: tuple[Case, ...]
     max_states: int  # states per NUTS run
     max_observer_only: int  # of which at most this many with observer data only
     nuts: dict  # num_warmup, num_samples, num_chains (vectorised)
 
 
 DEFAULT = Settings(
-    steps={"flagworld": (200, 1000, 5000), "nosouth": (200, 1000, 3000)},
+    cases=(
+        Case("flagworld", "BEBI", (200, 1000, 5000)),
+        Case("nosouth", "BEBI", (200, 1000, 3000)),
+        Case("flagworld-diagonal", "BEBI-none", (200, 1000, 5000)),
+        Case("flagworld-two-mentors", "BEBI", (200, 1000, 5000)),
+    ),
     max_states=24,
     max_observer_only=4,
     nuts=dict(num_warmup=500, num_samples=1000, num_chains=4),
 )
-QUICK = Settings(  # < 1 minute of CPU, for the tests: FlagWorld only, a short history
-    steps={"flagworld": (60, 120)},
+QUICK = Settings(  # about a minute of CPU, for the tests: FlagWorld, short histories
+    cases=(
+        Case("flagworld", "BEBI", (60, 120)),
+        Case("flagworld-diagonal", "BEBI-none", (120,)),
+        Case("flagworld-two-mentors", "BEBI", (120,)),
+    ),
     max_states=6,
     max_observer_only=2,
     nuts=dict(num_warmup=300, num_samples=500, num_chains=2),
@@ -96,16 +125,21 @@ class History(NamedTuple):
     """One BEBI run and what the agent held at the steps compared.
 
     Fields:
+      case: the `Case`.
       domain: the learner's `Domain`.
+      none_prior: `[S, T]` the ⊥ prior the agent used (`max_a n^{s,a}`), or None.
       steps: int `[P]` the steps `t` (transitions counted: the first `t`).
       observer_counts: `[P, S, A, T]` from the trajectory.
-      mentor_counts: `[P, J, S, T]` from the trajectory (`J = 1`).
-      agent_weights: `[P, S, A]` the agent's `w` after `t` steps (its Eq. 5 estimates).
-      exact_path_weights: `[P, S, A]` the same replay with `mentor_likelihood="exact"`.
+      mentor_counts: `[P, J, S, T]` from the trajectory (the `J` mentors the agent models).
+      agent_weights: `[P, S, A']` the agent's `w` after `t` steps (its Eq. 5 estimates), or
+        the joint `[P, S, A', A']` for `J = 2` (exact); `A' = A + 1` with ⊥.
+      exact_path_weights: the same replay with `mentor_likelihood="exact"`.
       total_reward: the learner's reward over the run.
     """
 
+    case: Case
     domain: object
+    none_prior: np.ndarray | None
     steps: np.ndarray
     observer_counts: np.ndarray
     mentor_counts: np.ndarray
@@ -165,41 +199,45 @@ def _replay(key, dynamics, knowledge, obs, steps):
     return final, snapshots
 
 
-def make_history(key, domain_name, steps):
-    """One BEBI run of `max(steps)` steps (paper settings), checked, and its counts at `steps`.
+def make_history(key, case):
+    """One run of `case`'s agent for `max(case.steps)` steps (its experiment's settings),
+    checked, and its counts at `case.steps`.
 
     Raises:
       RuntimeError: when the trajectory's counts or the replayed weights disagree with the
         agent's final state.
     """
-    domain = make_domain(domain_name)
-    agent = make_agent("BEBI", domain)  # mentor_likelihood="sampled", K = 10 (the paper)
-    num_steps = max(steps)
-    carry, trajectory = harness.rollout(
-        key, agent, domain, make_domain(mentor_domain(domain_name)), num_steps
-    )
+    experiment = EXPERIMENTS[case.experiment]
+    agent, domain, mentors = build(experiment, case.agent, agent_settings(experiment, case.agent))
+    dynamics = agent.posterior
+    if not dynamics.imitation:
+        raise ValueError(f"case: {case.label} is not an imitation agent")
+    steps, num_steps, J = case.steps, max(case.steps), dynamics.num_mentors
+    carry, trajectory = harness.rollout(key, agent, domain, mentors, num_steps)
     final = jax.tree.map(np.asarray, carry.agent_state.posterior)
     counts = [history_counts(trajectory.obs, t, domain.prior.shape) for t in steps]
     observer_counts = np.stack([c[0] for c in counts])
-    mentor_counts = np.stack([c[1] for c in counts])
+    mentor_counts = np.stack([c[1][:J] for c in counts])  # the mentors the agent models
     last = history_counts(trajectory.obs, num_steps, domain.prior.shape)
     if not (
         np.array_equal(last[0], final.observer_counts)
-        and np.array_equal(last[1][0], final.mentor_counts)
+        and np.array_equal(last[1][:J], final.mentor_counts.reshape(last[1][:J].shape))
     ):
-        raise RuntimeError(f"{domain_name}: trajectory counts differ from the agent's counts")
+        raise RuntimeError(f"{case.label}: trajectory counts differ from the agent's counts")
 
     knowledge = make_knowledge(domain)
     steps_array = jnp.asarray(steps)
-    replayed, snapshots = _replay(key, agent.posterior, knowledge, trajectory.obs, steps_array)
+    replayed, snapshots = _replay(key, dynamics, knowledge, trajectory.obs, steps_array)
     if not all(
         np.array_equal(np.asarray(x), y) for x, y in zip(replayed, final, strict=True)
     ) or not np.array_equal(np.asarray(snapshots.observer_counts), observer_counts):
-        raise RuntimeError(f"{domain_name}: the replay does not reproduce the agent's posterior")
-    exact_path = dataclasses.replace(agent.posterior, mentor_likelihood="exact")
+        raise RuntimeError(f"{case.label}: the replay does not reproduce the agent's posterior")
+    exact_path = dataclasses.replace(dynamics, mentor_likelihood="exact")
     _, exact_snapshots = _replay(key, exact_path, knowledge, trajectory.obs, steps_array)
     return History(
+        case=case,
         domain=domain,
+        none_prior=np.asarray(domain.prior.max(1)) if dynamics.none_of_the_above else None,
         steps=np.asarray(steps),
         observer_counts=observer_counts,
         mentor_counts=mentor_counts,
@@ -218,14 +256,15 @@ def categorise(observer_counts, mentor_counts, weights):
     """Each state's category (`CATEGORIES`, or "" without data) for the NUTS check.
 
     Args:
-      observer_counts: `[S, A, T]`; mentor_counts: `[S, T]`; weights: exact `[S, A]`.
+      observer_counts: `[S, A, T]`; mentor_counts: `[J, S, T]`; weights: exact marginals
+        `[J, S, A']`.
 
     Returns:
       str `[S]`.
     """
-    mentor_steps = mentor_counts.sum(-1)
-    minority = 1 - weights.max(-1)
-    category = np.full(len(weights), "", dtype=object)
+    mentor_steps = mentor_counts.sum(-1).max(0)
+    minority = minority_mass(weights)
+    category = np.full(len(minority), "", dtype=object)
     category[observer_counts.sum((1, 2)) > 0] = "observer_only"
     has_mentor = mentor_steps > 0
     category[has_mentor] = "separated"
@@ -234,15 +273,21 @@ def categorise(observer_counts, mentor_counts, weights):
     return category
 
 
+def minority_mass(weights):
+    """`[S]`: the largest mass, over mentors, off each mentor's top candidate."""
+    return (1 - weights.max(-1)).max(0)
+
+
 def choose_states(observer_counts, mentor_counts, weights, max_states, max_observer_only):
     """The states NUTS runs on: mentor states it can check, the most split first, then the
     observer-only states with the most data (at least two states: `run_nuts` needs them).
+    Arguments as `categorise`'s.
 
     Returns:
       `(states, category)`: int `[S']` and the category of every state `[S]`.
     """
     category = categorise(observer_counts, mentor_counts, weights)
-    minority = 1 - weights.max(-1)
+    minority = minority_mass(weights)
     checkable = np.flatnonzero(np.isin(category, ["overlapping", "decided"]))
     checkable = checkable[np.argsort(-minority[checkable], kind="stable")]
     observer_only = np.flatnonzero(category == "observer_only")
@@ -262,6 +307,10 @@ def choose_states(observer_counts, mentor_counts, weights, max_states, max_obser
 
 def weight_errors(agent_weights, exact, mentor_states):
     """The agent's weights against the exact ones at `mentor_states`.
+
+    Args:
+      agent_weights, exact: `[S, K]` over the candidates (`K = A'`) or, for two mentors, the
+        joint assignments (`K = A'^2`).
 
     Returns:
       dict: total-variation distances per state (mean, median, max), the largest `|ŵ - w|`,
@@ -290,62 +339,89 @@ def _max_abs(x, y):
     return float(np.abs(x - y).max()) if np.size(x) else 0.0
 
 
-def mean_shift(prior, observer_counts, mentor_counts, agent_weights, exact, mentor_states):
-    """Largest shift of the Eq. 3 mean of `D` from the agent's weights, in posterior sds."""
-    if len(mentor_states) == 0:
+def mean_shift(prior, observer_counts, mentor_counts, agent_weights, exact):
+    """Largest shift of the Eq. 3 mean of `D` from the agent's weights, in posterior sds.
+
+    All at the same states: `prior`, `observer_counts` `[S', A, T]`, `mentor_counts` `[S', T]`
+    (or `[J, S', T]`), weights in the agent's layout (`[S', A']` or the joint)."""
+    if len(prior) == 0:
         return 0.0
-    args = (prior[mentor_states], observer_counts[mentor_states], mentor_counts[mentor_states])
-    mean_agent, _ = posterior.posterior_moments(*args, agent_weights[mentor_states])
+    args = (prior, observer_counts, mentor_counts)
+    mean_agent, _ = posterior.posterior_moments(*args, agent_weights)
     mean_exact, var_exact = map(np.asarray, posterior.posterior_moments(*args, exact))
     varying = var_exact > 0
     shift = np.abs(np.asarray(mean_agent) - mean_exact)[varying] / np.sqrt(var_exact[varying])
     return float(shift.max())
 
 
+def assignment_frequencies(mentor_action, num_choices):
+    """NUTS frequencies `[S', K]` of each state's assignment (one candidate per mentor, `K =
+    num_choices ** J`, the agent's joint layout flattened) from draws `[N, J, S']`."""
+    num_mentors = mentor_action.shape[1]
+    flat = np.ravel_multi_index(tuple(mentor_action[:, j] for j in range(num_mentors)),
+                                (num_choices,) * num_mentors)  # fmt: skip
+    return np.mean(flat[..., None] == np.arange(num_choices**num_mentors), 0)
+
+
 def state_errors(result, exact):
     """Errors (MCSE units) of a `NutsResult` against the closed form, the largest per state.
 
-    Means and variances over the entries of `D` that are not constant; `π_m` frequencies
-    over the entries whose expected count `N min(w, 1 - w)` in the `N` draws is at least
-    `MIN_EXPECTED_COUNT` (the others are rare events: one draw of an action with `w = 1e-5`
-    is 7 "MCSE" from it, so their MCSE is no normal error bar; their draws are counted).
+    Means and variances over the entries of `D` (and of the mentors' ⊥ rows) that are not
+    constant; frequencies of each mentor's candidate (`freq`) and, for two mentors, of the
+    joint assignment (`joint_freq`) over the entries whose expected count `N min(w, 1 - w)`
+    in the `N` draws is at least `MIN_EXPECTED_COUNT` (the others are rare events: one draw
+    of an action with `w = 1e-5` is 7 "MCSE" from it, so their MCSE is no normal error bar;
+    their draws are counted).
 
     Args:
       result: `NutsResult` on the states `S'`.
-      exact: `closed_form` at those states (`mean`, `var` `[S', A, T]`, `weights [1, S', A]`).
+      exact: `closed_form` at those states (`mean`, `var` `[S', A, T]`, `weights [J, S', A']`,
+        `joint [S', A', A']` for two mentors, `mean_none`, `var_none` `[J, S', T]` with ⊥).
 
     Returns:
       `(errors, num_entries, rare)`: dicts quantity -> `[S']` largest error per state (0
       without entries) and -> number of entries compared; `rare`: the rare entries' number,
-      draws of them and expected draws.
+      draws of them and expected draws (over `freq` and `joint_freq`).
     """
     chains = result.num_chains
 
     def by_chain(x):
         return x.reshape((chains, -1) + x.shape[1:])
 
+    compared = {}  # quantity -> (errors, compared), the state axis first
     D = by_chain(result.D)  # [C, N, S', A, T]
-    varying = exact["var"] > 0
-    errors = {
-        "mean": np.where(varying, model.mcse_errors(D, exact["mean"], "mean"), 0.0),
-        "var": np.where(varying, model.mcse_errors(D, exact["var"], "var"), 0.0),
-    }
-    entries = {"mean": int(varying.sum()), "var": int(varying.sum())}
-    weights = exact["weights"][0]  # [S', A]
-    indicators = by_chain(result.mentor_action)[:, :, 0, :, None] == np.arange(weights.shape[-1])
+    for q in ("mean", "var"):
+        compared[q] = (model.mcse_errors(D, exact[q], q), exact["var"] > 0)
+    if "mean_none" in exact:
+        D_none = by_chain(result.D_none)  # [C, N, J, S', T]
+        for q in ("mean", "var"):
+            errors = model.mcse_errors(D_none, exact[f"{q}_none"], q)
+            varying = np.moveaxis(exact["var_none"] > 0, 1, 0)
+            compared[f"{q}_none"] = (np.moveaxis(errors, 1, 0), varying)
+    actions = by_chain(result.mentor_action)  # [C, N, J, S']
+    choices = np.arange(exact["weights"].shape[-1])
+    probabilities = {"freq": (actions[..., None] == choices, exact["weights"], 1)}
+    if "joint" in exact:
+        pairs = (actions[:, :, 0, :, None, None] == choices[:, None]) & (
+            actions[:, :, 1, :, None, None] == choices
+        )
+        probabilities["joint_freq"] = (pairs, exact["joint"], 0)
     num_draws = result.mentor_action.shape[0]
-    rare = num_draws * np.minimum(weights, 1 - weights) < MIN_EXPECTED_COUNT
-    errors["freq"] = np.where(rare, 0.0, model.mcse_errors(indicators, weights, "freq"))
-    entries["freq"] = int((~rare).sum())
-    errors = {k: v.reshape(len(v), -1).max(-1) for k, v in errors.items()}
-    hits = indicators.sum((0, 1))
-    rare_draws = np.where(weights < 0.5, hits, num_draws - hits)[rare]
-    expected = num_draws * np.minimum(weights, 1 - weights)[rare]
-    rare_summary = dict(
-        num_entries=int(rare.sum()),
-        draws=int(rare_draws.sum()),
-        expected_draws=float(expected.sum()),
-    )
+    rare_summary = dict(num_entries=0, draws=0, expected_draws=0.0)
+    for q, (indicators, p, state_axis) in probabilities.items():
+        rare = num_draws * np.minimum(p, 1 - p) < MIN_EXPECTED_COUNT
+        errors = model.mcse_errors(indicators, p, "freq")
+        compared[q] = (np.moveaxis(errors, state_axis, 0), np.moveaxis(~rare, state_axis, 0))
+        hits = indicators.sum((0, 1))
+        rare_summary["num_entries"] += int(rare.sum())
+        rare_summary["draws"] += int(np.where(p < 0.5, hits, num_draws - hits)[rare].sum())
+        rare_summary["expected_draws"] += float((num_draws * np.minimum(p, 1 - p))[rare].sum())
+    num_states = D.shape[2]
+    errors = {
+        q: np.where(mask, e, 0.0).reshape(num_states, -1).max(-1)
+        for q, (e, mask) in compared.items()
+    }
+    entries = {q: int(mask.sum()) for q, (_, mask) in compared.items()}
     return errors, entries, rare_summary
 
 
@@ -363,24 +439,27 @@ def state_rhat(result, prior):
 
 def compare_step(key, history, p, settings):
     """NUTS and the agent's weights against the closed form at `history.steps[p]`."""
-    domain = history.domain
+    domain, case = history.domain, history.case
     t = int(history.steps[p])
     problem = dict(
         prior=domain.prior,
         observer_counts=history.observer_counts[p],
         mentor_counts=history.mentor_counts[p],
     )
-    exact = closed_form(problem)  # all states: weights [1, S, A], mean, var [S, A, T]
-    weights = exact["weights"][0]
+    if history.none_prior is not None:
+        problem["none_prior"] = history.none_prior
+    exact = closed_form(problem)  # all states: weights [J, S, A'], mean, var [S, A, T], ...
+    weights = exact["weights"]
+    num_mentors, num_states = weights.shape[:2]
     states, category = choose_states(
         problem["observer_counts"],
-        problem["mentor_counts"][0],
+        problem["mentor_counts"],
         weights,
         settings.max_states,
         settings.max_observer_only,
     )
     print(
-        f"[{domain.name} t={t}] "
+        f"[{case.label} t={t}] "
         + ", ".join(f"{c} {np.sum(category == c)}" for c in CATEGORIES)
         + f"; NUTS on {len(states)} states",
         flush=True,
@@ -389,13 +468,18 @@ def compare_step(key, history, p, settings):
     result = model.run_nuts(key, **problem, states=states, **settings.nuts)
     seconds = time.perf_counter() - start
     at_states = dict(mean=exact["mean"][states], var=exact["var"][states])
-    at_states["weights"] = exact["weights"][:, states]
+    at_states["weights"] = weights[:, states]
+    if "joint" in exact:
+        at_states["joint"] = exact["joint"][states]
+    if "mean_none" in exact:
+        for q in ("mean_none", "var_none"):
+            at_states[q] = exact[q][:, states]
     errors, entries, rare = state_errors(result, at_states)
     rhat = state_rhat(result, domain.prior[states])
     S, A, T = domain.prior.shape
     record = dict(
-        kind=f"{domain.name} t={t}",
-        sizes=dict(S=len(states), A=A, T=T, J=1),
+        kind=f"{case.label} t={t}",
+        sizes=dict(S=len(states), A=A, T=T, J=num_mentors),
         errors={k: float(v.max()) for k, v in errors.items()},
         num_entries=entries,
         max_error=max(float(v.max()) for v in errors.values()),
@@ -418,11 +502,20 @@ def compare_step(key, history, p, settings):
         flush=True,
     )
 
-    mentor_states = np.flatnonzero(problem["mentor_counts"][0].sum(-1) > 0)
+    # The agent's layout: w [S, A'] for one mentor, the joint [S, A', A'] for two.
+    exact_agent = weights[0] if num_mentors == 1 else exact["joint"]
+    flat_exact = exact_agent.reshape(num_states, -1)
     agent = history.agent_weights[p]
-    frequencies = np.mean(result.mentor_action[:, 0, :, None] == np.arange(weights.shape[-1]), 0)
+    flat_agent = agent.reshape(num_states, -1)
+    mentor_at = problem["mentor_counts"][0] if num_mentors == 1 else problem["mentor_counts"]
+    mentor_states = np.flatnonzero(problem["mentor_counts"].sum((0, -1)) > 0)
+    frequencies = assignment_frequencies(result.mentor_action, weights.shape[-1])
     checked = np.isin(states, mentor_states)  # [S'], the NUTS states with mentor data
+    ms = mentor_states
     record.update(
+        case=case.label,
+        experiment=case.experiment,
+        agent=case.agent,
         domain=domain.name,
         step=t,
         states=states.tolist(),
@@ -430,29 +523,33 @@ def compare_step(key, history, p, settings):
         state_errors={k: v.tolist() for k, v in errors.items()},
         state_rhat=rhat.tolist(),
         category_counts={c: int(np.sum(category == c)) for c in CATEGORIES},
-        mentor_steps=[int(problem["mentor_counts"][0, s].sum()) for s in states],
-        exact_weights=weights[states].tolist(),
-        nuts_frequencies=frequencies.tolist(),
+        mentor_steps=problem["mentor_counts"][:, states].sum(-1).T.tolist(),  # [S', J]
+        exact_weights=weights[:, states].tolist(),  # [J, S', A'] marginals
+        nuts_frequencies=frequencies.tolist(),  # [S', K] assignments
         agent_weights=dict(
-            **weight_errors(agent, weights, mentor_states),
+            **weight_errors(flat_agent, flat_exact, ms),
             max_mean_shift_sd=mean_shift(
-                domain.prior,
-                problem["observer_counts"],
-                problem["mentor_counts"][0],
-                agent,
-                weights[mentor_states],
-                mentor_states,
+                domain.prior[ms],
+                problem["observer_counts"][ms],
+                mentor_at[..., ms, :],
+                agent[ms],
+                exact_agent[ms],
             ),
             # On the NUTS states with mentor data: the agent's and NUTS's largest |error|.
-            nuts_states_max_abs=_max_abs(agent[states][checked], weights[states][checked]),
-            vs_nuts_max_abs=_max_abs(agent[states][checked], frequencies[checked]),
-            nuts_vs_exact_max_abs=_max_abs(frequencies[checked], weights[states][checked]),
-            exact_path_max_abs=float(np.abs(history.exact_path_weights[p] - weights).max()),
+            nuts_states_max_abs=_max_abs(flat_agent[states][checked], flat_exact[states][checked]),
+            vs_nuts_max_abs=_max_abs(flat_agent[states][checked], frequencies[checked]),
+            nuts_vs_exact_max_abs=_max_abs(frequencies[checked], flat_exact[states][checked]),
+            exact_path_max_abs=float(np.abs(history.exact_path_weights[p] - exact_agent).max()),
         ),
     )
+    if history.none_prior is not None:  # where ⊥ holds the mentor's weight
+        record["none_weight"] = dict(
+            mean_at_mentor_states=float(weights[0, ms, -1].mean()) if len(ms) else 0.0,
+            max_at_checked_states=float(weights[0, states[checked], -1].max(initial=0.0)),
+        )
     a = record["agent_weights"]
     print(
-        f"  agent's sampled weights at {a['num_states']} mentor states: TV mean "
+        f"  agent's weights at {a['num_states']} mentor states: TV mean "
         f"{a.get('mean_tv', 0):.3f}, max {a.get('max_tv', 0):.3f}; top action wrong at "
         f"{100 * a.get('top_action_differs', 0):.0f}% of {a.get('num_clear', 0)}; "
         f"on the NUTS states max |error| {a['nuts_states_max_abs']:.3f} "
@@ -461,9 +558,9 @@ def compare_step(key, history, p, settings):
         flush=True,
     )
     scatter = dict(
-        exact=weights[mentor_states].ravel(),
-        agent=agent[mentor_states].ravel(),
-        nuts_exact=weights[states[checked]].ravel(),
+        exact=flat_exact[ms].ravel(),
+        agent=flat_agent[ms].ravel(),
+        nuts_exact=flat_exact[states[checked]].ravel(),
         nuts=frequencies[checked].ravel(),
     )
     return record, scatter
@@ -474,23 +571,31 @@ def compare_step(key, history, p, settings):
 # ---------------------------------------------------------------------------------------------
 
 
-def plot_weights(scatters, path):
-    """Per domain: the agent's sampled weights and the NUTS frequencies against exact `w`."""
-    domains = list(dict.fromkeys(d for d, _ in scatters))
-    fig, axes = plt.subplots(1, len(domains), figsize=(5.2 * len(domains), 4.8), squeeze=False)
-    for ax, name in zip(axes[0], domains, strict=True):
-        keys = [k for k in scatters if k[0] == name]
-        for n, (_, t) in enumerate(keys):
+def plot_weights(scatters, histories, path):
+    """Per case: the agent's weights and the NUTS frequencies against the exact ones (the
+    candidates' `w`, or the joint assignments' for two mentors), two cases per row."""
+    cases = list(dict.fromkeys(c for c, _ in scatters))
+    cols = min(2, len(cases))
+    rows = -(-len(cases) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.6 * cols, 4.8 * rows), squeeze=False)
+    for ax in axes.flat[len(cases) :]:
+        ax.set_visible(False)
+    for ax, name in zip(axes.flat[: len(cases)], cases, strict=True):
+        two = histories[name]["num_mentors"] == 2
+        estimator = "exact joint" if two else "Eq. 5, K=10"
+        for n, (_, t) in enumerate(k for k in scatters if k[0] == name):
             points = scatters[name, t]
-            label = f"agent (Eq. 5, K=10), t={t}"
+            label = f"agent ({estimator}), t={t}"
             ax.scatter(points["exact"], points["agent"], s=14, alpha=0.6, c=f"C{n}", label=label)
             label = f"NUTS frequency, t={t}"
             ax.scatter(
                 points["nuts_exact"], points["nuts"], s=22, marker="x", c=f"C{n}", label=label
             )
         ax.plot([0, 1], [0, 1], "k-", lw=0.6)
-        ax.set(xlim=(-0.03, 1.03), ylim=(-0.03, 1.03), xlabel="exact w_s(a) (Eq. 4)")
-        ax.set(ylabel="estimate", title=f"{name}: mentor-action weights at mentor states")
+        what = "P(assignment | H), joint" if two else "w_s(a) (Eq. 4)"
+        ax.set(xlim=(-0.03, 1.03), ylim=(-0.03, 1.03), xlabel=f"exact {what}")
+        title = "joint assignment" if two else "mentor-action"
+        ax.set(ylabel="estimate", title=f"{name}: {title} weights at mentor states")
         ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -505,7 +610,7 @@ def plot_weights(scatters, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/on_history"))
-    parser.add_argument("--quick", action="store_true", help="the < 1 minute version")
+    parser.add_argument("--quick", action="store_true", help="the small version (tests)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     settings = QUICK if args.quick else DEFAULT
@@ -514,12 +619,16 @@ def main(argv=None):
     key_runs, key_nuts = jax.random.split(jax.random.key(args.seed))
 
     records, scatters, histories = [], {}, {}
-    for d, name in enumerate(settings.steps):
-        steps = settings.steps[name]
-        print(f"BEBI on {name}: one run of {max(steps)} steps", flush=True)
+    for d, case in enumerate(settings.cases):
+        steps = case.steps
+        print(f"{case.label}: one run of {max(steps)} steps", flush=True)
         run_start = time.perf_counter()
-        history = make_history(jax.random.fold_in(key_runs, d), name, steps)
-        histories[name] = dict(
+        history = make_history(jax.random.fold_in(key_runs, d), case)
+        histories[case.label] = dict(
+            experiment=case.experiment,
+            agent=case.agent,
+            num_mentors=int(history.mentor_counts.shape[1]),
+            none_of_the_above=history.none_prior is not None,
             steps=list(steps),
             total_reward=history.total_reward,
             observer_transitions=[int(c.sum()) for c in history.observer_counts],
@@ -532,17 +641,24 @@ def main(argv=None):
             key = jax.random.fold_in(jax.random.fold_in(key_nuts, d), p)
             record, scatter = compare_step(key, history, p, settings)
             records.append(record)
-            scatters[(name, t)] = scatter
+            scatters[(case.label, t)] = scatter
 
     plot_errors(records, args.out / "oracle_errors.png")
-    plot_weights(scatters, args.out / "agent_weights.png")
+    plot_weights(scatters, histories, args.out / "agent_weights.png")
     seconds = time.perf_counter() - start
     report = dict(
         config=dict(
             seed=args.seed,
             quick=args.quick,
-            agent="BEBI (mentor_likelihood='sampled', num_likelihood_samples=10)",
-            steps=settings.steps,
+            cases={
+                c.label: dict(
+                    experiment=c.experiment,
+                    agent=c.agent,
+                    settings=agent_settings(EXPERIMENTS[c.experiment], c.agent),
+                    steps=list(c.steps),
+                )
+                for c in settings.cases
+            },
             max_states=settings.max_states,
             max_observer_only=settings.max_observer_only,
             nuts=settings.nuts,
