@@ -64,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     merge.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     merge.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    merge.add_argument(
+        "--agents", nargs="+", help="agents to keep, in this order (default: all, experiment order)"
+    )
 
     summ = sub.add_parser("summarize", help="one summary table over several results.nc")
     summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
@@ -114,7 +117,17 @@ def _run(args: argparse.Namespace) -> None:
         if args.command == "summarize":
             print(results.format_combined(datasets))
         else:
-            paths = reproduce.write_results(results.merge(datasets), args.out)
+            merged = results.merge(datasets)
+            present = [str(a) for a in merged["agent"].values]
+            if args.agents:
+                missing = [a for a in args.agents if a not in present]
+                if missing:
+                    raise ValueError(f"agents: {missing} not in the results; they hold {present}")
+                order = args.agents
+            else:  # the experiment's agents in its order, then the others as given
+                known = EXPERIMENTS[merged.attrs["experiment"]].agents
+                order = [a for a in known if a in present] + [a for a in present if a not in known]
+            paths = reproduce.write_results(merged.sel(agent=order), args.out)
             for what, path in paths.items():
                 print(f"{what}: {path}")
     else:

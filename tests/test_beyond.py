@@ -283,4 +283,3 @@ def test_cell_map_averages_each_cells_states_by_weight():
     weighted = plots.cell_map(flagworld, no_flags, 1 + 6 * no_flags)  # 7 : 7 x 1
     np.testing.assert_allclose(weighted[~walls], 0.5)
     assert np.isnan(plots.cell_map(flagworld, no_flags, np.zeros(264))).all()
-

@@ -193,7 +193,7 @@ def test_merge_of_agent_by_agent_runs_equals_one_run_with_all(tmp_path):
             "reproduce", "chain", "--testing", "--agents", *agents, "--out", str(tmp_path / folder)
         )
         assert result.returncode == 0, result.stderr
-    parts = [str(tmp_path / f / "chain" / "results.nc") for f in ("a", "b")]
+    parts = [str(tmp_path / f / "chain" / "results.nc") for f in ("b", "a")]  # out of order
     result = _cli("merge", *parts, "--out", str(tmp_path / "merged"))
     _check_outputs(result, tmp_path / "merged" / "chain", EXPERIMENTS["chain"], names)
     with (
@@ -201,8 +201,17 @@ def test_merge_of_agent_by_agent_runs_equals_one_run_with_all(tmp_path):
         xr.open_dataset(tmp_path / "all" / "chain" / "results.nc", engine="h5netcdf") as want,
     ):
         np.testing.assert_array_equal(got["reward"].values, want["reward"].values)
+        want_reward = want["reward"].values
         assert json.loads(got.attrs["config"]) == json.loads(want.attrs["config"])
     summary = (tmp_path / "merged" / "chain" / "summary.txt").read_text()
     assert summary == (tmp_path / "all" / "chain" / "summary.txt").read_text()
     result = _cli("merge", parts[0], parts[0], "--out", str(tmp_path / "twice"))
     assert result.returncode == 2 and "more than one dataset" in result.stderr
+    result = _cli("merge", *parts, "--agents", "BEBI", "Oracle", "--out", str(tmp_path / "some"))
+    with xr.open_dataset(tmp_path / "some" / "chain" / "results.nc", engine="h5netcdf") as got:
+        assert list(got["agent"].values) == ["BEBI", "Oracle"]
+        np.testing.assert_array_equal(
+            got["reward"].values, want_reward[[names.index("BEBI"), names.index("Oracle")]]
+        )
+    result = _cli("merge", *parts, "--agents", "EGBS", "--out", str(tmp_path / "none"))
+    assert result.returncode == 2 and "'EGBS'" in result.stderr

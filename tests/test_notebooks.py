@@ -19,7 +19,7 @@ Committed notebooks carry no outputs, execution counts, timings or widget state.
 
 The README's thumbnails (`docs/figures/notebooks/`, one key figure per notebook, QUICK mode):
 
-    .venv/bin/python -m tests.test_notebooks --thumbnails
+    .venv/bin/python -m tests.test_notebooks --thumbnails [FILE.ipynb ...]   # default: all
 """
 
 import base64
@@ -162,12 +162,13 @@ def test_notebook_runs_full(path, jupyter_path):
     _execute(path, jupyter_path, quick=False)
 
 
-def write_thumbnails() -> None:
-    """Run every notebook (QUICK) and write its key figure to `THUMBNAIL_DIR/<name>.png`."""
+def write_thumbnails(paths=NOTEBOOKS) -> None:
+    """Run the notebooks (QUICK; default: all) and write each key figure to
+    `THUMBNAIL_DIR/<name>.png`."""
     THUMBNAIL_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as root:
         jupyter = _kernel_spec(Path(root))
-        for path in NOTEBOOKS:
+        for path in paths:
             print(f"running {path.relative_to(ROOT)}", flush=True)
             nb = _execute(path, jupyter, quick=True)
             images = [
@@ -186,9 +187,10 @@ def write_thumbnails() -> None:
 
 
 def main(argv: list[str]) -> int:
-    """`--strip [FILE...]`: strip notebooks (default: all); `--thumbnails`: README figures."""
-    if argv == ["--thumbnails"]:
-        write_thumbnails()
+    """`--strip [FILE...]`: strip notebooks; `--thumbnails [FILE...]`: their README figures
+    (default: all notebooks)."""
+    if argv and argv[0] == "--thumbnails":
+        write_thumbnails([Path(name).resolve() for name in argv[1:]] or NOTEBOOKS)
         return 0
     if not argv or argv[0] != "--strip":
         print(__doc__)

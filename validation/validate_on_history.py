@@ -31,7 +31,13 @@ are those with mentor data that are either `decided` (for every mentor, the mino
 candidates, ⊥ included, hold at most `DECIDED_MASS` of the posterior, too little to matter
 at these sample sizes) or `overlapping` (at most `OVERLAP_COUNTS` transitions of every
 mentor, so the modes overlap), the most split first, then `observer_only` states (observer
-data only; `w` is the prior there).
+data only; `w` is the prior there). With ⊥, a state where ⊥ is a mentor's top candidate
+and that mentor has more than `OVERLAP_COUNTS` transitions is `separated` even when ⊥ holds
+all but `DECIDED_MASS`: the ⊥ row is pinned by the mentor's counts alone, and every action
+row the observer's data leave loose at that state can absorb those counts instead, a
+minority mode NUTS falls into from its random start and does not leave (the first full run
+of this report, before the rule, had R-hat 1.09 to 1.73 and errors up to 245 MCSE at all
+six such states it ran, and R-hat <= 1.003 at the decided states where an action was top).
 
 Threshold: per NUTS run, 4 MCSE or the Bonferroni bound of a 5% family-wise test over the
 run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is larger
@@ -252,12 +258,12 @@ def make_history(key, case):
 # ---------------------------------------------------------------------------------------------
 
 
-def categorise(observer_counts, mentor_counts, weights):
+def categorise(observer_counts, mentor_counts, weights, none_of_the_above=False):
     """Each state's category (`CATEGORIES`, or "" without data) for the NUTS check.
 
     Args:
       observer_counts: `[S, A, T]`; mentor_counts: `[J, S, T]`; weights: exact marginals
-        `[J, S, A']`.
+        `[J, S, A']`; none_of_the_above: the last candidate is ⊥.
 
     Returns:
       str `[S]`.
@@ -268,7 +274,12 @@ def categorise(observer_counts, mentor_counts, weights):
     category[observer_counts.sum((1, 2)) > 0] = "observer_only"
     has_mentor = mentor_steps > 0
     category[has_mentor] = "separated"
-    category[has_mentor & (minority <= DECIDED_MASS)] = "decided"
+    decided = minority <= DECIDED_MASS
+    if none_of_the_above:  # ⊥ on top with many counts: loose action rows are minority modes
+        many = mentor_counts.sum(-1) > OVERLAP_COUNTS  # [J, S]
+        none_top = weights.argmax(-1) == weights.shape[-1] - 1
+        decided &= ~np.any(many & none_top, axis=0)
+    category[has_mentor & decided] = "decided"
     category[has_mentor & (mentor_steps <= OVERLAP_COUNTS)] = "overlapping"
     return category
 
@@ -278,7 +289,9 @@ def minority_mass(weights):
     return (1 - weights.max(-1)).max(0)
 
 
-def choose_states(observer_counts, mentor_counts, weights, max_states, max_observer_only):
+def choose_states(
+    observer_counts, mentor_counts, weights, max_states, max_observer_only, none_of_the_above
+):
     """The states NUTS runs on: mentor states it can check, the most split first, then the
     observer-only states with the most data (at least two states: `run_nuts` needs them).
     Arguments as `categorise`'s.
@@ -286,7 +299,7 @@ def choose_states(observer_counts, mentor_counts, weights, max_states, max_obser
     Returns:
       `(states, category)`: int `[S']` and the category of every state `[S]`.
     """
-    category = categorise(observer_counts, mentor_counts, weights)
+    category = categorise(observer_counts, mentor_counts, weights, none_of_the_above)
     minority = minority_mass(weights)
     checkable = np.flatnonzero(np.isin(category, ["overlapping", "decided"]))
     checkable = checkable[np.argsort(-minority[checkable], kind="stable")]
@@ -457,6 +470,7 @@ def compare_step(key, history, p, settings):
         weights,
         settings.max_states,
         settings.max_observer_only,
+        none_of_the_above=history.none_prior is not None,
     )
     print(
         f"[{case.label} t={t}] "
@@ -595,7 +609,8 @@ def plot_weights(scatters, histories, path):
         what = "P(assignment | H), joint" if two else "w_s(a) (Eq. 4)"
         ax.set(xlim=(-0.03, 1.03), ylim=(-0.03, 1.03), xlabel=f"exact {what}")
         title = "joint assignment" if two else "mentor-action"
-        ax.set(ylabel="estimate", title=f"{name}: {title} weights at mentor states")
+        ax.set_ylabel("estimate")
+        ax.set_title(f"{name}\n{title} weights at mentor states", fontsize=10)
         ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
