@@ -120,14 +120,11 @@ def _run(args: argparse.Namespace) -> None:
             merged = results.merge(datasets)
             present = [str(a) for a in merged["agent"].values]
             if args.agents:
-                missing = [a for a in args.agents if a not in present]
-                if missing:
-                    raise ValueError(f"agents: {missing} not in the results; they hold {present}")
                 order = args.agents
             else:  # the experiment's agents in its order, then the others as given
                 known = EXPERIMENTS[merged.attrs["experiment"]].agents
                 order = [a for a in known if a in present] + [a for a in present if a not in known]
-            paths = reproduce.write_results(merged.sel(agent=order), args.out)
+            paths = reproduce.write_results(results.select(merged, order), args.out)
             for what, path in paths.items():
                 print(f"{what}: {path}")
     else:

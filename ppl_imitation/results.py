@@ -100,6 +100,21 @@ def merge(datasets: list[xr.Dataset]) -> xr.Dataset:
     return merged
 
 
+def select(ds: xr.Dataset, agents: list[str]) -> xr.Dataset:
+    """`ds` with only `agents`, in that order, and their per-agent configuration."""
+    present = [str(a) for a in ds["agent"].values]
+    missing = [a for a in agents if a not in present]
+    if missing:
+        raise ValueError(f"agents: {missing} not in the results; they hold {present}")
+    config = json.loads(ds.attrs["config"])
+    for key in MERGED_CONFIG_KEYS:
+        if key in config:
+            config[key] = {a: config[key][a] for a in agents if a in config[key]}
+    selected = ds.sel(agent=list(agents))
+    selected.attrs["config"] = json.dumps(config, sort_keys=True)
+    return selected
+
+
 class SummaryRow(NamedTuple):
     """One agent's line of the summary table.
 

@@ -89,6 +89,11 @@ def test_merge_joins_agents_and_their_settings():
     np.testing.assert_array_equal(merged["windowed"].values, whole["windowed"].values)
     assert json.loads(merged.attrs["config"]) == config(["Oracle", "EGPS", "BE"])
     assert merged.attrs["seed"] == 3 and merged.attrs["experiment"] == "toy"
+    some = results.select(merged, ["BE", "Oracle"])
+    np.testing.assert_array_equal(some["reward"].values, np.stack([c, a]).astype(np.float32))
+    assert json.loads(some.attrs["config"]) == config(["BE", "Oracle"])
+    with pytest.raises(ValueError, match="agents: \\['EGBS'\\] not in the results"):
+        results.select(merged, ["EGBS"])
 
 
 @pytest.mark.parametrize(
