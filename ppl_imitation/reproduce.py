@@ -113,17 +113,15 @@ def reproduce(
     ds = results.make_dataset(
         rewards, experiment=experiment.name, domain=experiment.domain, seed=seed, config=config
     )
-    folder = Path(out) / experiment.name
-    paths = {}
+    paths = write_results(ds, out, progress=progress)
     for name in agent_names:
         if agent_settings(experiment, name).get("none_of_the_above"):
-            folder.mkdir(parents=True, exist_ok=True)
-            paths[f"none map {name}"] = folder / f"none_map_{name}.png"
+            paths[f"none map {name}"] = paths["results"].parent / f"none_map_{name}.png"
             run_key = jax.random.split(evaluation_key(seed), runs)[0]  # run 0 of `rewards`
             none_weight_map(
                 experiment, name, run_key=run_key, steps=steps, path=paths[f"none map {name}"]
             )
-    return write_results(ds, out, progress=progress) | paths
+    return paths
 
 
 def write_results(

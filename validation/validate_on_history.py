@@ -576,6 +576,7 @@ def compare_step(key, history, p, settings):
         agent=flat_agent[ms].ravel(),
         nuts_exact=flat_exact[states[checked]].ravel(),
         nuts=frequencies[checked].ravel(),
+        num_mentors=num_mentors,
     )
     return record, scatter
 
@@ -585,7 +586,7 @@ def compare_step(key, history, p, settings):
 # ---------------------------------------------------------------------------------------------
 
 
-def plot_weights(scatters, histories, path):
+def plot_weights(scatters, path):
     """Per case: the agent's weights and the NUTS frequencies against the exact ones (the
     candidates' `w`, or the joint assignments' for two mentors), two cases per row."""
     cases = list(dict.fromkeys(c for c, _ in scatters))
@@ -595,7 +596,7 @@ def plot_weights(scatters, histories, path):
     for ax in axes.flat[len(cases) :]:
         ax.set_visible(False)
     for ax, name in zip(axes.flat[: len(cases)], cases, strict=True):
-        two = histories[name]["num_mentors"] == 2
+        two = next(v for k, v in scatters.items() if k[0] == name)["num_mentors"] == 2
         estimator = "exact joint" if two else "Eq. 5, K=10"
         for n, (_, t) in enumerate(k for k in scatters if k[0] == name):
             points = scatters[name, t]
@@ -659,7 +660,7 @@ def main(argv=None):
             scatters[(case.label, t)] = scatter
 
     plot_errors(records, args.out / "oracle_errors.png")
-    plot_weights(scatters, histories, args.out / "agent_weights.png")
+    plot_weights(scatters, args.out / "agent_weights.png")
     seconds = time.perf_counter() - start
     report = dict(
         config=dict(
