@@ -21,7 +21,8 @@ the same way. The draws are made before the scan, in bulk.
 """
 
 import functools
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
@@ -120,6 +121,17 @@ def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> Wor
     for m in mentor_domains:
         if m.succ.shape[0] != learner.succ.shape[0]:
             raise ValueError(f"mentor domain {m.name!r} does not share the learner's states")
+        # Every successor the mentor can reach from a state where its transitions count (not
+        # a reset state of either domain) must be a slot of the learner's row there.
+        reachable = (m.probs.max(axis=1) > 0) & ~(m.reset | learner.reset)[:, None]  # [S, T_m]
+        in_row = (m.succ[:, :, None] == learner.succ[:, None, :]).any(-1)  # [S, T_m]
+        missing = np.argwhere(reachable & ~in_row)
+        if len(missing):
+            s, j = missing[0]
+            raise ValueError(
+                f"mentor domain {m.name!r}: its successor {m.succ[s, j]} of state {s} is not "
+                f"a successor slot of the learner's domain {learner.name!r} there"
+            )
     mentors = None
     if mentor_domains:
         per_mentor = [
@@ -140,8 +152,29 @@ def _step_environment(u: jax.Array, environment: Environment, s: jax.Array, a: j
     return slot, environment.succ[s, slot], environment.reward[s, slot]
 
 
-def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
-    """One run (pure; see the module docstring). Returns the final carry and a Trajectory."""
+class StepInputs(NamedTuple):
+    """The per-step randomness of a run, drawn before the scan [N, ...] (see the module docstring).
+
+    Fields:
+        key_act, key_update: the agent's keys of each step.
+        u: [N] the learner's environment uniforms.
+        mentor: `(key_act [N, J], u [N, J])` of the mentors (None without mentors).
+    """
+
+    key_act: jax.Array
+    key_update: jax.Array
+    u: jax.Array
+    mentor: tuple | None
+
+
+def run_keys(key: jax.Array, num_runs: int) -> jax.Array:
+    """The keys of `num_runs` runs, [num_runs]: run `i` of every `run_many(key, ...)` is keyed
+    `run_keys(key, num_runs)[i]` (paired seeds across agents)."""
+    return jax.random.split(key, num_runs)
+
+
+def _start(key: jax.Array, agent: Agent, world: World, num_steps: int):
+    """The initial `Carry` of a run and its `StepInputs` (all of its draws, in bulk)."""
     knowledge, mentors = world.knowledge, world.mentors
     key_env, key_mentor, key_agent = jax.random.split(key, 3)
     u = jax.random.uniform(key_env, (num_steps,), knowledge.reward.dtype)
@@ -167,21 +200,29 @@ def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
         )
         carry = carry._replace(mentor_s=mentors.knowledge.start, mentor_state=mentor_state)
         mentor_xs = (mentor_act_keys, mentor_u)
+    inputs = StepInputs(
+        jax.random.split(key_act, num_steps), jax.random.split(key_update, num_steps), u, mentor_xs
+    )
+    return carry, inputs
+
+
+def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs):
+    """The steps of `inputs` from `carry` (pure): the final carry and the `Trajectory`."""
+    knowledge, mentors = world.knowledge, world.mentors
 
     def mentor_step(mentor: Mentors, key: jax.Array, u: jax.Array, state, s: jax.Array):
         a = mentor.agent.act(key, state, mentor.knowledge, s)
         _, t, _ = _step_environment(u, mentor.environment, s, a)
         return t, ~mentor.knowledge.reset[s]
 
-    def step(carry: Carry, xs):
-        key_act, key_update, u_i, mentor_xs_i = xs
+    def step(carry: Carry, xs: StepInputs):
         s = carry.s
-        a = agent.act(key_act, carry.agent_state, knowledge, s)
-        slot, t, r = _step_environment(u_i, world.environment, s, a)
+        a = agent.act(xs.key_act, carry.agent_state, knowledge, s)
+        slot, t, r = _step_environment(xs.u, world.environment, s, a)
         mentor_t, mentor_valid = carry.mentor_s, jnp.zeros(carry.mentor_s.shape, bool)
-        if mentor_xs_i is not None:
+        if xs.mentor is not None:
             mentor_t, mentor_valid = jax.vmap(mentor_step)(
-                mentors, *mentor_xs_i, carry.mentor_state, carry.mentor_s
+                mentors, *xs.mentor, carry.mentor_state, carry.mentor_s
             )
             mentor_valid &= ~knowledge.reset[carry.mentor_s]
         mentor_slot = jnp.argmax(knowledge.succ[carry.mentor_s] == mentor_t[:, None], axis=-1)
@@ -196,12 +237,16 @@ def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
             mentor_slot=mentor_slot.astype(jnp.int32),
             mentor_valid=mentor_valid,
         )
-        agent_state = agent.update(key_update, carry.agent_state, knowledge, obs)
+        agent_state = agent.update(xs.key_update, carry.agent_state, knowledge, obs)
         carry = carry._replace(s=t, agent_state=agent_state, mentor_s=mentor_t)
         return carry, Trajectory(obs=obs, r=r)
 
-    xs = (jax.random.split(key_act, num_steps), jax.random.split(key_update, num_steps), u)
-    return jax.lax.scan(step, carry, (*xs, mentor_xs))
+    return jax.lax.scan(step, carry, inputs)
+
+
+def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
+    """One run (pure; see the module docstring). Returns the final carry and a Trajectory."""
+    return _scan(agent, world, *_start(key, agent, world, num_steps))
 
 
 @functools.partial(jax.jit, static_argnames="num_steps")
@@ -210,8 +255,15 @@ def _rollout_jit(key, agent, world, num_steps):
 
 
 @functools.partial(jax.jit, static_argnames="num_steps")
-def _rewards_many(run_keys, agent, world, num_steps):
-    return jax.vmap(lambda key: _rollout(key, agent, world, num_steps)[1].r)(run_keys)
+def _start_many(keys, agent, world, num_steps):
+    return jax.vmap(lambda key: _start(key, agent, world, num_steps))(keys)
+
+
+@functools.partial(jax.jit, donate_argnums=2)
+def _scan_many(agent, world, carry, inputs):
+    """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk]."""
+    carry, trajectory = jax.vmap(lambda c, x: _scan(agent, world, c, x))(carry, inputs)
+    return carry, trajectory.r
 
 
 def rollout(
@@ -236,6 +288,11 @@ def run(
     return rollout(key, agent, learner, mentor, num_steps)[1].r
 
 
+# Steps per chunk of `run_many` by default: short enough that a chunk of the slowest agent at
+# 50 runs returns to Python within about a second on a 2-core CPU (progress and Ctrl-C).
+CHUNK_STEPS = 100
+
+
 def run_many(
     key: jax.Array,
     agent: Agent,
@@ -244,19 +301,101 @@ def run_many(
     *,
     num_runs: int,
     num_steps: int,
+    runs: range | None = None,
+    shard: bool = True,
+    chunk_steps: int | None = None,
+    on_chunk: Callable[[int], None] | None = None,
 ) -> np.ndarray:
-    """Rewards [num_runs, num_steps] of independent runs, run `i` keyed `split(key, num_runs)[i]`.
+    """Rewards [len(runs), num_steps] of runs, run `i` keyed `run_keys(key, num_runs)[i]`.
 
-    Agents given the same `key` are compared on paired seeds. The compiled program is cached
-    per agent structure, domain shapes, `num_runs` and `num_steps` (not per ε or domain values).
+    Agents given the same `key` are compared on paired seeds. The result is the same, bit for
+    bit, whatever `runs`, `shard` and `chunk_steps`: a run depends on its key alone.
+
+    Args:
+        runs: the run indices to compute, a range within `[0, num_runs)` (default: all), so
+            that slices of the runs computed apart concatenate to the full result.
+        shard: split the runs over all local devices (`jax.local_devices()`: the GPUs, or the
+            CPU's host devices, see `docs/protocol.md`); False: one device.
+        chunk_steps: steps per compiled call (default `CHUNK_STEPS`); the scan returns to
+            Python between chunks, where `on_chunk(steps_done)` is called and a
+            KeyboardInterrupt stops the run.
+
+    The compiled programs are cached per agent structure, domain shapes, number of runs and
+    chunk length (not per ε or domain values).
     """
-    if num_runs < 1 or num_steps < 1:
-        raise ValueError(
-            f"num_runs, num_steps: expected positive integers, got {num_runs}, {num_steps}"
+    runs = range(num_runs) if runs is None else runs
+    for name, value in (("num_runs", num_runs), ("num_steps", num_steps)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    if not isinstance(runs, range) or runs.step != 1 or not 0 <= runs.start < runs.stop <= num_runs:
+        raise ValueError(f"runs: expected a non-empty range within [0, {num_runs}), got {runs!r}")
+    chunk_steps = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, num_steps)
+    if chunk_steps < 1:
+        raise ValueError(f"chunk_steps: expected a positive integer, got {chunk_steps}")
+    keys = run_keys(key, num_runs)[runs.start : runs.stop]
+    devices = jax.local_devices() if shard else jax.local_devices()[:1]
+    # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
+    padding = -len(runs) % len(devices)
+    keys = jnp.concatenate([keys, jnp.repeat(keys[:1], padding, axis=0)])
+    if len(devices) > 1:
+        sharding = jax.sharding.NamedSharding(
+            jax.sharding.Mesh(np.array(devices), ("runs",)), jax.sharding.PartitionSpec("runs")
         )
-    run_keys = jax.random.split(key, num_runs)
+        keys = jax.device_put(keys, sharding)
     world = make_world(learner, mentor)
-    return np.asarray(_rewards_many(run_keys, agent, world, num_steps=num_steps))
+    carry, inputs = _wait(_start_many(keys, agent, world, num_steps))
+    # The last chunk is padded with copies of the last step's inputs; its extra steps are
+    # computed and dropped (one chunk length, one compiled program).
+    num_chunks = -(-num_steps // chunk_steps)
+    extra = num_chunks * chunk_steps - num_steps
+    if extra:
+        inputs = jax.tree.map(
+            lambda x: jnp.concatenate([x, jnp.repeat(x[:, -1:], extra, axis=1)], axis=1), inputs
+        )
+    rewards = []
+    for c in range(num_chunks):
+        steps = slice(c * chunk_steps, (c + 1) * chunk_steps)
+        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
+        carry, r = _wait(_scan_many(agent, world, carry, chunk))
+        rewards.append(np.asarray(r))
+        if on_chunk is not None:
+            on_chunk(min((c + 1) * chunk_steps, num_steps))
+    return np.concatenate(rewards, axis=1)[: len(runs), :num_steps]
+
+
+def _wait(tree):
+    """`tree` once every array in it is computed, waiting in short sleeps (so that Ctrl-C,
+    which Python handles between them, interrupts a long compiled call within 0.1 s)."""
+    for leaf in jax.tree.leaves(tree):
+        if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
+            leaf = jax.random.key_data(leaf)
+        while not leaf.is_ready():
+            time.sleep(0.01)
+    return tree
+
+
+def estimate_bytes(
+    agent: Agent,
+    learner: Domain,
+    mentor: Domain | Sequence[Domain] | None,
+    *,
+    num_runs: int,
+    num_steps: int,
+) -> int:
+    """Approximate peak memory of `run_many` in bytes, from shapes alone (nothing allocated).
+
+    Counts the carries of all runs three times (the carry, a chunk's output and XLA's working
+    copies of the largest state arrays), the step inputs and the rewards.
+    """
+    world = make_world(learner, mentor)
+    carry, inputs = jax.eval_shape(
+        lambda: _start_many(run_keys(jax.random.key(0), num_runs), agent, world, num_steps)
+    )
+
+    def size(tree):
+        return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(tree))
+
+    return 3 * size(carry) + size(inputs) + 4 * num_runs * num_steps
 
 
 def windowed(rewards: np.ndarray, window: int = 200) -> np.ndarray:

@@ -1,4 +1,9 @@
-"""The harness: determinism and pairing (issue 3, test 5), mentors, windows, the Oracle's figure."""
+"""The harness: determinism and pairing, chunks, slices and shards, mentors, windows, the
+Oracle's figure."""
+
+import os
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -91,11 +96,11 @@ def test_one_compiled_program_serves_every_epsilon_and_same_shaped_domain():
     harness.run_many(
         key, agents.make_agent("EGBS", flagworld), flagworld, flagworld, num_runs=2, num_steps=50
     )
-    before = harness._rewards_many._cache_size()
+    before = harness._scan_many._cache_size()
     for epsilon in (0.01, 0.2):
         agent = agents.make_agent("EGBS", moved, epsilon=epsilon)
         harness.run_many(key, agent, moved, flagworld, num_runs=2, num_steps=50)
-    assert harness._rewards_many._cache_size() == before
+    assert harness._scan_many._cache_size() == before
 
 
 def test_windowed_sums_the_last_window_steps():
@@ -144,5 +149,75 @@ def test_egps_learns_chain_better_than_acting_at_random(chain):
 
 def test_bad_run_sizes_are_rejected(chain):
     agent = agents.make_agent("Oracle", chain)
-    with pytest.raises(ValueError, match="positive integers"):
-        harness.run_many(jax.random.key(0), agent, chain, chain, num_runs=0, num_steps=10)
+    key = jax.random.key(0)
+    for sizes, match in [
+        (dict(num_runs=0, num_steps=10), "num_runs: expected a positive integer"),
+        (dict(num_runs=2, num_steps=2.5), "num_steps: expected a positive integer"),
+        (dict(num_runs=4, num_steps=10, runs=range(3, 5)), "runs: expected a non-empty range"),
+        (dict(num_runs=4, num_steps=10, runs=range(2, 2)), "runs: expected a non-empty range"),
+        (dict(num_runs=4, num_steps=10, chunk_steps=0), "chunk_steps: expected a positive"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            harness.run_many(key, agent, chain, chain, **sizes)
+
+
+def test_chunks_and_run_slices_leave_the_runs_unchanged():
+    # BEBI: the agent with the most state (sampled MDPs, weights, redraws every 200 steps).
+    flagworld = domains.make_domain("flagworld")
+    agent = agents.make_agent("BEBI", flagworld, resample_every=40)
+    key, num_runs, num_steps = jax.random.key(5), 4, 130
+    whole = harness.run_many(
+        key, agent, flagworld, flagworld, num_runs=num_runs, num_steps=num_steps, chunk_steps=130
+    )
+    done = []
+    chunked = harness.run_many(
+        key,
+        agent,
+        flagworld,
+        flagworld,
+        num_runs=num_runs,
+        num_steps=num_steps,
+        chunk_steps=50,  # 3 chunks, the last padded
+        on_chunk=done.append,
+    )
+    assert done == [50, 100, 130]
+    np.testing.assert_array_equal(chunked, whole)
+    part = harness.run_many(
+        key, agent, flagworld, flagworld, num_runs=num_runs, num_steps=num_steps, runs=range(1, 3)
+    )
+    np.testing.assert_array_equal(part, whole[1:3])
+    one = harness.run(harness.run_keys(key, num_runs)[3], agent, flagworld, flagworld, num_steps)
+    np.testing.assert_array_equal(one, whole[3])
+
+
+SHARDED = """
+import jax, numpy as np
+from ppl_imitation import agents, domains, harness
+assert len(jax.local_devices()) == 2, jax.local_devices()
+chain = domains.make_domain("chain")
+agent = agents.make_agent("BE", chain)
+args = (jax.random.key(1), agent, chain, chain)
+sharded = harness.run_many(*args, num_runs=5, num_steps=300, shard=True)  # 5 runs: padded to 6
+single = harness.run_many(*args, num_runs=5, num_steps=300, shard=False)
+np.testing.assert_array_equal(sharded, single)
+print("equal", sharded.sum())
+"""
+
+
+def test_runs_sharded_over_two_host_devices_equal_the_unsharded_runs():
+    # Each run is computed whole on one device (runs are independent), so XLA gives the same
+    # bits; two host devices need the flag before JAX starts, hence a subprocess.
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    done = subprocess.run(
+        [sys.executable, "-c", SHARDED], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("equal")
+
+
+def test_a_mentor_whose_successors_are_not_learner_slots_is_refused():
+    learner = domains.make_domain("flagworld")
+    mentor = domains.make_domain("flagworld")
+    other = mentor._replace(name="shifted", succ=np.roll(mentor.succ, 1, axis=0))
+    with pytest.raises(ValueError, match="mentor domain 'shifted': its successor"):
+        harness.make_world(learner, other)
