@@ -206,8 +206,11 @@ def _start(key: jax.Array, agent: Agent, world: World, num_steps: int):
     return carry, inputs
 
 
-def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs):
-    """The steps of `inputs` from `carry` (pure): the final carry and the `Trajectory`."""
+def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs, steps: jax.Array):
+    """The steps of `inputs` from `carry` (pure): the final carry and the `Trajectory`.
+
+    `steps`, int32 [n], are the steps' indices in the run (`Observation.step`).
+    """
     knowledge, mentors = world.knowledge, world.mentors
 
     def mentor_step(mentor: Mentors, key: jax.Array, u: jax.Array, state, s: jax.Array):
@@ -215,7 +218,8 @@ def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs):
         _, t, _ = _step_environment(u, mentor.environment, s, a)
         return t, ~mentor.knowledge.reset[s]
 
-    def step(carry: Carry, xs: StepInputs):
+    def step(carry: Carry, xs: tuple[StepInputs, jax.Array]):
+        xs, i = xs
         s = carry.s
         a = agent.act(xs.key_act, carry.agent_state, knowledge, s)
         slot, t, r = _step_environment(xs.u, world.environment, s, a)
@@ -236,17 +240,19 @@ def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs):
             mentor_t=mentor_t,
             mentor_slot=mentor_slot.astype(jnp.int32),
             mentor_valid=mentor_valid,
+            step=i,
         )
         agent_state = agent.update(xs.key_update, carry.agent_state, knowledge, obs)
         carry = carry._replace(s=t, agent_state=agent_state, mentor_s=mentor_t)
         return carry, Trajectory(obs=obs, r=r)
 
-    return jax.lax.scan(step, carry, inputs)
+    return jax.lax.scan(step, carry, (inputs, steps))
 
 
 def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
     """One run (pure; see the module docstring). Returns the final carry and a Trajectory."""
-    return _scan(agent, world, *_start(key, agent, world, num_steps))
+    carry, inputs = _start(key, agent, world, num_steps)
+    return _scan(agent, world, carry, inputs, jnp.arange(num_steps, dtype=jnp.int32))
 
 
 @functools.partial(jax.jit, static_argnames="num_steps")
@@ -260,9 +266,13 @@ def _start_many(keys, agent, world, num_steps):
 
 
 @functools.partial(jax.jit, donate_argnums=2)
-def _scan_many(agent, world, carry, inputs):
-    """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk]."""
-    carry, trajectory = jax.vmap(lambda c, x: _scan(agent, world, c, x))(carry, inputs)
+def _scan_many(agent, world, carry, inputs, steps):
+    """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk].
+
+    `steps [chunk]` are not batched over runs, so that schedules on them stay branches.
+    """
+    scan = jax.vmap(lambda c, x: _scan(agent, world, c, x, steps))
+    carry, trajectory = scan(carry, inputs)
     return carry, trajectory.r
 
 
@@ -356,7 +366,8 @@ def run_many(
     for c in range(num_chunks):
         steps = slice(c * chunk_steps, (c + 1) * chunk_steps)
         chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
-        carry, r = _wait(_scan_many(agent, world, carry, chunk))
+        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
+        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
             on_chunk(min((c + 1) * chunk_steps, num_steps))

@@ -108,7 +108,6 @@ def _state_with_q(q: np.ndarray) -> BayesianExplorationState:
         posterior=None,
         models=jnp.asarray(models, jnp.float32),
         sweeps=planning.SweepState(values=zeros, priority=zeros),
-        step=jnp.zeros((), jnp.int32),
     )
 
 

@@ -185,6 +185,7 @@ def _one_state_posterior(posterior, learner, s, observer_counts, mentor_counts):
         mentor_t=learner.succ[s, slot][None].astype(np.int32),
         mentor_slot=np.array([slot], np.int32),
         mentor_valid=np.array([True]),
+        step=np.int32(0),
     )
     state, _, _ = posterior.observe(jax.random.key(0), state, knowledge, obs)
     return state, knowledge

@@ -88,6 +88,8 @@ class Observation(NamedTuple):
             `succ[mentor_s, mentor_slot] == mentor_t` in the learner's `succ`.
         mentor_valid: bool [J], False when `mentor_s` is a reset state of the mentor's or
             of the learner's domain (no information about the learner's model).
+        step: int32 [], the index of the step in the run (0 first; the same in every run,
+            so that a schedule on it is a real branch when runs are vmapped).
     """
 
     s: jax.Array
@@ -99,6 +101,7 @@ class Observation(NamedTuple):
     mentor_t: jax.Array
     mentor_slot: jax.Array
     mentor_valid: jax.Array
+    step: jax.Array
 
 
 class Agent(Protocol):

@@ -71,14 +71,11 @@ class BayesianExplorationState(NamedTuple):
     posterior: the counts (and the mentor's, with the weights, for BEBI).
     models: [M, S, A, T] the sampled MDPs.
     sweeps: values [M, S] and prioritized-sweeping queues [M, S], one per MDP.
-    step: int32 [] the number of updates so far (the same in every run, so that the full
-        redraw is a real branch, not a select, when runs are vmapped).
     """
 
     posterior: PosteriorState
     models: jax.Array
     sweeps: planning.SweepState
-    step: jax.Array
 
 
 @jax.tree_util.register_dataclass
@@ -115,9 +112,7 @@ class BayesianExploration:
         sweeps = jax.vmap(initial_sweep, in_axes=(None, 0))(knowledge, models)
         if self.hold_sample:
             sweeps = sweeps._replace(values=self._sweep(sweeps.values, models, knowledge))
-        return BayesianExplorationState(
-            posterior=posterior, models=models, sweeps=sweeps, step=jnp.zeros((), jnp.int32)
-        )
+        return BayesianExplorationState(posterior=posterior, models=models, sweeps=sweeps)
 
     def q_samples(
         self, state: BayesianExplorationState, knowledge: Knowledge, s: jax.Array
@@ -153,9 +148,11 @@ class BayesianExploration:
         sweeps = jax.vmap(plan, in_axes=(None, 0, 0, None, None, None))(
             self.planner, state.sweeps, models, knowledge, states, refresh
         )
-        state = BayesianExplorationState(posterior, models, sweeps, state.step + 1)
+        state = BayesianExplorationState(posterior, models, sweeps)
+        # After every `resample_every`-th update; `obs.step` is the same in every run, so
+        # this is a real branch when runs are vmapped.
         return jax.lax.cond(
-            state.step % self.resample_every == 0,
+            (obs.step + 1) % self.resample_every == 0,
             lambda state: self._redraw(key_redraw, state, knowledge),
             lambda state: state,
             state,
