@@ -27,23 +27,27 @@ Inputs are checked when concrete (``ValueError`` naming the argument); under a t
 only shapes are checked. ``method``, ``num_samples`` and ``coupled`` must be static.
 """
 
+import inspect
 import itertools
-from functools import partial
+from functools import partial, wraps
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import checkify
 from jax.scipy.special import betaln, gammaln, logsumexp, ndtri
 
 __all__ = [
     "METHODS",
+    "checked",
     "joint_mentor_posterior",
     "log_beta",
     "log_marginal_likelihood",
     "marginal_mentor_posteriors",
     "mentor_action_posterior",
     "posterior_moments",
+    "raising",
     "sample_dynamics",
 ]
 
@@ -515,11 +519,32 @@ def _check_values(
     prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis
 ):
     """The value checks of ``_inputs`` on concrete numpy arrays (``mentor_counts [J, ..., T]``)."""
+    conditions = _value_conditions(
+        prior,
+        observer_counts,
+        mentor_counts,
+        none_prior,
+        action_prior,
+        weights,
+        mentor_axis=mentor_axis,
+        xp=np,
+    )
+    for name, what, mask in conditions:
+        if np.any(mask):
+            index = tuple(int(i) for i in np.argwhere(mask)[0])
+            raise ValueError(f"{name}: {what}" + (f" (first at index {index})" if index else ""))
 
-    def fail(name, what, mask):
-        index = tuple(int(i) for i in np.argwhere(mask)[0])
-        raise ValueError(f"{name}: {what}" + (f" (first at index {index})" if index else ""))
 
+def _value_conditions(
+    prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis, xp
+):
+    """The value conditions on the arguments, ``(name, what, mask)`` in the order they are reported.
+
+    ``mask`` is True where the condition fails. ``xp`` is ``numpy`` (concrete arrays: the eager
+    checks stop at the first failure, so later masks never see invalid values) or
+    ``jax.numpy`` (traced arrays, for ``checked``). ``mentor_counts`` is ``[J, ..., T]``;
+    ``mentor_axis`` says whether the caller's has that axis (it sets the index reported).
+    """
     named = {
         "prior": prior,
         "observer_counts": observer_counts,
@@ -529,60 +554,133 @@ def _check_values(
         "weights": weights,
     }
     for name, x in named.items():
-        if x is not None and not np.all(np.isfinite(x) & (x >= 0)):
-            fail(name, "expected finite, non-negative entries", ~(np.isfinite(x) & (x >= 0)))
+        if x is not None:
+            yield name, "expected finite, non-negative entries", ~(xp.isfinite(x) & (x >= 0))
     support = prior > 0
-    if not np.all(support.any(-1)):
-        fail("prior", "a row has no supported slot", ~support.any(-1))
-    if np.any(observer_counts[~support] > 0):
-        fail(
-            "observer_counts",
-            "counts on a slot the prior does not support",
-            (observer_counts > 0) & ~support,
-        )
-    if none_prior is not None and not np.all((none_prior > 0).any(-1)):
-        fail("none_prior", "a row has no supported slot", ~(none_prior > 0).any(-1))
+    yield "prior", "a row has no supported slot", ~support.any(-1)
+    yield (
+        "observer_counts",
+        "counts on a slot the prior does not support",
+        (observer_counts > 0) & ~support,
+    )
+    if none_prior is not None:
+        yield "none_prior", "a row has no supported slot", ~(none_prior > 0).any(-1)
     # covers[j, ..., a]: candidate a supports every successor mentor j produced; the ⊥
     # column is that of none_prior, or True for a ⊥ column of weights (it carries no counts).
     hit = mentor_counts > 0
-    covers = np.all(~hit[..., None, :] | support, -1)
-    covers_none = np.ones(covers.shape[:-1], bool)
+    covers = xp.all(~hit[..., None, :] | support, -1)
+    covers_none = xp.ones(covers.shape[:-1], bool)
     if none_prior is not None:
-        covers_none = np.all(~hit | (none_prior > 0), -1)
-    covers = np.concatenate([covers, covers_none[..., None]], -1)  # [J, ..., A + 1]
+        covers_none = xp.all(~hit | (none_prior > 0), -1)
+    covers = xp.concatenate([covers, covers_none[..., None]], -1)  # [J, ..., A + 1]
     if action_prior is not None:
-        if np.any(np.abs(action_prior.sum(-1) - 1) > SUM_TOL):
-            fail(
-                "action_prior",
-                "expected it to sum to 1 over the last axis",
-                np.abs(action_prior.sum(-1) - 1) > SUM_TOL,
-            )
-        impossible = ~np.any(covers[..., : action_prior.shape[-1]] & (action_prior > 0), -1)
-        if np.any(impossible):
-            fail(
-                "mentor_counts",
-                "no candidate action with positive prior probability supports every "
-                "successor the mentor produced",
-                impossible if mentor_axis else impossible[0],
-            )
+        off = xp.abs(action_prior.sum(-1) - 1) > SUM_TOL
+        yield "action_prior", "expected it to sum to 1 over the last axis", off
+        impossible = ~xp.any(covers[..., : action_prior.shape[-1]] & (action_prior > 0), -1)
+        yield (
+            "mentor_counts",
+            "no candidate action with positive prior probability supports every "
+            "successor the mentor produced",
+            impossible if mentor_axis else impossible[0],
+        )
     if weights is not None:
         num_mentors = mentor_counts.shape[0]
         total = weights.reshape(weights.shape[: weights.ndim - num_mentors] + (-1,)).sum(-1)
-        if np.any(np.abs(total - 1) > SUM_TOL):
-            fail(
-                "weights",
-                "expected them to sum to 1 over the action axes",
-                np.abs(total - 1) > SUM_TOL,
-            )
+        yield (
+            "weights",
+            "expected them to sum to 1 over the action axes",
+            xp.abs(total - 1) > SUM_TOL,
+        )
         covers = covers[..., : weights.shape[-1]]
-        feasible = np.ones(weights.shape, bool)
+        feasible = xp.ones(weights.shape, bool)
         for j in range(num_mentors):
             shape = (1,) * j + (-1,) + (1,) * (num_mentors - j - 1)
             feasible = feasible & covers[j].reshape(covers[j].shape[:-1] + shape)
-        if np.any((weights > 0) & ~feasible):
-            fail(
-                "weights",
-                "positive weight on giving mentor counts to an action whose prior does not "
-                "support them",
-                (weights > 0) & ~feasible,
-            )
+        yield (
+            "weights",
+            "positive weight on giving mentor counts to an action whose prior does not "
+            "support them",
+            (weights > 0) & ~feasible,
+        )
+
+
+def checked(function):
+    """``function``, a public function of this module, with its value checks under ``jax.jit``.
+
+    On concrete arguments it is ``function`` (which raises ``ValueError``). On traced ones
+    (under ``jax.jit``, ``jax.vmap``, ``lax.scan``) it adds ``checkify.check``s of the same
+    value conditions with the same messages: entries finite and non-negative, every prior row
+    with a supported slot, no counts on unsupported slots, action priors and weights summing to
+    1, mentor counts that some candidate with positive prior probability supports, no weight
+    on a candidate that does not. Under ``vmap`` the reported index is within one mapped slice.
+    Functionalise the outermost function with ``raising`` (or ``checkify.checkify``); without
+    it JAX refuses to stage the checks.
+
+    Example: ``raising(jax.jit(jax.vmap(checked(mentor_action_posterior))))(prior, ...)``.
+    """
+    if function not in _CHECKABLE:
+        names = ", ".join(f.__name__ for f in _CHECKABLE)
+        raise ValueError(f"function: expected one of {names}, got {function!r}")
+    signature = inspect.signature(function)
+
+    @wraps(function)
+    def run(*args, **kwargs):
+        out = function(*args, **kwargs)
+        arguments = signature.bind(*args, **kwargs).arguments
+        names = ("prior", "observer_counts", "mentor_counts", "none_prior", "action_prior")
+        given = {name: arguments.get(name) for name in names + ("weights",)}
+        if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(given)):
+            return out  # function checked the values
+        joint = _CHECKABLE[function]
+        inputs = _inputs(**given, joint=joint)
+        prior, observer_counts = (
+            jnp.asarray(given[name], inputs.mentor_counts.dtype) for name in names[:2]
+        )
+        mentor_axis = inputs.mentor_counts.ndim == jnp.ndim(given["mentor_counts"])
+        conditions = _value_conditions(
+            prior,
+            observer_counts,
+            inputs.mentor_counts,
+            inputs.none_prior,
+            inputs.action_prior,
+            inputs.weights,
+            mentor_axis=mentor_axis,
+            xp=jnp,
+        )
+        for name, what, mask in conditions:
+            # The message of the eager check: the index as a Python tuple, (i,) or (i, j, ...).
+            index = jnp.unravel_index(jnp.argmax(mask.reshape(-1)), mask.shape) if mask.ndim else ()
+            where = f" (first at index ({', '.join(['{}'] * mask.ndim)}{',' * (mask.ndim == 1)}))"
+            checkify.check(~jnp.any(mask), f"{name}: {what}" + where * bool(mask.ndim), *index)
+        return out
+
+    return run
+
+
+def raising(function):
+    """``function`` under ``checkify.checkify``, raising ``ValueError`` when a check fails.
+
+    Wrap the outermost function: it may be jitted and vmapped and call ``checked``
+    functions. The ``ValueError`` has the message of the first failed check, e.g.
+    ``"mentor_counts: expected finite, non-negative entries (first at index (0, 2))"``.
+    """
+    checkified = checkify.checkify(function)
+
+    @wraps(function)
+    def run(*args, **kwargs):
+        error, out = checkified(*args, **kwargs)
+        message = error.get()
+        if message is not None:
+            raise ValueError(message.removesuffix(" (`check` failed)"))
+        return out
+
+    return run
+
+
+# The functions `checked` accepts, with the `joint` argument of `_inputs` for their arguments.
+_CHECKABLE = {
+    mentor_action_posterior: False,
+    joint_mentor_posterior: True,
+    posterior_moments: None,
+    sample_dynamics: None,
+}
