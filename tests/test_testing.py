@@ -1,0 +1,392 @@
+"""Tests of `ppl_imitation.testing`, the test-oracle kit.
+
+The kit's exact answers are checked against SciPy's Dirichlet-multinomial and Dirichlet
+distributions, the chain rule of the marginal likelihood, and a plain NumPy sampler of the
+mixture; its checks must pass the project's functions and that sampler, and fail four
+deliberately wrong implementations with messages that name the problem and the entry.
+Problems are small and mostly of fixed sizes, so each jitted function compiles a few times.
+"""
+
+import functools
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.stats
+from hypothesis import HealthCheck, given, settings
+from scipy.special import gammaln
+
+from ppl_imitation import posterior, testing
+
+ONE_MENTOR = ("homogeneous", "none", "sparse", "extreme")
+SIZES = (2, 3, 4)
+
+
+@pytest.fixture(scope="module")
+def one_mentor():
+    """Eight one-mentor problems, two of each kind, at fixed sizes."""
+    return testing.problem_set(8, kinds=ONE_MENTOR, sizes=SIZES)
+
+
+@pytest.fixture(scope="module")
+def several():
+    """Four problems with several mentors: J = 2 and 3, with ⊥ and with action priors."""
+    return testing.problem_set(4, kinds=("mentors",), seed=111)
+
+
+# ---------------------------------------------------------------- problems
+
+
+def candidate_support(problem):
+    """[S, A', T]: the slots each candidate supports."""
+    support = problem.prior > 0
+    if problem.none_prior is None:
+        return support
+    return np.concatenate([support, problem.none_prior[:, None] > 0], 1)
+
+
+@pytest.mark.parametrize("kind", testing.KINDS)
+def test_random_problems_are_consistent_and_of_their_kind(kind):
+    for seed in range(30):
+        problem = testing.random_problem(seed, kind)
+        again = testing.random_problem(seed, kind, sizes=problem.prior.shape)
+        for x, y in zip(problem, again, strict=True):
+            np.testing.assert_array_equal(x, y)  # sizes=(its own sizes) makes it again
+        num_mentors, num_states, num_slots = problem.mentor_counts.shape
+        num_actions = problem.prior.shape[1]
+        assert (
+            problem.prior.shape
+            == problem.observer_counts.shape
+            == (
+                num_states,
+                num_actions,
+                num_slots,
+            )
+        )
+        support = problem.prior > 0
+        assert np.all(support.any(-1)) and np.all(problem.observer_counts[~support] == 0)
+        assert np.all(problem.mentor_counts >= 0) and np.all(problem.observer_counts >= 0)
+        # Some candidate with positive prior probability supports each mentor's successors.
+        covers = ~np.any((problem.mentor_counts[:, :, None] > 0) & ~candidate_support(problem), -1)
+        if problem.action_prior is not None:
+            assert np.all(problem.action_prior > 0)
+            np.testing.assert_allclose(problem.action_prior.sum(-1), 1)
+        assert np.all(covers.any(-1))
+        assert (num_mentors in (2, 3)) == (kind == "mentors")
+        assert (problem.none_prior is not None) == (kind == "none") or kind == "mentors"
+        if kind == "sparse":
+            assert np.any(~support) and np.any(support.sum(-1) == 1)
+        if kind == "extreme":
+            totals = problem.mentor_counts.sum(-1)
+            assert np.all((totals == 0) | ((totals >= 1e4 - 1) & (totals <= 1e6 + 1)))
+    extreme = [testing.random_problem(seed, "extreme").mentor_counts.sum(-1) for seed in range(30)]
+    assert np.any(np.concatenate(extreme, None) == 0) and np.any(
+        np.concatenate(extreme, None) > 1e5
+    )
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError, match="^kind:"):
+        testing.random_problem(0, "heterogeneous")
+    with pytest.raises(ValueError, match="^seed:"):
+        testing.random_problem(-1)
+    with pytest.raises(ValueError, match="^sizes:"):
+        testing.random_problem(0, sizes=(2, 0, 3))
+    with pytest.raises(ValueError, match="^kinds:"):
+        testing.problems(kinds=("nothing",))
+    with pytest.raises(ValueError, match="^problems:.*joint=True"):
+        testing.check_mentor_weights(
+            posterior.mentor_action_posterior, [testing.random_problem(0, "mentors")]
+        )
+    with pytest.raises(ValueError, match="^false_alarm_rate:"):
+        testing.check_transition_draws(
+            posterior.sample_dynamics, key=jax.random.key(0), false_alarm_rate=1.0
+        )
+
+
+# ---------------------------------------------------------------- the exact answers
+
+
+def test_exact_weights_match_scipy_dirichlet_multinomial(one_mentor):
+    # w(a) ∝ P(a) DirMult(c; alpha_a) over the slots alpha_a supports (the multinomial
+    # coefficient of c is the same for every candidate), 0 when c falls outside them.
+    for problem in one_mentor:
+        alpha = problem.prior + problem.observer_counts
+        candidates = (
+            alpha
+            if problem.none_prior is None
+            else np.concatenate([alpha, problem.none_prior[:, None]], 1)
+        )
+        counts = problem.mentor_counts[0]
+        for s in range(len(alpha)):
+            log_w = []
+            for row in candidates[s]:
+                if np.any((counts[s] > 0) & (row == 0)):
+                    log_w.append(-np.inf)
+                    continue
+                on = row > 0
+                dist = scipy.stats.dirichlet_multinomial(row[on], counts[s, on].sum())
+                log_w.append(dist.logpmf(counts[s, on]))
+            log_w = np.array(log_w)
+            if problem.action_prior is not None:
+                log_w += np.log(problem.action_prior[0, s])
+            expected = np.exp(log_w - log_w.max()) / np.exp(log_w - log_w.max()).sum()
+            np.testing.assert_allclose(
+                testing.exact_weights(problem)[s], expected, rtol=1e-9, atol=1e-300
+            )
+
+
+def log_sequence_likelihood(alpha, counts):
+    """log P(one ordered sequence with these counts | Dir(alpha)), from SciPy's pmf."""
+    if np.any((counts > 0) & (alpha == 0)):
+        return -np.inf
+    on = alpha > 0
+    if counts.sum() == 0:
+        return 0.0
+    pmf = scipy.stats.dirichlet_multinomial(alpha[on], counts[on].sum()).logpmf(counts[on])
+    return pmf - (gammaln(counts.sum() + 1) - gammaln(counts + 1).sum())
+
+
+def test_exact_joint_weights_follow_the_chain_rule():
+    # Two mentors on one action: L(c1 + c2 | alpha) = L(c1 | alpha) L(c2 | alpha + c1), the
+    # second mentor's sequence predicted after the first's (pooling written another way).
+    for seed in range(8):
+        problem = testing.random_problem(seed, "mentors")
+        alpha = problem.prior + problem.observer_counts
+        counts = problem.mentor_counts
+        num_mentors, num_actions = len(counts), alpha.shape[1]
+        num_choices = num_actions + (problem.none_prior is not None)
+        expected = np.zeros((len(alpha),) + (num_choices,) * num_mentors)
+        for s, assignment in itertools.product(
+            range(len(alpha)), itertools.product(range(num_choices), repeat=num_mentors)
+        ):
+            log_p, seen = 0.0, np.where(alpha[s] > 0, alpha[s], 0.0)
+            for j, a in enumerate(assignment):
+                if problem.action_prior is not None:
+                    log_p += np.log(problem.action_prior[j, s, a])
+                if a == num_actions:
+                    log_p += log_sequence_likelihood(problem.none_prior[s], counts[j, s])
+                else:
+                    log_p += log_sequence_likelihood(seen[a], counts[j, s])
+                    seen[a] = np.where(seen[a] > 0, seen[a] + counts[j, s], 0.0)
+            expected[(s,) + assignment] = log_p
+        flat = expected.reshape(len(alpha), -1)
+        flat = np.exp(flat - flat.max(-1, keepdims=True))
+        expected = (flat / flat.sum(-1, keepdims=True)).reshape(expected.shape)
+        np.testing.assert_allclose(testing.exact_weights(problem), expected, rtol=1e-9, atol=1e-300)
+
+
+def test_exact_moments_match_scipy_dirichlet_mixture(one_mentor):
+    # Eq. 3 per row: w(a) Dir(alpha_a + c) + (1 - w(a)) Dir(alpha_a), on the supported slots.
+    for problem in one_mentor:
+        alpha = problem.prior + problem.observer_counts
+        weights = testing.exact_weights(problem)
+        mean, var = testing.exact_moments(problem)
+        counts = problem.mentor_counts[0]
+        for s, a in np.ndindex(alpha.shape[:2]):
+            on = alpha[s, a] > 0
+            assert np.all(mean[s, a, ~on] == 0) and np.all(var[s, a, ~on] == 0)
+            if on.sum() == 1:
+                np.testing.assert_allclose(mean[s, a, on], 1.0, rtol=1e-14)  # a point mass
+                np.testing.assert_allclose(var[s, a, on], 0.0, atol=1e-15)
+                continue
+            moments = [
+                (scipy.stats.dirichlet.mean(x), scipy.stats.dirichlet.var(x))
+                for x in (alpha[s, a, on] + counts[s, on], alpha[s, a, on])
+            ]
+            p = (weights[s, a], 1 - weights[s, a])
+            m = sum(pk * mk for pk, (mk, _) in zip(p, moments, strict=True))
+            second = sum(pk * (vk + mk**2) for pk, (mk, vk) in zip(p, moments, strict=True))
+            np.testing.assert_allclose(mean[s, a, on], m, rtol=1e-10)
+            np.testing.assert_allclose(var[s, a, on], second - m**2, rtol=1e-6, atol=1e-15)
+
+
+def numpy_sampler(
+    key, prior, observer_counts, mentor_counts, weights, *, num_samples, coupled=True
+):
+    """A plain NumPy sampler of the mixture, an outside implementation for the kit."""
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(key)))
+    alpha = prior + observer_counts
+    counts = mentor_counts if mentor_counts.ndim == 3 else mentor_counts[None]
+    num_mentors, (num_states, num_actions, _) = len(counts), alpha.shape
+    table = np.array(list(itertools.product(range(weights.shape[-1]), repeat=num_mentors)))
+    flat = weights.reshape(num_states, -1)
+    draws = np.zeros((num_samples,) + alpha.shape)
+    for n, s in itertools.product(range(num_samples), range(num_states)):
+        k = rng.choice(len(table), p=flat[s] / flat[s].sum(), size=1 if coupled else num_actions)
+        for a in range(num_actions):
+            assignment = table[k[0] if coupled else k[a]]
+            row = alpha[s, a] + sum(counts[j, s] for j in range(num_mentors) if assignment[j] == a)
+            on = alpha[s, a] > 0
+            draws[n, s, a, on] = rng.dirichlet(row[on]) if on.sum() > 1 else 1.0
+    return draws
+
+
+@pytest.mark.parametrize("coupled", [True, False])
+def test_a_numpy_sampler_passes_and_fails_the_other_joint(several, coupled):
+    # Checks the kit's exact statistics (E[D], E[D²], E[D^a D^b], coupled or factored) with a
+    # sampler that shares no code with it or with ppl_imitation.posterior.
+    # Problems where the two joints differ most (the product of the rows' weights and of their
+    # mean shifts is large): the effect is 0.23-0.25 standard deviations of one draw.
+    problems = [testing.random_problem(11, "homogeneous", sizes=SIZES)]
+    problems += [testing.random_problem(seed, "mentors") for seed in (1, 11)]
+    sampler = functools.partial(numpy_sampler, coupled=coupled)
+    key = jax.random.key(1)
+    testing.check_transition_draws(sampler, problems, key=key, num_draws=3000, coupled=coupled)
+    with pytest.raises(AssertionError, match=r"D\[state \d, action \d, slot \d\]·D\["):
+        testing.check_transition_draws(
+            sampler, problems, key=key, num_draws=3000, coupled=not coupled
+        )
+
+
+# ---------------------------------------------------------------- the project's functions pass
+
+
+def test_project_weights_and_moments_pass(one_mentor, several):
+    testing.check_mentor_weights(posterior.mentor_action_posterior, one_mentor)
+    testing.check_mentor_weights(posterior.joint_mentor_posterior, several, joint=True)
+    testing.check_posterior_moments(posterior.posterior_moments, one_mentor + several)
+
+
+@pytest.mark.parametrize("coupled", [True, False])
+def test_project_draws_pass(one_mentor, several, coupled):
+    sampler = functools.partial(posterior.sample_dynamics, coupled=coupled)
+    problems = one_mentor + several
+    testing.check_transition_draws(sampler, problems, key=jax.random.key(2), coupled=coupled)
+
+
+@settings(
+    max_examples=12, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+@given(testing.problems(kinds=ONE_MENTOR, sizes=SIZES))
+def test_project_weights_pass_on_hypothesis_problems(problem):
+    testing.check_mentor_weights(posterior.mentor_action_posterior, [problem])
+    testing.check_posterior_moments(posterior.posterior_moments, [problem])
+
+
+# ---------------------------------------------------------------- the false-alarm rate
+
+
+def test_false_alarm_rate_is_at_most_the_stated_one():
+    # 200 checks of the correct sampler at a stated rate of 0.2: under the claim, the number
+    # of alarms is at most Binomial(200, 0.2), which exceeds 69 with probability < 1e-6
+    # (Bernstein and Bonferroni are conservative, so far fewer are expected).
+    problems = testing.problem_set(3, kinds=("homogeneous", "none", "sparse"), sizes=SIZES)
+    rate, repetitions = 0.2, 200
+    limit = scipy.stats.binom.isf(1e-6, repetitions, rate)
+    alarms = 0
+    for r in range(repetitions):
+        try:
+            testing.check_transition_draws(
+                posterior.sample_dynamics,
+                problems,
+                key=jax.random.key(1000 + r),
+                num_draws=400,
+                false_alarm_rate=rate,
+            )
+        except AssertionError:
+            alarms += 1
+    assert alarms <= limit, alarms  # measured: see the report
+
+
+# ---------------------------------------------------------------- wrong implementations fail
+
+
+def wrong_beta_term(prior, observer_counts, mentor_counts, *, action_prior=None, none_prior=None):
+    """Eq. 4 with log L(a) = log B(alpha_a + c) only: the prior's log B(alpha_a) is dropped."""
+    alpha = prior + observer_counts
+    if none_prior is not None:
+        alpha = jnp.concatenate([alpha, none_prior[:, None]], 1)
+    support = alpha > 0
+    x = jnp.where(support, alpha + mentor_counts[:, None], 1.0)
+    log_b = jnp.sum(jnp.where(support, jax.scipy.special.gammaln(x), 0), -1)
+    log_b -= jax.scipy.special.gammaln(jnp.sum(jnp.where(support, x, 0), -1))
+    log_prior = 0.0 if action_prior is None else jnp.log(action_prior)
+    return jax.nn.softmax(log_b + log_prior, -1)
+
+
+def none_ignored(prior, observer_counts, mentor_counts, *, action_prior=None, none_prior=None):
+    """Weights over the observer's actions only, with 0 for ⊥ (as if it were not there)."""
+    if action_prior is not None and none_prior is not None:
+        action_prior = action_prior[..., :-1] / action_prior[..., :-1].sum(-1, keepdims=True)
+    weights = posterior.mentor_action_posterior(
+        prior, observer_counts, mentor_counts, action_prior=action_prior
+    )
+    if none_prior is None:
+        return weights
+    return jnp.concatenate([weights, jnp.zeros(weights.shape[:-1] + (1,))], -1)
+
+
+def within_variance_only(prior, observer_counts, mentor_counts, weights):
+    """Eq. 3 moments whose variance leaves out the spread of the component means."""
+    mean, _ = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
+    alpha = prior + observer_counts
+    w = weights[:, : alpha.shape[1], None]
+    var = 0.0
+    for p, c in [(w, jnp.where(alpha > 0, alpha + mentor_counts[:, None], 0)), (1 - w, alpha)]:
+        m = c / c.sum(-1, keepdims=True)
+        var += p * m * (1 - m) / (c.sum(-1, keepdims=True) + 1)
+    return mean, var
+
+
+def assert_names_what_a_user_needs(error, name, entry):
+    message = str(error.value)
+    assert message.startswith(f"{name}: ")
+    assert "problems fail; problem " in message and "kind=" in message and "seed=" in message
+    assert entry in message and "expected " in message and ", got " in message
+    assert "make it again: ppl_imitation.testing.random_problem(" in message
+    call = message.rsplit("make it again: ppl_imitation.testing.", 1)[1]
+    problem = eval(call, {"random_problem": testing.random_problem})
+    assert isinstance(problem, testing.Problem)  # the line makes the problem again
+
+
+def test_a_wrong_beta_term_fails(one_mentor):
+    with pytest.raises(AssertionError) as error:
+        testing.check_mentor_weights(wrong_beta_term, one_mentor)
+    assert_names_what_a_user_needs(error, "check_mentor_weights", "weights[state ")
+
+
+def test_ignoring_none_of_the_above_fails(one_mentor):
+    with pytest.raises(AssertionError) as error:
+        testing.check_mentor_weights(none_ignored, one_mentor)
+    assert_names_what_a_user_needs(error, "check_mentor_weights", ", action ⊥]: expected ")
+    assert "kind='none'" in str(error.value) and "with ⊥" in str(error.value)
+
+
+def test_factored_draws_fail_where_the_coupled_joint_is_asked_for(one_mentor):
+    factored = functools.partial(posterior.sample_dynamics, coupled=False)
+    with pytest.raises(AssertionError) as error:
+        testing.check_transition_draws(factored, one_mentor, key=jax.random.key(3))
+    assert_names_what_a_user_needs(error, "check_transition_draws (coupled joint)", "]·D[state ")
+    assert "standard errors; alarm beyond ±" in str(error.value)
+
+
+def test_a_variance_without_the_mixture_spread_fails(one_mentor):
+    with pytest.raises(AssertionError) as error:
+        testing.check_posterior_moments(
+            within_variance_only, [p for p in one_mentor if p.kind == "homogeneous"]
+        )
+    assert_names_what_a_user_needs(error, "check_posterior_moments", "var[state ")
+
+
+def test_errors_and_shapes_of_the_function_are_reported(one_mentor):
+    def raises(prior, observer_counts, mentor_counts):
+        raise RuntimeError("not implemented")
+
+    with pytest.raises(
+        AssertionError,
+        match=r"problem 0 \(kind='homogeneous'.*raises raised RuntimeError: not implemented",
+    ):
+        testing.check_mentor_weights(raises, one_mentor)
+    with pytest.raises(AssertionError, match=r"weights: expected shape \(2, 3\), got \(2, 2\)"):
+        testing.check_mentor_weights(lambda p, o, m, **_: np.full((2, 2), 0.5), one_mentor[:1])
+    with pytest.raises(
+        AssertionError, match=r"draws: expected rows summing to 1; draw 0 at state 0, action 0"
+    ):
+        testing.check_transition_draws(
+            lambda key, p, *_, num_samples: np.full((num_samples,) + p.shape, 0.1),
+            one_mentor[:1],
+            key=jax.random.key(0),
+        )
