@@ -614,7 +614,8 @@ def checked(function):
     1, mentor counts that some candidate with positive prior probability supports, no weight
     on a candidate that does not. Under ``vmap`` the reported index is within one mapped slice.
     Functionalise the outermost function with ``raising`` (or ``checkify.checkify``); without
-    it JAX refuses to stage the checks.
+    it JAX refuses to stage the checks. checkify cannot batch a while loop, so do not ``vmap``
+    ``checked(sample_dynamics)`` inside ``raising``: give it leading batch axes instead.
 
     Example: ``raising(jax.jit(jax.vmap(checked(mentor_action_posterior))))(prior, ...)``.
     """
