@@ -24,7 +24,9 @@ concentrations do not underflow, and rows with one supported slot are exact poin
 
 All functions are pure and work under ``jax.jit`` and ``jax.vmap``, in float32 and float64.
 Inputs are checked when concrete (``ValueError`` naming the argument); under a transformation
-only shapes are checked. ``method``, ``num_samples`` and ``coupled`` must be static.
+only shapes are checked, unless through ``checked`` and ``raising``, which check the values
+with ``checkify`` (docs/testing.md). ``method``, ``num_samples`` and ``coupled`` must be
+static.
 """
 
 import inspect

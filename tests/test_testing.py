@@ -9,6 +9,9 @@ Problems are small and mostly of fixed sizes, so each jitted function compiles a
 
 import functools
 import itertools
+import sys
+import types
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -390,3 +393,24 @@ def test_errors_and_shapes_of_the_function_are_reported(one_mentor):
             one_mentor[:1],
             key=jax.random.key(0),
         )
+
+
+# ---------------------------------------------------------------- the docs example
+
+
+@pytest.mark.slow
+def test_the_docs_example_passes_the_project_functions(monkeypatch):
+    # docs/testing.md's pytest file, run on the project's functions as `my_posterior`.
+    text = (Path(__file__).parents[1] / "docs" / "testing.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    module = types.ModuleType("my_posterior")
+    module.weights = posterior.mentor_action_posterior
+    module.moments = posterior.posterior_moments
+    module.sample = posterior.sample_dynamics
+    monkeypatch.setitem(sys.modules, "my_posterior", module)
+    namespace = {}
+    exec(code, namespace)
+    tests = [f for name, f in namespace.items() if name.startswith("test_")]
+    assert len(tests) == 2
+    for test in tests:
+        test()
