@@ -277,7 +277,7 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
       problems: ``Problem``s; default ``problem_set()`` (its one-mentor kinds unless joint).
       joint: the calling convention above.
       rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``
-        (float32 rounding passes; the project's functions stay below 1e-5 absolute).
+        (float32 rounding passes: the project's float32 functions stay within a fifth of it).
 
     Raises:
       AssertionError: naming the problem, the entries (state, candidates), expected vs got.
@@ -285,13 +285,14 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
     name = "check_mentor_weights"
     kinds = KINDS if joint else tuple(k for k in KINDS if k != "mentors")
     problems = _problems(problems, kinds)
-    failures = []
     for index, problem in enumerate(problems):
         if not joint and len(problem.mentor_counts) > 1:
             raise ValueError(
                 f"problems: problem {index} ({_describe(problem)}) has several mentors; "
                 "pass joint=True to check joint weights"
             )
+    failures = []
+    for index, problem in enumerate(problems):
         options = {}
         if problem.none_prior is not None:
             options["none_prior"] = problem.none_prior
