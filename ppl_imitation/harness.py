@@ -6,7 +6,7 @@ step `i`, with the learner in `s_i` and mentor `j` in `m_i^j`:
 
 1. the agent picks `a_i = act(key_act_i, state, knowledge, s_i)`;
 2. the environment draws slot `j_i` from `probs[s_i, a_i]` by the inverse CDF of a uniform
-   `u_i`: `s_{i+1} = succ[s_i, j_i]`, `r_i = reward[s_i, j_i]`;
+   `u_i`: `s_{i+1} = succ[s_i, j_i]`, `r_i = reward[s_i, j_i]` (`environment.transition`);
 3. each mentor acts greedily and steps the same way in its own domain;
 4. the agent sees `Observation` (its transition unless `s_i` is a reset state, the mentors'
    unless they left a reset state of their domain or of the learner's) and updates with
@@ -37,35 +37,21 @@ from ppl_imitation.agents import (
     make_knowledge,
 )
 from ppl_imitation.domains import Domain
-
-
-class Environment(NamedTuple):
-    """The true dynamics of a domain, for stepping.
-
-    Fields:
-        succ: int32 [S, T].
-        cdf: [S, A, T] cumulative probabilities over slots, set to 2 from the last slot of
-            positive probability on (so that a uniform draw never lands past it).
-        reward: [S, T].
-    """
-
-    succ: jax.Array
-    cdf: jax.Array
-    reward: jax.Array
+from ppl_imitation.environment import EnvParams, EnvState, make_params, transition
 
 
 class Mentors(NamedTuple):
     """The `J` mentors of a run, stacked on a leading axis [J, ...]."""
 
     agent: Oracle
-    environment: Environment
+    environment: EnvParams
     knowledge: Knowledge
 
 
 class World(NamedTuple):
     """Everything a run needs besides the agent (arrays only, so it is a jit argument)."""
 
-    environment: Environment
+    environment: EnvParams
     knowledge: Knowledge
     mentors: Mentors | None
 
@@ -98,19 +84,6 @@ class Trajectory(NamedTuple):
     r: jax.Array
 
 
-def make_environment(domain: Domain) -> Environment:
-    """The `Environment` of a domain (its true dynamics as an inverse-CDF table)."""
-    cdf = np.cumsum(domain.probs, axis=-1)
-    last = domain.probs.shape[-1] - 1 - np.argmax(domain.probs[..., ::-1] > 0, axis=-1)
-    cdf[np.arange(cdf.shape[-1]) >= last[..., None]] = 2.0
-    dtype = jnp.result_type(float)
-    return Environment(
-        succ=jnp.asarray(domain.succ, jnp.int32),
-        cdf=jnp.asarray(cdf, dtype),
-        reward=jnp.asarray(domain.reward, dtype),
-    )
-
-
 def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> World:
     """The `World` of a learner domain and its mentors' domains (same state indexing).
 
@@ -125,19 +98,13 @@ def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> Wor
         per_mentor = [
             Mentors(
                 agent=make_agent("Oracle", m),
-                environment=make_environment(m),
+                environment=make_params(m),
                 knowledge=make_knowledge(m),
             )
             for m in mentor_domains
         ]
         mentors = jax.tree.map(lambda *xs: jnp.stack(xs), *per_mentor)
-    return World(make_environment(learner), make_knowledge(learner), mentors)
-
-
-def _step_environment(u: jax.Array, environment: Environment, s: jax.Array, a: jax.Array):
-    """The transition from `s` under `a` for the uniform draw `u`: returns `(slot, t, r)`."""
-    slot = jnp.sum(environment.cdf[s, a] <= u).astype(jnp.int32)
-    return slot, environment.succ[s, slot], environment.reward[s, slot]
+    return World(make_params(learner), make_knowledge(learner), mentors)
 
 
 def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
@@ -170,14 +137,15 @@ def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
 
     def mentor_step(mentor: Mentors, key: jax.Array, u: jax.Array, state, s: jax.Array):
         a = mentor.agent.act(key, state, mentor.knowledge, s)
-        _, t, _ = _step_environment(u, mentor.environment, s, a)
+        t = transition(u, EnvState(s), a, mentor.environment)[0]
         return t, ~mentor.knowledge.reset[s]
 
     def step(carry: Carry, xs):
         key_act, key_update, u_i, mentor_xs_i = xs
         s = carry.s
         a = agent.act(key_act, carry.agent_state, knowledge, s)
-        slot, t, r = _step_environment(u_i, world.environment, s, a)
+        t, _, r, _, info = transition(u_i, EnvState(s), a, world.environment)
+        slot = info["slot"]
         mentor_t, mentor_valid = carry.mentor_s, jnp.zeros(carry.mentor_s.shape, bool)
         if mentor_xs_i is not None:
             mentor_t, mentor_valid = jax.vmap(mentor_step)(
