@@ -1,7 +1,25 @@
 """ppl_imitation: Bayesian imitation in reinforcement learning (Price & Boutilier, IJCAI 2003).
 
 Modules: `posterior` (closed-form imitation posterior), `model` (NumPyro oracle),
-`domains`, `planning`, `agents`, `harness`, `experiments`, `results`, `plots`, `cli`.
+`domains`, `environment` (the domains as pure environments), `gym` (as Gymnasium
+environments), `planning`, `agents`, `harness`, `experiments`, `results`, `plots`, `cli`.
+
+Importing the package registers the Gymnasium environments `ppl_imitation/<domain>-v0`, one
+per name of `domains.DOMAIN_NAMES` (nothing of JAX is imported until `gymnasium.make`).
 """
 
+import gymnasium
+
+from ppl_imitation.domains import DOMAIN_NAMES
+
 __version__ = "0.1.0"
+
+
+def _register_environments() -> None:
+    for name in DOMAIN_NAMES:
+        env_id = f"ppl_imitation/{name}-v0"
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, "ppl_imitation.gym:DomainEnv", kwargs={"domain": name})
+
+
+_register_environments()
