@@ -101,13 +101,18 @@ def _step(world: harness.World, draws: Draws, i, s, a, mentor_s, mentor_state):
 
 
 def _mentor_names(domain: str, mentor: bool | str | Sequence[str]) -> tuple[str, ...]:
+    """The mentors' domain names of `DomainEnv`'s `mentor` argument."""
     if mentor is True:
         return (domains.mentor_domain(domain),)
     if mentor is False:
         return ()
     if isinstance(mentor, str):
         return (mentor,)
-    return tuple(mentor)
+    if isinstance(mentor, Sequence) and all(isinstance(name, str) for name in mentor):
+        return tuple(mentor)
+    raise ValueError(
+        f"mentor: expected True, False, a domain name or a sequence of them, got {mentor!r}"
+    )
 
 
 class DomainEnv(gymnasium.Env):
@@ -189,7 +194,7 @@ class DomainEnv(gymnasium.Env):
         if mentors:
             mentor_t, mentor_slot, mentor_valid = mentors
             info |= {
-                "mentor_s": self._mentor_s,
+                "mentor_s": self._mentor_s.copy(),
                 "mentor_t": mentor_t,
                 "mentor_slot": mentor_slot,
                 "mentor_valid": mentor_valid,
