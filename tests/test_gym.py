@@ -1,5 +1,6 @@
 """The Gymnasium environments: the API checker, the harness's trajectories, the Oracle's figures."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,8 @@ import ppl_imitation.gym
 from ppl_imitation import agents, domains, environment, harness, planning
 
 ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs" / "environments.md"
+DOC_EXAMPLES = re.findall(r"```python\n(.*?)```", DOCS.read_text(), re.S)
 
 
 def env_id(name: str) -> str:
@@ -182,3 +185,12 @@ def test_oracle_long_run_reward_matches_the_exact_figure(name):
     # Four standard errors (t with 18 df: fails by chance with p < 1e-3); loop is
     # deterministic (period 5 divides the batch), so its se is 0.
     assert abs(per_batch.mean() - exact) <= 4 * se + 1e-9, (per_batch.mean(), exact, se)
+
+
+@pytest.mark.parametrize(
+    "index", [pytest.param(0, marks=pytest.mark.slow), *range(1, len(DOC_EXAMPLES))]
+)
+def test_the_examples_of_the_docs_run(index, capsys):
+    assert len(DOC_EXAMPLES) == 3  # the agent (slow: two runs of 3,000 steps), keys, the API
+    exec(compile(DOC_EXAMPLES[index], f"{DOCS}, example {index}", "exec"), {"__name__": "doc"})
+    assert capsys.readouterr().out
