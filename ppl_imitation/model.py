@@ -528,8 +528,9 @@ def log_density_enumerated(
 
     Args:
       D: `[S, A, T]` transition rows on the prior's support.
-      prior, observer_counts, mentor_counts, action_prior, none_prior, observer_transitions,
-        mentor_transitions: as in `imitation_model` (counts or transitions for each agent).
+      prior, observer_counts, mentor_counts, action_prior, none_prior: as in `imitation_model`.
+      observer_transitions, mentor_transitions: as in `imitation_model` (counts or
+        transitions for each agent).
       D_none: `[J, S, T]` the mentors' `⊥` rows; needed exactly when `none_prior` is given.
 
     Returns:
@@ -643,8 +644,9 @@ def run_nuts(
       action_prior, none_prior: as in `imitation_model`.
       states: optional int `[S']` subset of states to run. The posterior factorises over
         states, so this is the exact posterior at those states (use it on big histories).
-      num_warmup, num_samples, num_chains, chain_method, target_accept_prob, max_tree_depth,
-        progress_bar: passed to `numpyro.infer.MCMC` and `NUTS`.
+      num_warmup, num_samples, num_chains, chain_method: passed to `numpyro.infer.MCMC`.
+      target_accept_prob, max_tree_depth: passed to `NUTS`.
+      progress_bar: passed to `numpyro.infer.MCMC`.
 
     Returns:
       `NutsResult`.

@@ -1,0 +1,92 @@
+site_name: ppl_imitation
+site_description: Bayesian imitation in reinforcement learning (Price & Boutilier, IJCAI 2003), a reference implementation.
+site_url: ""
+docs_dir: docs
+site_dir: site
+strict: true
+use_directory_urls: false
+
+theme:
+  name: material
+  font: false  # system fonts: the built site loads no web fonts
+  features:
+    - navigation.sections
+    - navigation.indexes
+    - content.code.copy
+    - toc.follow
+
+nav:
+  - Home: index.md
+  - Background:
+      - The model: model.md
+      - The domains: domains.md
+      - The agents: agents.md
+      - The protocol: protocol.md
+  - Architecture: ARCHITECTURE.md
+  - Notebooks:
+      - notebooks/README.md
+      - notebooks/01_dirichlet_updates.ipynb
+      - notebooks/02_imitation_by_hand.ipynb
+      - notebooks/03_numpyro_joint_model.ipynb
+      - notebooks/04_agents_in_flagworld.ipynb
+      - notebooks/05_misleading_priors_nosouth.ipynb
+      - validation/posterior_validation.ipynb
+      - validation/on_history_check.ipynb
+  - API reference:
+      - posterior: api/posterior.md
+      - model: api/model.md
+      - domains: api/domains.md
+      - planning: api/planning.md
+      - agents: api/agents.md
+      - harness: api/harness.md
+      - experiments: api/experiments.md
+      - results: api/results.md
+      - plots: api/plots.md
+      - testing: api/testing.md
+
+exclude_docs: |
+  *.py
+  __pycache__/
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+
+# MathJax is loaded from a CDN when a page is viewed (the build itself needs no network).
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            docstring_options:
+              warn_missing_types: false
+              warn_unknown_params: false
+            show_source: false
+            show_root_heading: false
+            members_order: source
+            filters: ["!^_"]
+            show_signature_annotations: true
+            separate_signature: true
+            heading_level: 2
+  - mkdocs-jupyter:  # the notebooks are committed without outputs and rendered as they are
+      notebook_dirs: {notebooks: notebooks, validation: validation}
+      include: ["*.ipynb"]
+      execute: false
+      cache: false
+      include_source: true
+      ignore_h1_titles: false
