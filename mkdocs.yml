@@ -4,6 +4,8 @@ site_url: ""
 docs_dir: docs
 site_dir: site
 strict: true
+validation:
+  anchors: warn  # a link to a missing section fails the strict build
 use_directory_urls: false
 
 theme:
@@ -23,6 +25,8 @@ nav:
       - The agents: agents.md
       - The protocol: protocol.md
   - Architecture: ARCHITECTURE.md
+  - Using your own code:
+      - The testing kit (API): api/testing.md
   - Notebooks:
       - notebooks/README.md
       - notebooks/01_dirichlet_updates.ipynb
