@@ -114,6 +114,24 @@ def mentor_action_posterior(
       ``[..., A']`` weights, ``⊥`` last when ``none_prior`` is given. A candidate whose prior
       does not support every successor the mentor produced gets weight 0; inputs where no
       candidate with positive prior probability does raise ``ValueError``.
+
+    Examples:
+      Two actions, two successors, uniform prior; the observer saw action 0 lead to slot 0
+      twice and action 1 to slot 1 twice, the mentor went to slot 0 once. Then
+      ``L(a) = alpha_a0 / Σ_t alpha_at`` is 3/4 and 1/4; with ``⊥`` (prior ``[1, 1]``)
+      ``L(⊥) = 1/2``, and each candidate has prior 1/3:
+
+      >>> prior = np.ones((2, 2))
+      >>> observer_counts = np.array([[2.0, 0.0], [0.0, 2.0]])
+      >>> mentor_counts = np.array([1.0, 0.0])
+      >>> w = mentor_action_posterior(prior, observer_counts, mentor_counts)
+      >>> np.asarray(w, float).round(6)
+      array([0.75, 0.25])
+      >>> w_none = mentor_action_posterior(
+      ...     prior, observer_counts, mentor_counts, none_prior=np.ones(2)
+      ... )
+      >>> np.asarray(w_none, float).round(6)
+      array([0.5     , 0.166667, 0.333333])
     """
     inputs = _inputs(
         prior,
@@ -203,6 +221,19 @@ def posterior_moments(prior, observer_counts, mentor_counts, weights):
 
     Returns:
       ``(mean, var)``, each ``[..., A, T]``; 0 on unsupported slots.
+
+    Examples:
+      The problem of ``mentor_action_posterior``'s example: row 0 is ``0.75 Dir([4, 1]) +
+      0.25 Dir([3, 1])``, with mean ``0.75 [4, 1] / 5 + 0.25 [3, 1] / 4``:
+
+      >>> prior = np.ones((2, 2))
+      >>> observer_counts = np.array([[2.0, 0.0], [0.0, 2.0]])
+      >>> mentor_counts = np.array([1.0, 0.0])
+      >>> w = mentor_action_posterior(prior, observer_counts, mentor_counts)
+      >>> mean, var = posterior_moments(prior, observer_counts, mentor_counts, w)
+      >>> np.asarray(mean, float).round(6)
+      array([[0.7875, 0.2125],
+             [0.2875, 0.7125]])
     """
     inputs = _inputs(prior, observer_counts, mentor_counts, weights=weights)
     return _posterior_moments(inputs.alpha, inputs.mentor_counts, inputs.weights)

@@ -48,7 +48,17 @@ def _check_name(name: str) -> None:
 
 
 def make_domain(name: str, **params) -> Domain:
-    """Build the domain `name` with its keyword parameters (ValueError on unknown ones)."""
+    """Build the domain `name` with its keyword parameters (ValueError on unknown ones).
+
+    Examples:
+        >>> loop = make_domain("loop")
+        >>> loop.probs.shape, loop.succ.shape, loop.start, loop.gamma
+        ((9, 2, 9), (9, 9), 0, 0.95)
+        >>> make_domain("flagworld", prior_strength=10.0).prior.shape
+        (264, 4, 9)
+        >>> mentor_domain("flagworld-moved-goal")
+        'flagworld'
+    """
     _check_name(name)
     maker = _MAKERS[name]
     valid = tuple(inspect.signature(maker).parameters)

@@ -1,0 +1,59 @@
+"""The docstring examples of the package run as doctests; the notebooks are as nbstripout
+leaves them (the site renders them as committed).
+
+The site itself is built by `make docs` (strict mkdocs, part of `make test`).
+"""
+
+import doctest
+import importlib
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import ppl_imitation
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted(
+    str(path) for name in ("notebooks", "validation") for path in (ROOT / name).glob("*.ipynb")
+)
+FLAGS = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
+
+
+def _doctests():
+    finder = doctest.DocTestFinder()
+    names = [ppl_imitation.__name__] + [
+        info.name for info in pkgutil.walk_packages(ppl_imitation.__path__, "ppl_imitation.")
+    ]
+    tests = []
+    for name in names:
+        module = importlib.import_module(name)
+        tests += [test for test in finder.find(module, name) if test.examples]
+    return tests
+
+
+DOCTESTS = _doctests()
+
+
+def test_the_examples_are_found():
+    names = {test.name for test in DOCTESTS}
+    assert "ppl_imitation.posterior.mentor_action_posterior" in names
+    assert "ppl_imitation.domains.make_domain" in names
+
+
+@pytest.mark.parametrize("test", DOCTESTS, ids=[test.name for test in DOCTESTS])
+def test_docstring_examples(test):
+    runner = doctest.DocTestRunner(optionflags=FLAGS)
+    runner.run(test, out=lambda text: print(text, end=""))
+    assert runner.failures == 0, f"{runner.failures} failing example(s) in {test.name}"
+
+
+def test_notebooks_are_stripped_as_nbstripout_strips_them():
+    result = subprocess.run(
+        [sys.executable, "-m", "nbstripout", "--keep-id", "--verify", *NOTEBOOKS],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
