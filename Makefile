@@ -38,7 +38,7 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 lab: $(LAB_STAMP)
-	JUPYTER_PATH="$(abspath $(VENV))/share/jupyter" $(BIN)/jupyter lab notebooks/README.md
+	JUPYTER_PATH="$(abspath $(VENV))/share/jupyter" $(BIN)/jupyter lab $(if $(filter 0,$(shell id -u)),--allow-root) notebooks/README.md
 
 # Strip outputs, execution counts and timings from every notebook (keeping the cell ids).
 strip: $(STAMP)

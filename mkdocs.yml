@@ -66,7 +66,7 @@ markdown_extensions:
 # MathJax is loaded from a CDN when a page is viewed (the build itself needs no network).
 extra_javascript:
   - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3.2.2/es5/tex-mml-chtml.js
 
 plugins:
   - search
@@ -92,5 +92,6 @@ plugins:
       include: ["*.ipynb"]
       execute: false
       cache: false
+      mathjax_version: 3  # it finds and reuses the MathJax of extra_javascript
       include_source: true
       ignore_h1_titles: false
