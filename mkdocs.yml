@@ -26,7 +26,8 @@ nav:
       - The protocol: protocol.md
   - Architecture: ARCHITECTURE.md
   - Using your own code:
-      - The testing kit (API): api/testing.md
+      - The testing kit: testing.md
+      - Gymnasium environments: environments.md
   - Notebooks:
       - notebooks/README.md
       - notebooks/01_dirichlet_updates.ipynb
@@ -43,6 +44,8 @@ nav:
       - planning: api/planning.md
       - agents: api/agents.md
       - harness: api/harness.md
+      - environment: api/environment.md
+      - gym: api/gym.md
       - experiments: api/experiments.md
       - results: api/results.md
       - plots: api/plots.md
