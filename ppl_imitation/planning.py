@@ -122,14 +122,21 @@ class SweepState(NamedTuple):
     priority: jax.Array
 
 
-def _backup_and_push(backup, probs, preds, state: SweepState, s) -> SweepState:
-    """Back up `s`, dequeue it, and queue each predecessor p with `max_a probs[p, a, j] |ΔV(s)|`."""
+def _backup_and_push(backup, probs, preds, state: SweepState, s, active=True) -> SweepState:
+    """Back up `s`, dequeue it, and queue each predecessor p with `max_a probs[p, a, j] |ΔV(s)|`.
+
+    Where `active` is False nothing changes (written into the scatters, so that no copy of
+    the whole state is selected).
+    """
     new_value = backup(state.values, s)
-    delta = jnp.abs(new_value - state.values[s])
+    delta = jnp.where(active, jnp.abs(new_value - state.values[s]), 0.0)
     p, j = preds.state[s], preds.slot[s]
     push = jnp.where(preds.valid[s], jnp.max(probs[p, :, j], axis=-1) * delta, 0.0)
-    priority = state.priority.at[s].set(0.0).at[p].max(push.astype(state.priority.dtype))
-    return SweepState(values=state.values.at[s].set(new_value), priority=priority)
+    dequeued = jnp.where(active, 0.0, state.priority[s])
+    # Priorities are >= 0, so an inactive push of 0 leaves them as they are.
+    priority = state.priority.at[s].set(dequeued).at[p].max(push.astype(state.priority.dtype))
+    values = state.values.at[s].set(jnp.where(active, new_value, state.values[s]))
+    return SweepState(values=values, priority=priority)
 
 
 def prioritized_sweeping(
@@ -170,8 +177,7 @@ def prioritized_sweeping(
         state, num_done = carry
         top = jnp.argmax(state.priority)
         active = state.priority[top] > threshold
-        new = _backup_and_push(backup, probs, preds, state, top)
-        state = jax.tree.map(lambda x, y: jnp.where(active, x, y), new, state)
+        state = _backup_and_push(backup, probs, preds, state, top, active)
         return state, num_done + active.astype(jnp.int32)
 
     return lax.fori_loop(0, num_backups, body, (sweep_state, jnp.zeros((), jnp.int32)))
