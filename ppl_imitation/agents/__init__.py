@@ -4,8 +4,8 @@
 `AGENT_NAMES` lists the names, `agent_settings(name)` the settings with their defaults.
 """
 
-import inspect
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
@@ -32,7 +32,9 @@ from ppl_imitation.domains import Domain
 from ppl_imitation.posterior import METHODS
 
 __all__ = [
+    "AGENTS",
     "AGENT_NAMES",
+    "AgentSpec",
     "Agent",
     "BayesianExploration",
     "BayesianExplorationState",
@@ -78,253 +80,174 @@ def _check_int(name: str, value: int, smallest: int) -> int:
     return value
 
 
-def _prioritized_sweep(ps_backups: int, ps_threshold: float) -> PrioritizedSweep:
-    if not ps_threshold >= 0.0:
-        raise ValueError(f"ps_threshold must be >= 0, got {ps_threshold!r}")
+def _check_flag(name: str, value: bool) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return value
+
+
+# The settings of the agents, in groups, with their defaults (**reconstructed** where the
+# paper is silent: docs/agents.md §3.3, §3.4, §3.7).
+EPSILON = {"epsilon": 0.1}
+PRIORITIZED_SWEEPING = {"ps_backups": 10, "ps_threshold": 1e-3}
+EXPLORATION = {"num_mdps": 5, "resample_every": 200, "redraw_sweeps": 1}
+POSTERIOR_SAMPLING = {"resample_every": PSRL_RESAMPLE_EVERY, "redraw_sweeps": PSRL_REDRAW_SWEEPS}
+IMITATION = {
+    "mentor_likelihood": "sampled",
+    "num_likelihood_samples": 10,
+    "coupled": True,
+    "num_mentors": 1,
+    "none_of_the_above": False,
+}
+
+
+def _prioritized_sweep(settings: dict) -> PrioritizedSweep:
+    if not settings["ps_threshold"] >= 0.0:
+        raise ValueError(f"ps_threshold must be >= 0, got {settings['ps_threshold']!r}")
     return PrioritizedSweep(
-        num_backups=_check_int("ps_backups", ps_backups, 0), threshold=float(ps_threshold)
+        num_backups=_check_int("ps_backups", settings["ps_backups"], 0),
+        threshold=float(settings["ps_threshold"]),
     )
 
 
-def _imitation_posterior(
-    mentor_likelihood: str,
-    num_likelihood_samples: int,
-    coupled: bool,
-    num_mentors: int,
-    none_of_the_above: bool,
-) -> DynamicsPosterior:
-    if mentor_likelihood not in METHODS:
+def _imitation_posterior(settings: dict) -> DynamicsPosterior:
+    likelihood, num_mentors = settings["mentor_likelihood"], settings["num_mentors"]
+    if likelihood not in METHODS:
         raise ValueError(
-            f"mentor_likelihood must be one of {', '.join(METHODS)}, got {mentor_likelihood!r}"
+            f"mentor_likelihood must be one of {', '.join(METHODS)}, got {likelihood!r}"
         )
-    for name, flag in (("coupled", coupled), ("none_of_the_above", none_of_the_above)):
-        if not isinstance(flag, bool):
-            raise ValueError(f"{name} must be True or False, got {flag!r}")
-    if _check_int("num_mentors", num_mentors, 1) > 1 and mentor_likelihood != "exact":
+    if _check_int("num_mentors", num_mentors, 1) > 1 and likelihood != "exact":
         raise ValueError(
             f"mentor_likelihood must be 'exact' with num_mentors = {num_mentors} (the joint "
-            f"posterior of several mentors is exact only), got {mentor_likelihood!r}"
+            f"posterior of several mentors is exact only), got {likelihood!r}"
         )
     return DynamicsPosterior(
         imitation=True,
-        mentor_likelihood=mentor_likelihood,
-        num_likelihood_samples=_check_int("num_likelihood_samples", num_likelihood_samples, 1),
-        coupled=coupled,
+        mentor_likelihood=likelihood,
+        num_likelihood_samples=_check_int(
+            "num_likelihood_samples", settings["num_likelihood_samples"], 1
+        ),
+        coupled=_check_flag("coupled", settings["coupled"]),
         num_mentors=num_mentors,
-        none_of_the_above=none_of_the_above,
+        none_of_the_above=_check_flag("none_of_the_above", settings["none_of_the_above"]),
     )
 
 
 def _bayesian_exploration(
-    name,
-    posterior,
-    num_mdps,
-    resample_every,
-    redraw_sweeps,
-    ps_backups,
-    ps_threshold,
-    hold_sample=False,
+    name: str, posterior: DynamicsPosterior, settings: dict, *, num_mdps=None, hold_sample=False
 ) -> BayesianExploration:
     return BayesianExploration(
         name=name,
         posterior=posterior,
-        planner=_prioritized_sweep(ps_backups, ps_threshold),
-        num_mdps=_check_int("num_mdps", num_mdps, 1),
-        resample_every=_check_int("resample_every", resample_every, 1),
-        redraw_sweeps=_check_int("redraw_sweeps", redraw_sweeps, 0),
+        planner=_prioritized_sweep(settings),
+        num_mdps=_check_int("num_mdps", settings["num_mdps"] if num_mdps is None else num_mdps, 1),
+        resample_every=_check_int("resample_every", settings["resample_every"], 1),
+        redraw_sweeps=_check_int("redraw_sweeps", settings["redraw_sweeps"], 0),
         hold_sample=hold_sample,
     )
 
 
-def _oracle(learner: Domain) -> Oracle:
-    """Knows the true dynamics, solved exactly; greedy."""
-    return Oracle(probs=jnp.asarray(learner.probs, jnp.result_type(float)))
-
-
-def _egbs(learner: Domain, *, epsilon: float = 0.1) -> EpsilonGreedy:
-    """Posterior mean, one full Bellman sweep every step, ε-greedy."""
-    return EpsilonGreedy(name="EGBS", planner=FullSweep(), epsilon=_check_epsilon(epsilon))
-
-
-def _egps(
-    learner: Domain, *, epsilon: float = 0.1, ps_backups: int = 10, ps_threshold: float = 1e-3
-) -> EpsilonGreedy:
-    """Posterior mean, prioritized sweeping, ε-greedy."""
-    planner = _prioritized_sweep(ps_backups, ps_threshold)
-    return EpsilonGreedy(name="EGPS", planner=planner, epsilon=_check_epsilon(epsilon))
-
-
-def _be(
-    learner: Domain,
-    *,
-    num_mdps: int = 5,
-    resample_every: int = 200,
-    redraw_sweeps: int = 1,
-    ps_backups: int = 10,
-    ps_threshold: float = 1e-3,
-) -> BayesianExploration:
-    """Sampled MDPs with prioritized sweeping each, argmax E[Q] + myopic VPI (Dearden 1999)."""
-    return _bayesian_exploration(
-        "BE",
-        DynamicsPosterior(),
-        num_mdps,
-        resample_every,
-        redraw_sweeps,
-        ps_backups,
-        ps_threshold,
-    )
-
-
-def _bebi(
-    learner: Domain,
-    *,
-    num_mdps: int = 5,
-    resample_every: int = 200,
-    redraw_sweeps: int = 1,
-    ps_backups: int = 10,
-    ps_threshold: float = 1e-3,
-    mentor_likelihood: str = "sampled",
-    num_likelihood_samples: int = 10,
-    coupled: bool = True,
-    num_mentors: int = 1,
-    none_of_the_above: bool = False,
-) -> BayesianExploration:
-    """BE on the imitation posterior (Price & Boutilier 2003, Eq. 3-5)."""
-    return _bayesian_exploration(
-        "BEBI",
-        _imitation_posterior(
-            mentor_likelihood, num_likelihood_samples, coupled, num_mentors, none_of_the_above
-        ),
-        num_mdps,
-        resample_every,
-        redraw_sweeps,
-        ps_backups,
-        ps_threshold,
-    )
-
-
-def _psrl(
-    learner: Domain,
-    *,
-    resample_every: int = PSRL_RESAMPLE_EVERY,
-    redraw_sweeps: int = PSRL_REDRAW_SWEEPS,
-    ps_backups: int = 10,
-    ps_threshold: float = 1e-3,
-) -> BayesianExploration:
-    """One sampled MDP, held and solved between redraws, greedy (Strens 2000)."""
-    return _bayesian_exploration(
-        "PSRL",
-        DynamicsPosterior(),
-        1,
-        resample_every,
-        redraw_sweeps,
-        ps_backups,
-        ps_threshold,
-        hold_sample=True,
-    )
-
-
-def _psbi(
-    learner: Domain,
-    *,
-    resample_every: int = PSRL_RESAMPLE_EVERY,
-    redraw_sweeps: int = PSRL_REDRAW_SWEEPS,
-    ps_backups: int = 10,
-    ps_threshold: float = 1e-3,
-    mentor_likelihood: str = "sampled",
-    num_likelihood_samples: int = 10,
-    coupled: bool = True,
-    num_mentors: int = 1,
-    none_of_the_above: bool = False,
-) -> BayesianExploration:
-    """PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5)."""
-    return _bayesian_exploration(
-        "PSBI",
-        _imitation_posterior(
-            mentor_likelihood, num_likelihood_samples, coupled, num_mentors, none_of_the_above
-        ),
-        1,
-        resample_every,
-        redraw_sweeps,
-        ps_backups,
-        ps_threshold,
-        hold_sample=True,
-    )
-
-
-def _egbi(
-    learner: Domain,
-    *,
-    epsilon: float = 0.1,
-    ps_backups: int = 10,
-    ps_threshold: float = 1e-3,
-    mentor_likelihood: str = "sampled",
-    num_likelihood_samples: int = 10,
-    coupled: bool = True,
-    num_mentors: int = 1,
-    none_of_the_above: bool = False,
-) -> EpsilonGreedy:
-    """Imitation-posterior mean (Eq. 3), prioritized sweeping, ε-greedy."""
+def _epsilon_greedy(name: str, planner, settings: dict, posterior=None) -> EpsilonGreedy:
+    extra = {} if posterior is None else {"posterior": posterior}
     return EpsilonGreedy(
-        name="EGBI",
-        planner=_prioritized_sweep(ps_backups, ps_threshold),
-        epsilon=_check_epsilon(epsilon),
-        posterior=_imitation_posterior(
-            mentor_likelihood, num_likelihood_samples, coupled, num_mentors, none_of_the_above
-        ),
+        name=name, planner=planner, epsilon=_check_epsilon(settings["epsilon"]), **extra
     )
 
 
-def _egnbi(
-    learner: Domain,
-    *,
-    epsilon: float = 0.1,
-    ps_backups: int = 10,
-    ps_threshold: float = 1e-3,
-    confidence_z: float = 1.96,
-) -> ImplicitImitation:
-    """Implicit imitation: augmented backup with confidence test (Price & Boutilier 1999)."""
-    if not confidence_z >= 0.0:
-        raise ValueError(f"confidence_z must be >= 0, got {confidence_z!r}")
+def _implicit_imitation(settings: dict) -> ImplicitImitation:
+    if not settings["confidence_z"] >= 0.0:
+        raise ValueError(f"confidence_z must be >= 0, got {settings['confidence_z']!r}")
     return ImplicitImitation(
-        planner=_prioritized_sweep(ps_backups, ps_threshold),
-        epsilon=_check_epsilon(epsilon),
-        confidence_z=float(confidence_z),
+        planner=_prioritized_sweep(settings),
+        epsilon=_check_epsilon(settings["epsilon"]),
+        confidence_z=float(settings["confidence_z"]),
     )
 
 
-_FACTORIES: dict[str, Callable[..., Agent]] = {
-    "Oracle": _oracle,
-    "EGBS": _egbs,
-    "EGPS": _egps,
-    "BE": _be,
-    "BEBI": _bebi,
-    "EGBI": _egbi,
-    "EGNBI": _egnbi,
-    "PSRL": _psrl,
-    "PSBI": _psbi,
+class AgentSpec(NamedTuple):
+    """One agent of the registry.
+
+    Fields:
+        doc: what the agent is, in one line.
+        defaults: its settings with their defaults, in display order.
+        build: `build(learner, settings) -> Agent`, `settings` complete.
+    """
+
+    doc: str
+    defaults: dict
+    build: Callable[[Domain, dict], Agent]
+
+
+AGENTS: dict[str, AgentSpec] = {
+    "Oracle": AgentSpec(
+        "Knows the true dynamics, solved exactly; greedy.",
+        {},
+        lambda learner, _: Oracle(probs=jnp.asarray(learner.probs, jnp.result_type(float))),
+    ),
+    "EGBS": AgentSpec(
+        "Posterior mean, one full Bellman sweep every step, ε-greedy.",
+        EPSILON,
+        lambda _, s: _epsilon_greedy("EGBS", FullSweep(), s),
+    ),
+    "EGPS": AgentSpec(
+        "Posterior mean, prioritized sweeping, ε-greedy.",
+        EPSILON | PRIORITIZED_SWEEPING,
+        lambda _, s: _epsilon_greedy("EGPS", _prioritized_sweep(s), s),
+    ),
+    "BE": AgentSpec(
+        "Sampled MDPs with prioritized sweeping each, argmax E[Q] + myopic VPI (Dearden 1999).",
+        EXPLORATION | PRIORITIZED_SWEEPING,
+        lambda _, s: _bayesian_exploration("BE", DynamicsPosterior(), s),
+    ),
+    "BEBI": AgentSpec(
+        "BE on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
+        EXPLORATION | PRIORITIZED_SWEEPING | IMITATION,
+        lambda _, s: _bayesian_exploration("BEBI", _imitation_posterior(s), s),
+    ),
+    "EGBI": AgentSpec(
+        "Imitation-posterior mean (Eq. 3), prioritized sweeping, ε-greedy.",
+        EPSILON | PRIORITIZED_SWEEPING | IMITATION,
+        lambda _, s: _epsilon_greedy("EGBI", _prioritized_sweep(s), s, _imitation_posterior(s)),
+    ),
+    "EGNBI": AgentSpec(
+        "Implicit imitation: augmented backup with confidence test (Price & Boutilier 1999).",
+        EPSILON | PRIORITIZED_SWEEPING | {"confidence_z": 1.96},
+        lambda _, s: _implicit_imitation(s),
+    ),
+    "PSRL": AgentSpec(
+        "One sampled MDP, held and solved between redraws, greedy (Strens 2000).",
+        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING,
+        lambda _, s: _bayesian_exploration(
+            "PSRL", DynamicsPosterior(), s, num_mdps=1, hold_sample=True
+        ),
+    ),
+    "PSBI": AgentSpec(
+        "PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
+        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | IMITATION,
+        lambda _, s: _bayesian_exploration(
+            "PSBI", _imitation_posterior(s), s, num_mdps=1, hold_sample=True
+        ),
+    ),
 }
 
-AGENT_NAMES: tuple[str, ...] = tuple(_FACTORIES)
+AGENT_NAMES: tuple[str, ...] = tuple(AGENTS)
 
 
-def _factory(name: str) -> Callable[..., Agent]:
-    if name not in _FACTORIES:
+def _spec(name: str) -> AgentSpec:
+    if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; valid choices: {', '.join(AGENT_NAMES)}")
-    return _FACTORIES[name]
+    return AGENTS[name]
 
 
 def agent_settings(name: str) -> dict[str, object]:
     """The settings of agent `name` with their defaults, e.g. `{"epsilon": 0.1}`."""
-    parameters = inspect.signature(_factory(name)).parameters.values()
-    return {p.name: p.default for p in parameters if p.kind is p.KEYWORD_ONLY}
+    return dict(_spec(name).defaults)
 
 
 def describe_agent(name: str) -> str:
     """One line: what agent `name` is, and its settings with their defaults."""
-    summary = inspect.getdoc(_factory(name)).splitlines()[0]
     settings = ", ".join(f"{k}={v}" for k, v in agent_settings(name).items())
-    return f"{summary}" + (f" Settings: {settings}." if settings else "")
+    return _spec(name).doc + (f" Settings: {settings}." if settings else "")
 
 
 def make_agent(name: str, learner: Domain, **settings) -> Agent:
@@ -340,4 +263,4 @@ def make_agent(name: str, learner: Domain, **settings) -> Agent:
             raise ValueError(
                 f"unknown setting {key!r} for agent {name!r}; valid choices: {choices}"
             )
-    return _factory(name)(learner, **settings)
+    return _spec(name).build(learner, valid | settings)
