@@ -51,6 +51,7 @@ __all__ = [
     "posterior_moments",
     "raising",
     "sample_dynamics",
+    "state_prior",
 ]
 
 METHODS = ("exact", "sampled")
@@ -70,6 +71,16 @@ def log_beta(x, support):
     x = jnp.where(support, x, 1)
     log_gammas = jnp.sum(jnp.where(support, gammaln(x), 0), -1)
     return log_gammas - gammaln(jnp.sum(jnp.where(support, x, 0), -1))
+
+
+def state_prior(prior):
+    """The Dirichlet prior of a row the state's actions may all reach: ``max_a n^{s,a}``.
+
+    The agents' prior of "none of the above" (``none_prior``, docs/model.md §1.3) and of the
+    implicit imitator's mentor model: every successor some action supports, at that
+    action's strength. ``prior [..., A, T] -> [..., T]``.
+    """
+    return jnp.max(jnp.asarray(prior), axis=-2)
 
 
 def log_marginal_likelihood(alpha, counts):

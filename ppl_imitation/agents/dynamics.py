@@ -207,4 +207,4 @@ class DynamicsPosterior:
         """⊥'s Dirichlet prior `[C, T]` at `states` (`max_a n^{s,a}`), None without ⊥."""
         if not self.none_of_the_above:
             return None
-        return jnp.max(knowledge.prior[states], axis=-2)
+        return closed_form.state_prior(knowledge.prior[states])

@@ -38,6 +38,7 @@ from ppl_imitation.agents.base import (
     static,
 )
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
+from ppl_imitation.posterior import state_prior
 
 OBSERVER = DynamicsPosterior()
 
@@ -63,11 +64,6 @@ def dirichlet_linear_moments(alpha: jax.Array, x: jax.Array) -> tuple[jax.Array,
     first = mean @ x
     second = mean @ (x * x)
     return first, jnp.maximum(second - first**2, 0.0) / (jnp.sum(alpha, axis=-1) + 1)
-
-
-def mentor_prior(prior: jax.Array) -> jax.Array:
-    """The mentor model's Dirichlet prior `n_m [..., T]` from the prior `n [..., A, T]`."""
-    return jnp.max(prior, axis=-2)
 
 
 @jax.tree_util.register_dataclass
@@ -109,7 +105,7 @@ class ImplicitImitation:
         x = knowledge.reward[s] + knowledge.gamma * values[knowledge.succ[s]]
         alpha_o = knowledge.prior[s] + state.posterior.observer_counts[s]
         q_o, var_o = dirichlet_linear_moments(alpha_o, x)
-        alpha_m = mentor_prior(knowledge.prior[s]) + state.mentor_counts[s]
+        alpha_m = state_prior(knowledge.prior[s]) + state.mentor_counts[s]
         q_m, var_m = dirichlet_linear_moments(alpha_m, x)
         lower_o = jnp.max(q_o - self.confidence_z * jnp.sqrt(var_o))
         upper_m = q_m + self.confidence_z * jnp.sqrt(var_m)
@@ -142,7 +138,7 @@ class ImplicitImitation:
         if single_mentor(obs, self.name):
             m, seen = obs.mentor_s[0], obs.mentor_valid[0]
             mentor_counts = mentor_counts.at[m, obs.mentor_slot[0]].add(seen)
-            mentor_row = dirichlet_mean(mentor_prior(knowledge.prior[m]) + mentor_counts[m])
+            mentor_row = dirichlet_mean(state_prior(knowledge.prior[m]) + mentor_counts[m])
             model = model.at[m, -1].set(jnp.where(seen, mentor_row, model[m, -1]))
             states, refresh = jnp.stack([obs.s, m]), jnp.stack([refresh[0], seen])
         state = ImplicitImitationState(posterior, mentor_counts, model, state.sweep)
