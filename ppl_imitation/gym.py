@@ -22,7 +22,6 @@ from typing import NamedTuple
 
 import gymnasium
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ppl_imitation import domains, environment, harness
@@ -36,68 +35,35 @@ class Draws(NamedTuple):
 
     Fields:
         u: [n] the learner's uniforms.
-        mentor_key: [J, n] the mentors' action keys.
-        mentor_u: [J, n] the mentors' uniforms.
+        mentor: the mentors' `(key_act [n, J], u [n, J])` (None without mentors).
     """
 
     u: jax.Array
-    mentor_key: jax.Array
-    mentor_u: jax.Array
-
-
-@jax.jit
-def _start(world: harness.World, run_key: jax.Array):
-    """`key_env`, the mentors' `(key_init, key_act, key_env)` [J, 3] and their Oracle states
-    [J, ...] (None without mentors) of the run `run_key`, split as in the harness."""
-    key_env, key_mentor, _ = jax.random.split(run_key, 3)
-    if world.mentors is None:
-        return key_env, jax.random.split(key_mentor, (0, 3)), None
-    mentors = world.mentors
-    num_mentors = mentors.knowledge.start.shape[0]
-    mentor_keys = jax.vmap(lambda key: jax.random.split(key, 3))(
-        jax.random.split(key_mentor, num_mentors)
-    )
-    mentor_state = jax.vmap(lambda m, key: m.agent.init(key, m.knowledge))(
-        mentors, mentor_keys[:, 0]
-    )
-    return key_env, mentor_keys, mentor_state
+    mentor: tuple | None
 
 
 @functools.partial(jax.jit, static_argnums=2)
-def _draws(key_env: jax.Array, mentor_keys: jax.Array, n: int) -> Draws:
-    """The `Draws` of the first `n` steps (a prefix of any longer run's draws)."""
-    dtype = jnp.result_type(float)
-    return Draws(
-        u=jax.random.uniform(key_env, (n,), dtype),
-        mentor_key=jax.vmap(lambda key: jax.random.split(key, n))(mentor_keys[:, 1]),
-        mentor_u=jax.vmap(lambda key: jax.random.uniform(key, (n,), dtype))(mentor_keys[:, 2]),
-    )
+def _start(world: harness.World, run_key: jax.Array, n: int):
+    """The mentors' Oracle states [J, ...] and the `Draws` of the first `n` steps of the run
+    `run_key` (a prefix of any longer run's draws), split as in the harness."""
+    key_env, key_mentor, _ = jax.random.split(run_key, 3)
+    mentor_state, mentor_draws = harness.start_mentors(world, key_mentor, n)
+    u = jax.random.uniform(key_env, (n,), world.knowledge.reward.dtype)
+    return mentor_state, Draws(u, mentor_draws)
 
 
 @jax.jit
 def _step(world: harness.World, draws: Draws, i, s, a, mentor_s, mentor_state):
     """Step `i` of a run: the learner's `(t, r, slot, valid)` and, with mentors, their
     `(mentor_t, mentor_slot, mentor_valid)` [J] as in the harness's `Observation`."""
-    state = environment.EnvState(s)
-    t, _, r, _, info = environment.transition(draws.u[i], state, a, world.environment)
+    t, _, r, _, info = environment.transition(
+        draws.u[i], environment.EnvState(s), a, world.environment
+    )
     learner = (t, r, info["slot"], info["valid"])
     if world.mentors is None:
         return learner, ()
-
-    def mentor_step(mentor: harness.Mentors, key, u, oracle_state, m_s):
-        m_a = mentor.agent.act(key, oracle_state, mentor.knowledge, m_s)
-        m_t, _, _, _, m_info = environment.transition(
-            u, environment.EnvState(m_s), m_a, mentor.environment
-        )
-        return m_t, m_info["valid"]
-
-    mentor_t, mentor_valid = jax.vmap(mentor_step)(
-        world.mentors, draws.mentor_key[:, i], draws.mentor_u[:, i], mentor_state, mentor_s
-    )
-    knowledge = world.knowledge
-    mentor_valid &= ~knowledge.reset[mentor_s]
-    mentor_slot = jnp.argmax(knowledge.succ[mentor_s] == mentor_t[:, None], axis=-1)
-    return learner, (mentor_t, mentor_slot.astype(jnp.int32), mentor_valid)
+    mentor_draws = jax.tree.map(lambda x: x[i], draws.mentor)
+    return learner, harness.step_mentors(world, mentor_draws, mentor_state, mentor_s)
 
 
 def _mentor_names(domain: str, mentor: bool | str | Sequence[str]) -> tuple[str, ...]:
@@ -163,8 +129,8 @@ class DomainEnv(gymnasium.Env):
             and run_key.shape == ()
         ):
             raise ValueError(f"reset: run_key must be one jax.random.key, got {run_key!r}")
-        self._key_env, self._mentor_keys, self._mentor_state = _start(self._world, run_key)
-        self._draws = _draws(self._key_env, self._mentor_keys, FIRST_DRAWS)
+        self._run_key = run_key
+        self._mentor_state, self._draws = _start(self._world, run_key, FIRST_DRAWS)
         self._i = 0
         self._s = self.domain.start
         self._mentor_s = (
@@ -177,7 +143,7 @@ class DomainEnv(gymnasium.Env):
         if not self.action_space.contains(action):
             raise ValueError(f"step: action must be in {self.action_space}, got {action!r}")
         if self._i == self._draws.u.shape[0]:
-            self._draws = _draws(self._key_env, self._mentor_keys, 2 * self._i)
+            self._draws = _start(self._world, self._run_key, 2 * self._i)[1]
         learner, mentors = jax.device_get(
             _step(
                 self._world,

@@ -140,33 +140,63 @@ def run_keys(key: jax.Array, num_runs: int) -> jax.Array:
     return jax.random.split(key, num_runs)
 
 
+def start_mentors(world: World, key_mentor: jax.Array, num_steps: int):
+    """The mentors' part of a run's start: their Oracle states [J, ...] and their draws
+    `(key_act [N, J], u [N, J])` from the run's `key_mentor` (see the module docstring);
+    `(None, None)` without mentors."""
+    mentors = world.mentors
+    if mentors is None:
+        return None, None
+
+    def mentor_setup(mentor: Mentors, key: jax.Array):
+        key_init, key_act, key_env = jax.random.split(key, 3)
+        state = mentor.agent.init(key_init, mentor.knowledge)
+        u = jax.random.uniform(key_env, (num_steps,), mentor.knowledge.reward.dtype)
+        return state, jax.random.split(key_act, num_steps), u
+
+    num_mentors = mentors.knowledge.start.shape[0]
+    mentor_state, mentor_act_keys, mentor_u = jax.vmap(mentor_setup, out_axes=(0, 1, 1))(
+        mentors, jax.random.split(key_mentor, num_mentors)
+    )
+    return mentor_state, (mentor_act_keys, mentor_u)
+
+
+def step_mentors(world: World, draws: tuple | None, mentor_state, mentor_s: jax.Array):
+    """One step of the mentors, as the learner sees it: `(mentor_t, mentor_slot,
+    mentor_valid)` [J] of `Observation`, from the step's draws `(key_act [J], u [J])`
+    (None without mentors) and the mentors' Oracle states and states `mentor_s [J]`."""
+    knowledge = world.knowledge
+    mentor_t, mentor_valid = mentor_s, jnp.zeros(mentor_s.shape, bool)
+    if draws is not None:
+
+        def mentor_step(mentor: Mentors, key: jax.Array, u: jax.Array, state, s: jax.Array):
+            a = mentor.agent.act(key, state, mentor.knowledge, s)
+            t = transition(u, EnvState(s), a, mentor.environment)[0]
+            return t, ~mentor.knowledge.reset[s]
+
+        mentor_t, mentor_valid = jax.vmap(mentor_step)(
+            world.mentors, *draws, mentor_state, mentor_s
+        )
+        mentor_valid &= ~knowledge.reset[mentor_s]
+    mentor_slot = jnp.argmax(knowledge.succ[mentor_s] == mentor_t[:, None], axis=-1)
+    return mentor_t, mentor_slot.astype(jnp.int32), mentor_valid
+
+
 def _start(key: jax.Array, agent: Agent, world: World, num_steps: int):
     """The initial `Carry` of a run and its `StepInputs` (all of its draws, in bulk)."""
-    knowledge, mentors = world.knowledge, world.mentors
+    knowledge = world.knowledge
     key_env, key_mentor, key_agent = jax.random.split(key, 3)
     u = jax.random.uniform(key_env, (num_steps,), knowledge.reward.dtype)
     key_init, key_act, key_update = jax.random.split(key_agent, 3)
+    mentor_state, mentor_xs = start_mentors(world, key_mentor, num_steps)
     carry = Carry(
         s=knowledge.start,
         agent_state=agent.init(key_init, knowledge),
-        mentor_s=jnp.zeros((0,), jnp.int32),
-        mentor_state=None,
+        mentor_s=jnp.zeros((0,), jnp.int32)
+        if mentor_state is None
+        else world.mentors.knowledge.start,
+        mentor_state=mentor_state,
     )
-    mentor_xs = None
-    if mentors is not None:
-
-        def mentor_setup(mentor: Mentors, key: jax.Array):
-            key_init, key_act, key_env = jax.random.split(key, 3)
-            state = mentor.agent.init(key_init, mentor.knowledge)
-            u = jax.random.uniform(key_env, (num_steps,), mentor.knowledge.reward.dtype)
-            return state, jax.random.split(key_act, num_steps), u
-
-        num_mentors = mentors.knowledge.start.shape[0]
-        mentor_state, mentor_act_keys, mentor_u = jax.vmap(mentor_setup, out_axes=(0, 1, 1))(
-            mentors, jax.random.split(key_mentor, num_mentors)
-        )
-        carry = carry._replace(mentor_s=mentors.knowledge.start, mentor_state=mentor_state)
-        mentor_xs = (mentor_act_keys, mentor_u)
     inputs = StepInputs(
         jax.random.split(key_act, num_steps), jax.random.split(key_update, num_steps), u, mentor_xs
     )
@@ -178,12 +208,7 @@ def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs, steps: j
 
     `steps`, int32 [n], are the steps' indices in the run (`Observation.step`).
     """
-    knowledge, mentors = world.knowledge, world.mentors
-
-    def mentor_step(mentor: Mentors, key: jax.Array, u: jax.Array, state, s: jax.Array):
-        a = mentor.agent.act(key, state, mentor.knowledge, s)
-        t = transition(u, EnvState(s), a, mentor.environment)[0]
-        return t, ~mentor.knowledge.reset[s]
+    knowledge = world.knowledge
 
     def step(carry: Carry, xs: tuple[StepInputs, jax.Array]):
         xs, i = xs
@@ -191,13 +216,9 @@ def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs, steps: j
         a = agent.act(xs.key_act, carry.agent_state, knowledge, s)
         t, _, r, _, info = transition(xs.u, EnvState(s), a, world.environment)
         slot = info["slot"]
-        mentor_t, mentor_valid = carry.mentor_s, jnp.zeros(carry.mentor_s.shape, bool)
-        if xs.mentor is not None:
-            mentor_t, mentor_valid = jax.vmap(mentor_step)(
-                mentors, *xs.mentor, carry.mentor_state, carry.mentor_s
-            )
-            mentor_valid &= ~knowledge.reset[carry.mentor_s]
-        mentor_slot = jnp.argmax(knowledge.succ[carry.mentor_s] == mentor_t[:, None], axis=-1)
+        mentor_t, mentor_slot, mentor_valid = step_mentors(
+            world, xs.mentor, carry.mentor_state, carry.mentor_s
+        )
         obs = Observation(
             s=s,
             a=a,
@@ -206,7 +227,7 @@ def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs, steps: j
             observer_valid=~knowledge.reset[s],
             mentor_s=carry.mentor_s,
             mentor_t=mentor_t,
-            mentor_slot=mentor_slot.astype(jnp.int32),
+            mentor_slot=mentor_slot,
             mentor_valid=mentor_valid,
             step=i,
         )

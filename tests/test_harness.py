@@ -69,7 +69,8 @@ def test_observations_exclude_episode_resets_and_map_mentor_slots():
     np.testing.assert_array_equal(obs.observer_valid, ~learner.reset[obs.s])
     np.testing.assert_array_equal(obs.t, learner.succ[obs.s, obs.slot])
     assert (obs.t[~obs.observer_valid] == learner.start).all()
-    m_s, m_t, m_slot, m_valid = (x[:, 0] for x in obs[-4:])  # the one mentor's fields
+    fields = (obs.mentor_s, obs.mentor_t, obs.mentor_slot, obs.mentor_valid)
+    m_s, m_t, m_slot, m_valid = (x[:, 0] for x in fields)  # the one mentor's
     # Invalid exactly where the mentor leaves its goal (G1) or the learner's goal (G2).
     np.testing.assert_array_equal(m_valid, ~(mentor.reset[m_s] | learner.reset[m_s]))
     assert mentor.reset[m_s].any() and learner.reset[m_s].any()
