@@ -4,4 +4,9 @@ Modules: `posterior` (closed-form imitation posterior), `model` (NumPyro oracle)
 `domains`, `planning`, `agents`, `harness`, `experiments`, `results`, `plots`, `cli`.
 """
 
-__version__ = "0.1.0"
+import importlib.metadata
+
+try:
+    __version__ = importlib.metadata.version("ppl-imitation")  # one version: pyproject.toml
+except importlib.metadata.PackageNotFoundError:  # a source tree that is not installed
+    __version__ = "0+unknown"

@@ -1,28 +1,51 @@
-"""The `ppl-imitation` command line: list, reproduce, tune, merge, summarize, render.
+"""The `ppl-imitation` command line: list, reproduce, tune, use-epsilons, merge, summarize,
+render.
 
-Bad names or values print one line (`ppl-imitation: error: ...`) and exit with status 2.
+Every failure a user can cause (bad names or values, paths that cannot be read or written,
+damaged result files, a run that will not fit in memory) prints one line
+(`ppl-imitation: error: ...`) and exits with status 2. Ctrl-C stops within a second or two
+(the work runs in a worker thread that checks for a stop between chunks), prints one line
+saying what was kept, and exits with status 130.
 """
 
 import argparse
+import json
 import os
 import sys
+import threading
 from pathlib import Path
 
+from ppl_imitation import __version__
 from ppl_imitation.experiments import (
     DEFAULT_EPSILON,
     EPSILON_GREEDY_AGENTS,
     EXPERIMENTS,
+    TUNED_EPSILONS_PATH,
     agent_settings,
     get_experiment,
     tuned_epsilons,
 )
 
+GRACE_S = 1.5  # how long Ctrl-C waits for the worker to stop cleanly before leaving
+
 
 def _positive(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
     if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return value
+
+
+def _run_slice(text: str):
+    from ppl_imitation.reproduce import parse_run_slice
+
+    try:
+        return parse_run_slice(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix("run-slice: ")) from None
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,12 +58,14 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="ppl-imitation",
-        description="Bayesian imitation in RL (Price & Boutilier 2003): experiments.",
+        description="Bayesian imitation in RL (Price & Boutilier 2003): experiments. "
+        "See docs/protocol.md for runs, seeds, tuning and outputs.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="experiments, agents and their settings")
 
-    rep = sub.add_parser("reproduce", help="run an experiment; write netCDF, PNG and summary")
+    rep = sub.add_parser("reproduce", help="run an experiment; write netCDF, PNG and summaries")
     rep.add_argument("experiment", help="experiment id (see `ppl-imitation list`)")
     rep.add_argument("--runs", type=_positive, help="independent runs per agent (default 50)")
     rep.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
@@ -50,34 +75,80 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     rep.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     rep.add_argument("--testing", action="store_true", help="use the tiny testing preset")
+    rep.add_argument(
+        "--run-slice",
+        type=_run_slice,
+        metavar="I/N",
+        help="run only the I-th of N contiguous slices of the runs (1-based), into "
+        "OUT/EXPERIMENT-slice-I-of-N; `merge` joins the slices",
+    )
+    rep.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run: keep the agents it finished (OUT/.../parts)",
+    )
 
-    tune = sub.add_parser("tune", help="tune ε of the ε-greedy agents (SPEC 4)")
+    tune = sub.add_parser(
+        "tune",
+        help="tune ε of the ε-greedy agents (docs/protocol.md); writes a file, changes nothing",
+    )
     tune.add_argument("experiment")
     tune.add_argument("--runs", type=_positive, default=10, help="tuning runs (default 10)")
     tune.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
     tune.add_argument("--agents", nargs="+", help="agents to tune (default: the ε-greedy ones)")
     tune.add_argument("--seed", type=int, default=0)
-    tune.add_argument("--testing", action="store_true", help="tiny preset; nothing written")
+    tune.add_argument("--testing", action="store_true", help="the tiny testing preset")
+    tune.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        help="output folder: writes OUT/EXPERIMENT/tuned_epsilons.json (default results)",
+    )
 
+    use = sub.add_parser(
+        "use-epsilons",
+        help="copy the ε of a `tune` output into the shipped table "
+        "ppl_imitation/tuned_epsilons.json (what `reproduce` uses)",
+    )
+    use.add_argument("file", type=Path, help="tuned_epsilons.json written by `tune`")
+
+    for command in (rep, tune):
+        command.add_argument(
+            "--no-shard", action="store_true", help="run on one device (no sharding of runs)"
+        )
     merge = sub.add_parser(
-        "merge", help="join results.nc of one experiment run agent by agent; write all outputs"
+        "merge",
+        help="join results.nc of one experiment run agent by agent or in run slices; "
+        "write all outputs",
     )
     merge.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     merge.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     merge.add_argument(
         "--agents", nargs="+", help="agents to keep, in this order (default: all, experiment order)"
     )
+    for command in (rep, tune, merge):
+        command.add_argument(
+            "--quiet", action="store_true", help="no progress lines, bars or tables"
+        )
 
     summ = sub.add_parser("summarize", help="one summary table over several results.nc")
     summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
+    summ.add_argument("--csv", action="store_true", help="print CSV (as summary.csv) instead")
 
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain")
     return parser
 
 
+def _grid_domains() -> list[str]:
+    """The domains that `render` can draw (the grid ones)."""
+    from ppl_imitation import domains
+
+    return [n for n in domains.DOMAIN_NAMES if domains.make_domain(n).grid is not None]
+
+
 def _list() -> None:
-    from ppl_imitation import agents, domains
+    from ppl_imitation import agents
 
     print("experiments (ppl-imitation reproduce NAME):")
     for e in EXPERIMENTS.values():
@@ -95,38 +166,51 @@ def _list() -> None:
         shown = {n: agent_settings(e, n)["epsilon"] for n in e.agents if n in EPSILON_GREEDY_AGENTS}
         status = "tuned" if e.name in tuned else "default, not tuned"
         print(f"  {e.name:<22} " + ", ".join(f"{n}={v}" for n, v in shown.items()) + f" ({status})")
-    print("domains (ppl-imitation render NAME): " + ", ".join(domains.DOMAIN_NAMES))
+    print("grid domains (ppl-imitation render NAME): " + ", ".join(_grid_domains()))
 
 
-def _run(args: argparse.Namespace) -> None:
-    from ppl_imitation import domains, reproduce
+def _render(name: str) -> None:
+    from ppl_imitation import domains
+
+    grid = _grid_domains()
+    if name not in grid:
+        raise ValueError(f"domain: cannot render {name!r}; expected one of {', '.join(grid)}")
+    print(domains.render(domains.make_domain(name)))
+
+
+def _merge(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import reproduce, results
+
+    if len(args.results) < 2:
+        raise ValueError(f"results: expected at least two files to merge, got {len(args.results)}")
+    merged = results.merge([results.load(path) for path in args.results])
+    present = [str(a) for a in merged["agent"].values]
+    if args.agents:
+        order = args.agents
+    else:  # the experiment's agents in its order, then the others as given
+        experiment = EXPERIMENTS.get(merged.attrs["experiment"])
+        known = experiment.agents if experiment else ()
+        order = [a for a in known if a in present] + [a for a in present if a not in known]
+    paths = reproduce.write_results(results.select(merged, order), args.out, progress=progress)
+    for what, path in paths.items():
+        print(f"{what}: {path}")
+
+
+def _run(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import reproduce, results
 
     if args.command == "list":
         _list()
     elif args.command == "render":
-        print(domains.render(domains.make_domain(args.domain)))
-    elif args.command in ("merge", "summarize"):
-        import xarray as xr
-
-        from ppl_imitation import results
-
-        for path in args.results:
-            if not path.is_file():
-                raise ValueError(f"results: no file {str(path)!r}")
-        datasets = [xr.load_dataset(path, engine="h5netcdf") for path in args.results]
-        if args.command == "summarize":
-            print(results.format_combined(datasets))
-        else:
-            merged = results.merge(datasets)
-            present = [str(a) for a in merged["agent"].values]
-            if args.agents:
-                order = args.agents
-            else:  # the experiment's agents in its order, then the others as given
-                known = EXPERIMENTS[merged.attrs["experiment"]].agents
-                order = [a for a in known if a in present] + [a for a in present if a not in known]
-            paths = reproduce.write_results(results.select(merged, order), args.out)
-            for what, path in paths.items():
-                print(f"{what}: {path}")
+        _render(args.domain)
+    elif args.command == "summarize":
+        datasets = [results.load(path) for path in args.results]
+        print(results.format_csv(datasets) if args.csv else results.format_combined(datasets))
+    elif args.command == "merge":
+        _merge(args, progress)
+    elif args.command == "use-epsilons":
+        record = reproduce.install_tuned_epsilons(args.file)
+        print(f"{TUNED_EPSILONS_PATH}: now uses {record['epsilons']}")
     else:
         experiment = get_experiment(args.experiment)
         preset = experiment.testing if args.testing else experiment.default
@@ -135,7 +219,14 @@ def _run(args: argparse.Namespace) -> None:
             agent_names = tuple(args.agents or experiment.agents)
             reproduce.check_agents(agent_names, experiment)
             runs = args.runs or preset.runs
-            print(f"{experiment.name}: {len(agent_names)} agents, {runs} runs x {steps} steps")
+            progress.line(
+                f"{experiment.name}: {len(agent_names)} agents, {runs} runs x {steps} steps"
+                + (
+                    f", runs slice {args.run_slice.index}/{args.run_slice.count}"
+                    if args.run_slice
+                    else ""
+                )
+            )
             paths = reproduce.reproduce(
                 experiment,
                 runs=runs,
@@ -143,20 +234,37 @@ def _run(args: argparse.Namespace) -> None:
                 agent_names=agent_names,
                 seed=args.seed,
                 out=args.out,
+                run_slice=args.run_slice,
+                resume=args.resume,
+                shard=not args.no_shard,
+                progress=progress,
             )
             for what, path in paths.items():
                 print(f"{what}: {path}")
         else:
-            agent_names = tuple(args.agents or experiment.agents)
-            reproduce.check_agents(agent_names, experiment)
             runs = preset.runs if args.testing else args.runs
-            reproduce.tune(
+            folder = reproduce.prepare_folder(Path(args.out) / experiment.name)
+            agent_names = tuple(args.agents) if args.agents else None
+            chosen = reproduce.tune(
                 experiment,
                 runs=runs,
                 steps=steps,
                 agent_names=agent_names,
                 seed=args.seed,
-                write=not args.testing,
+                shard=not args.no_shard,
+                progress=progress,
+            )
+            record = reproduce.tuning_record(
+                experiment, chosen, runs=runs, steps=steps, seed=args.seed
+            )
+            text = json.dumps(record, indent=2, sort_keys=True) + "\n"
+            paths = reproduce.write_files(
+                folder, {"tuned_epsilons.json": lambda path: path.write_text(text)}
+            )
+            print(text, end="")
+            print(
+                f"written to {paths['tuned_epsilons.json']}; the shipped table is unchanged "
+                f"(to use these values: ppl-imitation use-epsilons {paths['tuned_epsilons.json']})"
             )
 
 
@@ -174,15 +282,62 @@ def _enable_compile_cache() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def _interruptible(work, progress) -> None:
+    """Run `work()` in a worker thread; on Ctrl-C ask it to stop (`progress.stop`), give it
+    `GRACE_S` to end cleanly (it raises `reproduce.Interrupted`), else leave at once with
+    exit status 130 (inside a compiled call that cannot be stopped; outputs are renamed into
+    place under `COMMIT_LOCK`, so none is half-written)."""
+    from ppl_imitation import reproduce
+
+    outcome = {}
+
+    def target():
+        try:
+            work()
+        except BaseException as error:  # noqa: BLE001 (re-raised in the main thread)
+            outcome["error"] = error
+
+    worker = threading.Thread(target=target, name="ppl-imitation", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.1)
+    except KeyboardInterrupt:
+        progress.stop.set()
+        try:
+            worker.join(GRACE_S)
+        except KeyboardInterrupt:
+            pass
+        if worker.is_alive():
+            with reproduce.COMMIT_LOCK:
+                print(f"\nppl-imitation: {progress.on_interrupt}", file=sys.stderr, flush=True)
+                sys.stdout.flush()
+                os._exit(130)
+    if "error" in outcome:
+        raise outcome["error"]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `ppl-imitation`; returns the exit status."""
     parser = _parser()
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        parser.print_help(sys.stderr)
+        return 2
     args = parser.parse_args(argv)
-    _enable_compile_cache()
+    from ppl_imitation import reproduce
+
+    progress = reproduce.Progress(quiet=getattr(args, "quiet", False))
     try:
-        _run(args)
-    except ValueError as error:
-        print(f"ppl-imitation: error: {error}", file=sys.stderr)
+        _enable_compile_cache()
+        _interruptible(lambda: _run(args, progress), progress)
+    except KeyboardInterrupt as interrupt:
+        message = str(interrupt) or progress.on_interrupt
+        print(f"\nppl-imitation: {message}", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as error:
+        message = " ".join(str(error).split()) or type(error).__name__
+        print(f"ppl-imitation: error: {message}", file=sys.stderr)
         return 2
     return 0
 

@@ -1,21 +1,36 @@
 """Run an experiment of the registry: all agents on paired seeds, results, figure, summary.
 
 `reproduce` is what `ppl-imitation reproduce` calls; `tune` is `ppl-imitation tune`.
+
+Outputs are safe to rerun over (docs/protocol.md): every folder is checked (or made) before
+any compute; each agent's results are saved as it finishes (`parts/<agent>.nc`, the format
+`merge` reads), so an interrupted run continues with `resume=True`; the final files are
+written to temporary files in the target folder and renamed into place only when all of them
+are written, so a folder holds one complete run or the previous one.
 """
 
+import contextlib
 import json
+import os
+import shutil
+import sys
+import tempfile
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import numpy as np
+import tqdm
 import xarray as xr
 
 from ppl_imitation import agents, domains, harness, plots, results
 from ppl_imitation.experiments import (
     EPSILON_GREEDY_AGENTS,
     EPSILON_GRID,
+    EXPERIMENTS,
     TUNED_EPSILONS_PATH,
     Experiment,
     agent_settings,
@@ -23,22 +38,148 @@ from ppl_imitation.experiments import (
     learner_params,
     mentor_domains,
     registry_agent,
-    tuned_epsilons,
     tuning_key,
 )
 
 TUNING_RUNS = 10
+PARTS = "parts"  # the folder of finished agents' results, inside the output folder
+TEMP_PREFIX = ".ppl-tmp-"  # temporary files in an output folder, renamed into place when done
+# Held while outputs are renamed into place; `ppl-imitation` takes it before exiting on Ctrl-C.
+COMMIT_LOCK = threading.Lock()
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+FILE_MODE = 0o666 & ~_UMASK  # what open() would give (mkstemp's files are 0o600)
+
+
+class Progress:
+    """How a run reports: lines (start and end of each agent, the table), a progress bar with
+    rate and ETA while an agent runs (only when stdout is a terminal), and a stop request
+    (`stop`, set from another thread) honoured between chunks of a run."""
+
+    def __init__(self, *, quiet: bool = False, stop: threading.Event | None = None):
+        self.quiet = quiet
+        self.stop = stop or threading.Event()
+        self.interactive = not quiet and sys.stdout.isatty()
+        self.on_interrupt = "interrupted"  # what Ctrl-C now keeps, and how to continue
+
+    def line(self, text: str) -> None:
+        if not self.quiet:
+            print(text, flush=True)
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt when a stop was requested."""
+        if self.stop.is_set():
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def bar(self, label: str, steps: int) -> Iterator[Callable[[int], None]]:
+        """A bar over `steps` steps; yields the `on_chunk(steps_done)` callback."""
+        with tqdm.tqdm(
+            total=steps, desc=label, unit="step", disable=not self.interactive, leave=False
+        ) as bar:
+
+            def on_chunk(done: int) -> None:
+                bar.update(done - bar.n)
+                self.check()
+
+            yield on_chunk
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C; the message says what was kept and how to continue."""
 
 
 def check_agents(names: tuple[str, ...], experiment: Experiment | None = None) -> None:
     """ValueError naming the valid agents (and the experiment's variants) if any of `names`
-    is unknown."""
+    is unknown or given twice."""
     valid = agents.AGENT_NAMES + tuple(experiment.variants if experiment else ())
     unknown = [n for n in names if n not in valid]
     if unknown:
         raise ValueError(
             f"agents: unknown {', '.join(unknown)}; expected some of {', '.join(valid)}"
         )
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"agents: {', '.join(twice)} given more than once")
+
+
+class RunSlice(NamedTuple):
+    """The `index`-th (1-based) of `count` contiguous slices of an experiment's runs."""
+
+    index: int
+    count: int
+
+    def runs(self, num_runs: int) -> range:
+        """The global run indices of this slice of `num_runs` runs (ValueError if empty)."""
+        if self.count > num_runs:
+            raise ValueError(f"run-slice: {self.count} slices of {num_runs} runs leave some empty")
+        return range((self.index - 1) * num_runs // self.count, self.index * num_runs // self.count)
+
+
+def parse_run_slice(text: str) -> RunSlice:
+    """`I/N` (1 <= I <= N) as a RunSlice; ValueError otherwise."""
+    index, _, count = text.partition("/")
+    if not (index.isdigit() and count.isdigit() and 1 <= int(index) <= int(count)):
+        raise ValueError(f"run-slice: expected I/N with 1 <= I <= N (e.g. 3/8), got {text!r}")
+    return RunSlice(int(index), int(count))
+
+
+def output_folder(out: Path, experiment: str, run_slice: RunSlice | None = None) -> Path:
+    """`out/<experiment>`, or `out/<experiment>-slice-I-of-N` for a run slice."""
+    if run_slice is None:
+        return Path(out) / experiment
+    return Path(out) / f"{experiment}-slice-{run_slice.index}-of-{run_slice.count}"
+
+
+def prepare_folder(folder: Path) -> Path:
+    """Make `folder` (and its parents) and check that files can be written in it; remove
+    temporary files that an earlier, killed run left. ValueError if it cannot be written."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as error:
+        raise ValueError(
+            f"out: cannot write in {str(folder)!r} ({error.strerror or error})"
+        ) from None
+    for stale in folder.glob(TEMP_PREFIX + "*"):
+        stale.unlink(missing_ok=True)
+    return folder
+
+
+def write_files(
+    folder: Path,
+    writers: dict[str, Callable[[Path], object]],
+    *,
+    progress: Progress | None = None,
+    replaces: str | None = None,
+) -> dict[str, Path]:
+    """Write each file `name` of `writers` (`writer(path)` writes it) under `folder`: first
+    all to temporary files there, then rename them into place together (under
+    `COMMIT_LOCK`). On any failure, or a stop request before the renames, nothing in `folder`
+    changes. `replaces`: a glob of earlier outputs that are removed unless written now."""
+    temps = {}
+    try:
+        for name, write in writers.items():
+            fd, temp = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix="-" + name)
+            os.close(fd)
+            temps[name] = Path(temp)
+            write(temps[name])
+            os.chmod(temps[name], FILE_MODE)
+        with COMMIT_LOCK:
+            if progress is not None:
+                progress.check()
+            for name, temp in temps.items():
+                os.replace(temp, folder / name)
+            for old in folder.glob(replaces) if replaces else ():
+                if old.name not in writers:
+                    old.unlink()
+    finally:
+        for temp in temps.values():
+            temp.unlink(missing_ok=True)
+    return {name: folder / name for name in writers}
 
 
 def build(experiment: Experiment, name: str, settings: dict):
@@ -50,6 +191,95 @@ def build(experiment: Experiment, name: str, settings: dict):
     return agent, learner, mentor
 
 
+def resolved_settings(experiment: Experiment, name: str) -> dict:
+    """Every setting of the experiment's agent `name`: the registry defaults, then the
+    experiment's, variant's and tuned values."""
+    return agents.agent_settings(registry_agent(experiment, name)) | agent_settings(
+        experiment, name
+    )
+
+
+def available_bytes() -> tuple[int, int]:
+    """Free memory `(device, host)` in bytes: the first device's limit less what is in use
+    (the host's available memory on a CPU), and the host's `MemAvailable`."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            fields = dict(line.split(":", 1) for line in meminfo)
+        host = int(fields["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        host = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    device = jax.local_devices()[0]
+    stats = device.memory_stats() if device.platform != "cpu" else None
+    if stats and "bytes_limit" in stats:
+        return stats["bytes_limit"] - stats.get("bytes_in_use", 0), host
+    return host, host
+
+
+def check_memory(
+    experiment: Experiment, names: tuple[str, ...], runs: range, steps: int, *, num_runs: int
+) -> None:
+    """ValueError with the estimate when a run of any agent, or the results of all of them,
+    will not fit in memory; computed before anything is allocated."""
+    device_free, host_free = available_bytes()
+    results_bytes = len(names) * len(runs) * steps * 16  # reward, windowed; float64 transient
+    for name in names:
+        agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
+        need = harness.estimate_bytes(agent, learner, mentor, num_runs=len(runs), num_steps=steps)
+        if device_free == host_free:
+            need += results_bytes
+        if need > device_free:
+            raise ValueError(
+                f"runs: {len(runs)} runs x {steps} steps of {name} need about "
+                f"{need / 2**30:.1f} GiB, more than the {device_free / 2**30:.1f} GiB free; "
+                f"run fewer (--runs, or --run-slice I/N of {num_runs} runs)"
+            )
+    if results_bytes > host_free:
+        raise ValueError(
+            f"runs: the results of {len(names)} agents need about {results_bytes / 2**30:.1f} "
+            f"GiB, more than the {host_free / 2**30:.1f} GiB free; run fewer runs or agents"
+        )
+
+
+def run_agent(
+    experiment: Experiment,
+    key: jax.Array,
+    name: str,
+    *,
+    runs: int,
+    steps: int,
+    selected: range | None = None,
+    settings: dict | None = None,
+    shard: bool = True,
+    progress: Progress | None = None,
+    label: str = "",
+) -> np.ndarray:
+    """Rewards `[len(selected), steps]` of agent `name` (its experiment settings, updated
+    with `settings`) on runs `selected` (default all `runs`) keyed `run_keys(key, runs)`."""
+    progress = progress or Progress()
+    selected = range(runs) if selected is None else selected
+    settings = agent_settings(experiment, name) | (settings or {})
+    agent, learner, mentor = build(experiment, name, settings)
+    shown = ", ".join(f"{k}={v}" for k, v in settings.items())
+    what = f"{label}{name} {len(selected)} runs x {steps} steps" + (f" ({shown})" if shown else "")
+    if progress.interactive:
+        progress.line(what)
+    start = time.perf_counter()
+    with progress.bar(f"{label}{name}", steps) as on_chunk:
+        rewards = harness.run_many(
+            key,
+            agent,
+            learner,
+            mentor,
+            num_runs=runs,
+            num_steps=steps,
+            runs=selected,
+            shard=shard,
+            on_chunk=on_chunk,
+        )
+    progress.line(f"{what} in {time.perf_counter() - start:.1f} s")
+    return rewards
+
+
 def run_agents(
     experiment: Experiment,
     key: jax.Array,
@@ -58,27 +288,80 @@ def run_agents(
     steps: int,
     agent_names: tuple[str, ...],
     overrides: dict[str, dict] | None = None,
-    progress: Callable[[str], None] = print,
+    progress: Progress | None = None,
 ) -> dict[str, np.ndarray]:
     """Rewards `[runs, steps]` per agent; every agent gets the same run keys (paired seeds)."""
     check_agents(agent_names, experiment)
     if runs < 1 or steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
-    rewards = {}
-    for i, name in enumerate(agent_names, 1):
-        settings = agent_settings(experiment, name) | (overrides or {}).get(name, {})
-        agent, learner, mentor = build(experiment, name, settings)
-        start = time.perf_counter()
-        rewards[name] = harness.run_many(
-            key, agent, learner, mentor, num_runs=runs, num_steps=steps
+    return {
+        name: run_agent(
+            experiment,
+            key,
+            name,
+            runs=runs,
+            steps=steps,
+            settings=(overrides or {}).get(name),
+            progress=progress,
+            label=f"[{i}/{len(agent_names)}] ",
         )
-        elapsed = time.perf_counter() - start
-        shown = ", ".join(f"{k}={v}" for k, v in settings.items())
-        progress(
-            f"[{i}/{len(agent_names)}] {name:<6} {runs} runs x {steps} steps in {elapsed:6.1f} s"
-            + (f" ({shown})" if shown else "")
-        )
-    return rewards
+        for i, name in enumerate(agent_names, 1)
+    }
+
+
+def experiment_config(
+    experiment: Experiment, *, runs: int, steps: int, agent_names: tuple[str, ...]
+) -> dict:
+    """The configuration a results file records: sizes, domains and, per agent, its full
+    resolved settings, registry name and learner-domain parameters."""
+    return {
+        "experiment": experiment.name,
+        "domain": experiment.domain,
+        "mentor_domains": list(mentor_domains(experiment)),
+        "runs": runs,
+        "steps": steps,
+        "agents": {name: resolved_settings(experiment, name) for name in agent_names},
+        "registry_agents": {name: registry_agent(experiment, name) for name in agent_names},
+        "learner_params": {name: learner_params(experiment, name) for name in agent_names},
+    }
+
+
+def _part_config(config: dict, name: str) -> dict:
+    """`config` with the per-agent entries of agent `name` only."""
+    return config | {key: {name: config[key][name]} for key in results.MERGED_CONFIG_KEYS}
+
+
+def _load_parts(
+    parts: Path, expected: dict[str, dict], runs: range, steps: int, resume: bool
+) -> dict[str, xr.Dataset]:
+    """The finished agents' parts in folder `parts` that a run continues from (`resume`),
+    each checked against the attributes `expected[agent]` of a part made now, its `runs` and
+    `steps`. ValueError if parts are there without `resume`, or do not belong to this run."""
+    found = sorted(parts.glob("*.nc")) if parts.is_dir() else []
+    if not resume:
+        if found:
+            raise ValueError(
+                f"out: {str(parts)!r} holds the finished agents of an interrupted run; "
+                "continue it with --resume, or delete that folder to start again"
+            )
+        return {}
+    kept = {}
+    for path in found:
+        if path.stem not in expected:
+            continue
+        part = results.load(path)
+        for what in ("config", *results.MATCHING_ATTRS):
+            if part.attrs.get(what) != expected[path.stem].get(what):
+                raise ValueError(
+                    f"resume: {str(path)!r} was made with another {what} than this run; "
+                    "rerun it as it was, or delete that file to recompute it"
+                )
+        if not np.array_equal(part["run"].values, np.asarray(runs)):
+            raise ValueError(f"resume: {str(path)!r} holds other runs than this run")
+        if part.sizes["step"] != steps:
+            raise ValueError(f"resume: {str(path)!r} holds another number of steps")
+        kept[path.stem] = part
+    return kept
 
 
 def reproduce(
@@ -89,69 +372,139 @@ def reproduce(
     agent_names: tuple[str, ...],
     seed: int,
     out: Path,
-    progress: Callable[[str], None] = print,
+    run_slice: RunSlice | None = None,
+    resume: bool = False,
+    shard: bool = True,
+    progress: Progress | None = None,
 ) -> dict[str, Path]:
-    """Run, then write `results.nc`, `curves.png` and `summary.txt` under `out/<experiment>`."""
-    rewards = run_agents(
-        experiment,
-        evaluation_key(seed),
-        runs=runs,
-        steps=steps,
-        agent_names=agent_names,
-        progress=progress,
-    )
-    config = {
-        "experiment": experiment.name,
-        "domain": experiment.domain,
-        "mentor_domains": list(mentor_domains(experiment)),
-        "runs": runs,
-        "steps": steps,
-        "agents": {name: agent_settings(experiment, name) for name in agent_names},
-        "registry_agents": {name: registry_agent(experiment, name) for name in agent_names},
-        "learner_params": {name: learner_params(experiment, name) for name in agent_names},
+    """Run the agents on runs `run_slice` (default all `runs`), then write `results.nc`,
+    `curves.png`, `summary.txt`, `summary.csv` (and `none_map_<agent>.png` for ⊥ agents)
+    under `output_folder(out, ...)`.
+
+    Everything is checked before any compute (names, the folder, parts to resume, memory).
+    Each agent's results are saved in `parts/` as it finishes; with `resume`, agents found
+    there are not run again. On Ctrl-C, raises `Interrupted` saying what was kept."""
+    progress = progress or Progress()
+    check_agents(agent_names, experiment)
+    selected = (run_slice or RunSlice(1, 1)).runs(runs)
+    folder = prepare_folder(output_folder(out, experiment.name, run_slice))
+    parts = folder / PARTS
+    config = experiment_config(experiment, runs=runs, steps=steps, agent_names=agent_names)
+
+    def dataset(name: str, rewards: np.ndarray) -> xr.Dataset:
+        return results.make_dataset(
+            {name: rewards},
+            experiment=experiment.name,
+            domain=experiment.domain,
+            seed=seed,
+            config=_part_config(config, name),
+            runs=selected,
+        )
+
+    expected = {
+        name: results.dataset_attrs(
+            experiment=experiment.name,
+            domain=experiment.domain,
+            seed=seed,
+            config=_part_config(config, name),
+        )
+        for name in agent_names
     }
-    ds = results.make_dataset(
-        rewards, experiment=experiment.name, domain=experiment.domain, seed=seed, config=config
+    kept = _load_parts(parts, expected, selected, steps, resume)
+    check_memory(
+        experiment, tuple(n for n in agent_names if n not in kept), selected, steps, num_runs=runs
     )
-    paths = write_results(ds, out, progress=progress)
-    for name in agent_names:
-        if agent_settings(experiment, name).get("none_of_the_above"):
-            paths[f"none map {name}"] = paths["results"].parent / f"none_map_{name}.png"
-            run_key = jax.random.split(evaluation_key(seed), runs)[0]  # run 0 of `rewards`
-            none_weight_map(
-                experiment, name, run_key=run_key, steps=steps, path=paths[f"none map {name}"]
+    prepare_folder(parts)
+    key = evaluation_key(seed)
+    finished = []
+    for i, name in enumerate(agent_names, 1):
+        label = f"[{i}/{len(agent_names)}] "
+        done = [str(ds["agent"].values[0]) for ds in finished]
+        progress.on_interrupt = (
+            f"interrupted during {name}; "
+            + (f"kept {', '.join(done)} in {parts}; " if done else "nothing was finished; ")
+            + "rerun the same command with --resume to continue"
+        )
+        if name in kept:
+            progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
+            finished.append(kept[name])
+            continue
+        try:
+            rewards = run_agent(
+                experiment,
+                key,
+                name,
+                runs=runs,
+                steps=steps,
+                selected=selected,
+                shard=shard,
+                progress=progress,
+                label=label,
             )
-    return paths
-
-
-def write_results(
-    ds: xr.Dataset, out: Path, progress: Callable[[str], None] = print
-) -> dict[str, Path]:
-    """Write `results.nc`, `curves.png` and `summary.txt` of `ds` under `out/<experiment>`."""
-    folder = Path(out) / ds.attrs["experiment"]
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "results": folder / "results.nc",
-        "figure": folder / "curves.png",
-        "summary": folder / "summary.txt",
-    }
-    ds.to_netcdf(paths["results"], engine="h5netcdf")
-    plots.plot_learning_curves(ds, paths["figure"])
-    table = results.format_summary(results.summarize(ds))
-    paths["summary"].write_text(
-        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
-        f"seed {ds.attrs['seed']}\n{table}\n"
+        except KeyboardInterrupt:
+            raise Interrupted(progress.on_interrupt) from None
+        part = dataset(name, rewards)
+        write_files(parts, {f"{name}.nc": lambda p, ds=part: results.save(ds, p)})
+        finished.append(part)
+    progress.on_interrupt = (
+        f"interrupted while writing the outputs; the previous ones in {folder} are intact "
+        f"and the finished agents are kept in {parts}; rerun with --resume to write them"
     )
-    progress(table)
+    merged = results.merge(finished) if len(finished) > 1 else finished[0]
+    writers = output_writers(merged, progress=progress)
+    for name in agent_names:
+        if resolved_settings(experiment, name).get("none_of_the_above"):
+            run_key = harness.run_keys(key, runs)[selected[0]]
+            writers[f"none_map_{name}.png"] = lambda path, name=name, run_key=run_key: (
+                none_weight_map(
+                    experiment, name, run_key=run_key, run=selected[0], steps=steps, path=path
+                )
+            )
+    try:
+        paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")
+    except KeyboardInterrupt:
+        raise Interrupted(progress.on_interrupt) from None
+    shutil.rmtree(parts)
+    progress.on_interrupt = "interrupted after the outputs were written"
     return paths
+
+
+def output_writers(ds: xr.Dataset, progress: Progress | None = None) -> dict[str, Callable]:
+    """The writers (`write_files`) of `results.nc`, `curves.png`, `summary.txt` and
+    `summary.csv` of `ds`; prints the summary table through `progress`."""
+    table = results.format_summary(results.summarize(ds))
+    (progress or Progress()).line(table)
+    head = (
+        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
+        f"seed {ds.attrs['seed']}\n"
+    )
+    return {
+        "results.nc": lambda path: results.save(ds, path),
+        "curves.png": lambda path: plots.plot_learning_curves(ds, path),
+        "summary.txt": lambda path: path.write_text(head + table + "\n"),
+        "summary.csv": lambda path: path.write_text(results.format_csv([ds])),
+    }
+
+
+def write_results(ds: xr.Dataset, out: Path, progress: Progress | None = None) -> dict[str, Path]:
+    """Write the outputs of `ds` (`output_writers`) under `out/<experiment>`, all or none."""
+    folder = prepare_folder(Path(out) / ds.attrs["experiment"])
+    return write_files(folder, output_writers(ds, progress), progress=progress)
 
 
 def none_weight_map(
-    experiment: Experiment, name: str, *, run_key: jax.Array, steps: int, path: Path
+    experiment: Experiment,
+    name: str,
+    *,
+    run_key: jax.Array,
+    steps: int,
+    path: Path,
+    run: int = 0,
 ) -> np.ndarray:
-    """Where the ⊥ weight goes (SPEC 1.3): the final `w_s(⊥)` of the run `run_key` of agent
-    `name` (a ⊥-enabled imitator), averaged per cell over its states weighted by the
-    mentor's visits, drawn on the map. Returns the `[height, width]` map."""
+    """Where the ⊥ weight goes (docs/model.md): the final `w_s(⊥)` of the run `run_key`
+    (run index `run`, for the title) of agent `name` (a ⊥-enabled imitator), averaged per
+    cell over its states weighted by the mentor's visits, drawn on the map. Returns the
+    `[height, width]` map."""
     agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
     if learner.grid is None:
         raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
@@ -165,7 +518,7 @@ def none_weight_map(
         learner,
         values,
         path,
-        title=f"{experiment.name}, {name}: final P(mentor action = ⊥), run 0, {steps} steps "
+        title=f"{experiment.name}, {name}: final P(mentor action = ⊥), run {run}, {steps} steps "
         "(mean over each cell's states, weighted by mentor visits)",
         label="w(⊥)",
     )
@@ -177,49 +530,103 @@ def tune(
     *,
     runs: int = TUNING_RUNS,
     steps: int,
-    agent_names: tuple[str, ...],
+    agent_names: tuple[str, ...] | None = None,
     seed: int,
-    write: bool = True,
-    progress: Callable[[str], None] = print,
+    shard: bool = True,
+    progress: Progress | None = None,
 ) -> dict[str, float]:
-    """Pick each ε-greedy agent's ε from SPEC 4's grid by mean reward over the horizon.
+    """Pick each ε-greedy agent's ε from the grid of docs/protocol.md by mean reward per step
+    over the horizon; returns `{agent: ε}`. Changes no file (`tuning_record`,
+    `install_tuned_epsilons`).
 
-    Uses `tuning_key(seed)`, disjoint from the evaluation seeds. When `write`, stores the
-    result in `tuned_epsilons.json` with the command that produced it.
-    """
+    Uses `tuning_key(seed)`, disjoint from the evaluation seeds. `agent_names` default to the
+    experiment's ε-greedy agents; ValueError for an agent without ε."""
+    progress = progress or Progress()
+    greedy = [
+        n for n in experiment.agents if registry_agent(experiment, n) in EPSILON_GREEDY_AGENTS
+    ]
+    agent_names = tuple(greedy if agent_names is None else agent_names)
+    check_agents(agent_names, experiment)
+    no_epsilon = [
+        n for n in agent_names if registry_agent(experiment, n) not in EPSILON_GREEDY_AGENTS
+    ]
+    if no_epsilon or not agent_names:
+        raise ValueError(
+            f"agents: {', '.join(no_epsilon) or 'none given'} has no ε to tune; "
+            f"tune takes the ε-greedy agents ({', '.join(EPSILON_GREEDY_AGENTS)})"
+        )
     key = tuning_key(seed)
     chosen = {}
     for name in agent_names:
-        if name not in EPSILON_GREEDY_AGENTS:
-            continue
         scores = {}
         for epsilon in EPSILON_GRID:
-            rewards = run_agents(
+            rewards = run_agent(
                 experiment,
                 key,
+                name,
                 runs=runs,
                 steps=steps,
-                agent_names=(name,),
-                overrides={name: {"epsilon": epsilon}},
+                settings={"epsilon": epsilon},
+                shard=shard,
                 progress=progress,
             )
-            scores[epsilon] = float(rewards[name].mean())
+            scores[epsilon] = float(rewards.mean())
         chosen[name] = max(scores, key=scores.get)
-        progress(
+        progress.line(
             f"{name}: ε = {chosen[name]} (mean reward per step "
             + ", ".join(f"{e}: {s:.4f}" for e, s in scores.items())
             + ")"
         )
-    if write:
-        stored = {"epsilons": tuned_epsilons(), "commands": {}}
-        if TUNED_EPSILONS_PATH.exists():
-            stored["commands"] = json.loads(TUNED_EPSILONS_PATH.read_text())["commands"]
-        stored["epsilons"].setdefault(experiment.name, {}).update(chosen)
-        commands = stored["commands"].setdefault(experiment.name, {})
-        for name in chosen:
-            commands[name] = (
-                f"ppl-imitation tune {experiment.name} --agents {name} --runs {runs} "
-                f"--steps {steps} --seed {seed}"
-            )
-        TUNED_EPSILONS_PATH.write_text(json.dumps(stored, indent=2, sort_keys=True) + "\n")
     return chosen
+
+
+def tuning_record(
+    experiment: Experiment, chosen: dict[str, float], *, runs: int, steps: int, seed: int
+) -> dict:
+    """`tune`'s result in the format of the shipped table (`tuned_epsilons.json`): the
+    chosen ε and the command that reproduces each."""
+    return {
+        "epsilons": {experiment.name: dict(chosen)},
+        "commands": {
+            experiment.name: {
+                name: f"ppl-imitation tune {experiment.name} --agents {name} --runs {runs} "
+                f"--steps {steps} --seed {seed}"
+                for name in chosen
+            }
+        },
+    }
+
+
+def install_tuned_epsilons(record_path: Path, table: Path = TUNED_EPSILONS_PATH) -> dict:
+    """Copy the ε of a `tune` output file into the shipped table `table` (the entries it
+    holds replace those of the table; the others are kept). Returns the record. ValueError
+    when the file is not a `tune` output."""
+    record_path = Path(record_path)
+    try:
+        record = json.loads(record_path.read_text())
+        entries = [
+            (experiment, name, float(epsilon), record["commands"][experiment][name])
+            for experiment, chosen in record["epsilons"].items()
+            for name, epsilon in chosen.items()
+        ]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise ValueError(
+            f"epsilons: {str(record_path)!r} is not an output of `ppl-imitation tune` ({error})"
+        ) from None
+    for experiment, name, epsilon, _ in entries:
+        if (
+            experiment not in EXPERIMENTS
+            or epsilon not in EPSILON_GRID
+            or (registry_agent(EXPERIMENTS[experiment], name) not in EPSILON_GREEDY_AGENTS)
+        ):
+            raise ValueError(
+                f"epsilons: {str(record_path)!r} has an unknown entry {experiment}/{name}={epsilon}"
+            )
+    stored = json.loads(table.read_text()) if table.exists() else {}
+    stored = {"epsilons": {}, "commands": {}} | stored
+    for experiment, name, epsilon, command in entries:
+        stored["epsilons"].setdefault(experiment, {})[name] = epsilon
+        stored["commands"].setdefault(experiment, {})[name] = command
+    text = json.dumps(stored, indent=2, sort_keys=True) + "\n"
+    write_files(table.parent, {table.name: lambda path: path.write_text(text)})
+    return record
