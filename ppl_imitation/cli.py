@@ -15,12 +15,11 @@ import sys
 import threading
 from pathlib import Path
 
-from ppl_imitation import __version__
+from ppl_imitation import __version__, experiments
 from ppl_imitation.experiments import (
     DEFAULT_EPSILON,
     EPSILON_GREEDY_AGENTS,
     EXPERIMENTS,
-    TUNED_EPSILONS_PATH,
     agent_settings,
     get_experiment,
     tuned_epsilons,
@@ -210,7 +209,7 @@ def _run(args: argparse.Namespace, progress) -> None:
         _merge(args, progress)
     elif args.command == "use-epsilons":
         record = reproduce.install_tuned_epsilons(args.file)
-        print(f"{TUNED_EPSILONS_PATH}: now uses {record['epsilons']}")
+        print(f"{experiments.TUNED_EPSILONS_PATH}: now uses {record['epsilons']}")
     else:
         experiment = get_experiment(args.experiment)
         preset = experiment.testing if args.testing else experiment.default
@@ -243,8 +242,8 @@ def _run(args: argparse.Namespace, progress) -> None:
                 print(f"{what}: {path}")
         else:
             runs = preset.runs if args.testing else args.runs
+            agent_names = reproduce.tune_agents(experiment, args.agents and tuple(args.agents))
             folder = reproduce.prepare_folder(Path(args.out) / experiment.name)
-            agent_names = tuple(args.agents) if args.agents else None
             chosen = reproduce.tune(
                 experiment,
                 runs=runs,
@@ -324,7 +323,10 @@ def main(argv: list[str] | None = None) -> int:
     if not argv:
         parser.print_help(sys.stderr)
         return 2
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit:  # --help, --version, or a one-line usage error
+        return exit.code
     from ppl_imitation import reproduce
 
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))

@@ -26,12 +26,11 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, harness, plots, results
+from ppl_imitation import agents, domains, experiments, harness, plots, results
 from ppl_imitation.experiments import (
     EPSILON_GREEDY_AGENTS,
     EPSILON_GRID,
     EXPERIMENTS,
-    TUNED_EPSILONS_PATH,
     Experiment,
     agent_settings,
     evaluation_key,
@@ -75,7 +74,12 @@ class Progress:
     def bar(self, label: str, steps: int) -> Iterator[Callable[[int], None]]:
         """A bar over `steps` steps; yields the `on_chunk(steps_done)` callback."""
         with tqdm.tqdm(
-            total=steps, desc=label, unit="step", disable=not self.interactive, leave=False
+            total=steps,
+            desc=label,
+            unit="step",
+            disable=not self.interactive,
+            leave=False,
+            mininterval=0,  # chunks come about once a second
         ) as bar:
 
             def on_chunk(done: int) -> None:
@@ -387,6 +391,7 @@ def reproduce(
     progress = progress or Progress()
     check_agents(agent_names, experiment)
     selected = (run_slice or RunSlice(1, 1)).runs(runs)
+    check_memory(experiment, agent_names, selected, steps, num_runs=runs)
     folder = prepare_folder(output_folder(out, experiment.name, run_slice))
     parts = folder / PARTS
     config = experiment_config(experiment, runs=runs, steps=steps, agent_names=agent_names)
@@ -411,9 +416,6 @@ def reproduce(
         for name in agent_names
     }
     kept = _load_parts(parts, expected, selected, steps, resume)
-    check_memory(
-        experiment, tuple(n for n in agent_names if n not in kept), selected, steps, num_runs=runs
-    )
     prepare_folder(parts)
     key = evaluation_key(seed)
     finished = []
@@ -542,19 +544,7 @@ def tune(
     Uses `tuning_key(seed)`, disjoint from the evaluation seeds. `agent_names` default to the
     experiment's ε-greedy agents; ValueError for an agent without ε."""
     progress = progress or Progress()
-    greedy = [
-        n for n in experiment.agents if registry_agent(experiment, n) in EPSILON_GREEDY_AGENTS
-    ]
-    agent_names = tuple(greedy if agent_names is None else agent_names)
-    check_agents(agent_names, experiment)
-    no_epsilon = [
-        n for n in agent_names if registry_agent(experiment, n) not in EPSILON_GREEDY_AGENTS
-    ]
-    if no_epsilon or not agent_names:
-        raise ValueError(
-            f"agents: {', '.join(no_epsilon) or 'none given'} has no ε to tune; "
-            f"tune takes the ε-greedy agents ({', '.join(EPSILON_GREEDY_AGENTS)})"
-        )
+    agent_names = tune_agents(experiment, agent_names)
     key = tuning_key(seed)
     chosen = {}
     for name in agent_names:
@@ -580,6 +570,25 @@ def tune(
     return chosen
 
 
+def tune_agents(experiment: Experiment, agent_names: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The agents `tune` tunes: `agent_names`, default the experiment's ε-greedy ones;
+    ValueError for an unknown agent or one without ε."""
+    greedy = [
+        n for n in experiment.agents if registry_agent(experiment, n) in EPSILON_GREEDY_AGENTS
+    ]
+    agent_names = tuple(greedy if agent_names is None else agent_names)
+    check_agents(agent_names, experiment)
+    no_epsilon = [
+        n for n in agent_names if registry_agent(experiment, n) not in EPSILON_GREEDY_AGENTS
+    ]
+    if no_epsilon or not agent_names:
+        raise ValueError(
+            f"agents: {', '.join(no_epsilon) or 'none given'} has no ε to tune; "
+            f"tune takes the ε-greedy agents ({', '.join(EPSILON_GREEDY_AGENTS)})"
+        )
+    return agent_names
+
+
 def tuning_record(
     experiment: Experiment, chosen: dict[str, float], *, runs: int, steps: int, seed: int
 ) -> dict:
@@ -597,11 +606,13 @@ def tuning_record(
     }
 
 
-def install_tuned_epsilons(record_path: Path, table: Path = TUNED_EPSILONS_PATH) -> dict:
-    """Copy the ε of a `tune` output file into the shipped table `table` (the entries it
-    holds replace those of the table; the others are kept). Returns the record. ValueError
-    when the file is not a `tune` output."""
+def install_tuned_epsilons(record_path: Path, table: Path | None = None) -> dict:
+    """Copy the ε of a `tune` output file into the table `table` (default the shipped
+    `experiments.TUNED_EPSILONS_PATH`; the entries of the file replace those of the table,
+    the others are kept). Returns the record. ValueError when the file is not a `tune`
+    output."""
     record_path = Path(record_path)
+    table = Path(table or experiments.TUNED_EPSILONS_PATH)
     try:
         record = json.loads(record_path.read_text())
         entries = [

@@ -100,16 +100,27 @@ def test_reproduce_testing_preset_with_every_agent(name, tmp_path):
     _check_outputs(result, tmp_path / name, experiment, experiment.agents)
 
 
-def test_tune_testing_preset_picks_the_best_epsilon_and_writes_nothing(monkeypatch, capsys):
-    """`tune --testing` end to end: one choice per ε-greedy agent, from SPEC's grid, the
-    argmax of the scores it prints; `tuned_epsilons.json` is left alone."""
-    from ppl_imitation import experiments, reproduce
+def _git_status():
+    return subprocess.run(
+        ["git", "status", "--porcelain"], capture_output=True, text=True, check=True
+    ).stdout
+
+
+def test_tune_testing_preset_picks_the_best_epsilon_and_changes_no_tracked_file(
+    monkeypatch, capsys, tmp_path
+):
+    """`tune --testing` end to end: one choice per ε-greedy agent, from the grid, the
+    argmax of the scores it prints, written to its output file; `git status` unchanged."""
+    from ppl_imitation import experiments
 
     monkeypatch.setenv("PPL_IMITATION_CACHE", "")  # keep the test session's compile cache
-    before = experiments.TUNED_EPSILONS_PATH.read_bytes()
-    assert cli.main(["tune", "loop", "--testing", "--agents", "EGPS", "EGNBI"]) == 0
+    before, status = experiments.TUNED_EPSILONS_PATH.read_bytes(), _git_status()
+    args = ["tune", "loop", "--testing", "--agents", "EGPS", "EGNBI", "--out", str(tmp_path)]
+    assert cli.main(args) == 0
     out = capsys.readouterr().out
     assert experiments.TUNED_EPSILONS_PATH.read_bytes() == before
+    assert _git_status() == status
+    written = json.loads((tmp_path / "loop" / "tuned_epsilons.json").read_text())
     for name in ("EGPS", "EGNBI"):
         line = next(x for x in out.splitlines() if x.startswith(f"{name}: ε = "))
         chosen = float(line.split("ε = ")[1].split()[0])
@@ -119,48 +130,51 @@ def test_tune_testing_preset_picks_the_best_epsilon_and_writes_nothing(monkeypat
         )
         assert set(scores) == set(experiments.EPSILON_GRID)
         assert scores[chosen] == max(scores.values())
-    # Agents without ε are skipped, not an error.
-    assert (
-        reproduce.tune(
-            EXPERIMENTS["loop"], runs=1, steps=5, agent_names=("BE",), seed=0, write=False
-        )
-        == {}
-    )
+        assert written["epsilons"]["loop"][name] == chosen
+    assert "use-epsilons" in out  # the explicit step is printed
 
 
-def test_tune_writes_the_choice_and_its_command_where_agents_read_it(monkeypatch, tmp_path):
-    """`tune(write=True)` merges its choice into the stored file (other entries kept) and
-    `agent_settings` then uses it; the scores are recomputed here with `run_agents`."""
+def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, tmp_path):
+    """`tune` picks the argmax of the scores (recomputed here with `run_agent`); its output
+    file, passed to `use-epsilons`, is merged into the table (other entries kept) and
+    `agent_settings` then uses it."""
     from ppl_imitation import experiments, reproduce
 
-    path = tmp_path / "tuned_epsilons.json"
-    path.write_text('{"epsilons": {"chain": {"EGBS": 0.05}}, "commands": {"chain": {}}}')
-    monkeypatch.setattr(experiments, "TUNED_EPSILONS_PATH", path)
-    monkeypatch.setattr(reproduce, "TUNED_EPSILONS_PATH", path)
+    table = tmp_path / "tuned_epsilons.json"
+    table.write_text('{"epsilons": {"chain": {"EGBS": 0.05}}, "commands": {"chain": {}}}')
+    monkeypatch.setattr(experiments, "TUNED_EPSILONS_PATH", table)
     experiment = EXPERIMENTS["loop"]
+    quiet = reproduce.Progress(quiet=True)
     chosen = reproduce.tune(
-        experiment, runs=2, steps=60, agent_names=("EGBS",), seed=3, progress=lambda _: None
+        experiment, runs=2, steps=60, agent_names=("EGBS",), seed=3, progress=quiet
     )
     scores = {
-        e: np.mean(
-            reproduce.run_agents(
-                experiment,
-                experiments.tuning_key(3),
-                runs=2,
-                steps=60,
-                agent_names=("EGBS",),
-                overrides={"EGBS": {"epsilon": e}},
-                progress=lambda _: None,
-            )["EGBS"]
-        )
+        e: reproduce.run_agent(
+            experiment,
+            experiments.tuning_key(3),
+            "EGBS",
+            runs=2,
+            steps=60,
+            settings={"epsilon": e},
+            progress=quiet,
+        ).mean()
         for e in experiments.EPSILON_GRID
     }
     assert chosen == {"EGBS": max(scores, key=scores.get)}
-    stored = experiments.tuned_epsilons()
-    assert stored == {"chain": {"EGBS": 0.05}, "loop": chosen}
+    record = tmp_path / "record.json"
+    record.write_text(
+        json.dumps(reproduce.tuning_record(experiment, chosen, runs=2, steps=60, seed=3))
+    )
+    assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}}  # not before use-epsilons
+    assert cli.main(["use-epsilons", str(record)]) == 0
+    assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}, "loop": chosen}
     assert experiments.agent_settings(experiment, "EGBS") == {"epsilon": chosen["EGBS"]}
-    command = json.loads(path.read_text())["commands"]["loop"]["EGBS"]
+    command = json.loads(table.read_text())["commands"]["loop"]["EGBS"]
     assert command == "ppl-imitation tune loop --agents EGBS --runs 2 --steps 60 --seed 3"
+    record.write_text('{"epsilons": {"loop": {"BE": 0.1}}, "commands": {"loop": {"BE": ""}}}')
+    assert cli.main(["use-epsilons", str(record)]) == 2
+    assert cli.main(["use-epsilons", str(tmp_path / "missing.json")]) == 2
+    assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}, "loop": chosen}
 
 
 def test_reproduce_runs_variants_with_their_settings_and_domain_parameters(tmp_path):

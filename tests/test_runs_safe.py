@@ -1,0 +1,307 @@
+"""Runs a user can trust: every failure a user can cause is one line and exit 2 with the
+previous outputs intact; Ctrl-C keeps the finished agents and `--resume` completes to the
+outputs of an uninterrupted run; run slices merge to one run; progress output."""
+
+import errno
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from ppl_imitation import cli, plots, reproduce, results
+
+NAMES = ("Oracle", "EGPS", "BEBI")
+
+
+def _command(*args):
+    return [sys.executable, "-m", "ppl_imitation", *map(str, args)]
+
+
+def _cli(*args):
+    return subprocess.run(_command(*args), capture_output=True, text=True, timeout=600)
+
+
+def _checksums(folder: Path) -> dict[str, str]:
+    """sha256 of every file under `folder` (relative paths), temporary files included."""
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(Path(folder).rglob("*"))
+        if p.is_file()
+    }
+
+
+def _previous_outputs(folder: Path) -> dict[str, str]:
+    """Files standing for a previous run's outputs in `folder`; returns their checksums."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("results.nc", "curves.png", "summary.txt", "summary.csv"):
+        (folder / name).write_bytes(f"previous {name}".encode())
+    return _checksums(folder)
+
+
+def _rewards_and_config(path: Path, agents=NAMES):
+    ds = results.select(results.load(path), list(agents))
+    return ds["reward"].values, ds["run"].values, json.loads(ds.attrs["config"])
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """One uninterrupted `reproduce chain --testing` of NAMES (stdout is not a terminal)."""
+    out = tmp_path_factory.mktemp("uninterrupted")
+    result = _cli("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", out)
+    assert result.returncode == 0, result.stderr
+    return out / "chain", result
+
+
+def test_without_a_terminal_each_agent_prints_one_line(uninterrupted):
+    folder, result = uninterrupted
+    lines = result.stdout.splitlines()
+    for i, name in enumerate(NAMES, 1):
+        assert sum(line.startswith(f"[{i}/3] {name} ") for line in lines) == 1
+    assert "\r" not in result.stdout + result.stderr  # no bar
+    assert not (folder / reproduce.PARTS).exists()  # parts go once the outputs are written
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "curves.png",
+        "results.nc",
+        "summary.csv",
+        "summary.txt",
+    ]
+
+
+def test_sigint_keeps_finished_agents_and_resume_completes_the_same_outputs(
+    tmp_path, uninterrupted
+):
+    folder = tmp_path / "chain"
+    before = _previous_outputs(folder)
+    process = subprocess.Popen(
+        _command("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    part = folder / reproduce.PARTS / "Oracle.nc"
+    deadline = time.monotonic() + 300
+    while not part.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert part.exists(), process.communicate()
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert time.monotonic() - sent < 5.0
+    assert process.returncode == 130
+    assert "Traceback" not in err
+    message = err.strip().splitlines()[-1]
+    assert "kept Oracle" in message and "--resume" in message
+    now = _checksums(folder)
+    assert {k: v for k, v in now.items() if not k.startswith(reproduce.PARTS)} == before
+    assert not any(reproduce.TEMP_PREFIX in k for k in now)
+
+    result = _cli("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path)
+    assert result.returncode == 2 and "--resume" in result.stderr  # parts are not overwritten
+    result = _cli(
+        "reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path, "--resume"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "[1/3] Oracle: kept from" in result.stdout
+    got, want = _rewards_and_config(folder / "results.nc"), _rewards_and_config(
+        uninterrupted[0] / "results.nc"
+    )
+    np.testing.assert_array_equal(got[0], want[0])
+    assert got[2] == want[2]
+    for name in ("summary.txt", "summary.csv"):
+        assert (folder / name).read_text() == (uninterrupted[0] / name).read_text()
+    assert not (folder / reproduce.PARTS).exists()
+
+
+def test_run_slices_merge_to_one_run(tmp_path, uninterrupted):
+    names = ("Oracle", "BEBI")
+    for i in (1, 2):
+        result = _cli(
+            "reproduce", "chain", "--testing", "--agents", *names, "--run-slice", f"{i}/2",
+            "--out", tmp_path / "slices",
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+    first, second = (tmp_path / "slices" / f"chain-slice-{i}-of-2" / "results.nc" for i in (1, 2))
+    assert list(results.load(first)["run"].values) == [0, 1]  # global run indices
+    assert list(results.load(second)["run"].values) == [2, 3]
+    result = _cli("merge", second, first, "--out", tmp_path / "merged")
+    assert result.returncode == 0, result.stderr
+    got = _rewards_and_config(tmp_path / "merged" / "chain" / "results.nc", names)
+    want = _rewards_and_config(uninterrupted[0] / "results.nc", names)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert got[2] == want[2]
+    result = _cli("merge", first, first, second, "--out", tmp_path / "twice")
+    assert result.returncode == 2 and "more than one dataset" in result.stderr
+    assert not (tmp_path / "twice").exists()
+
+
+def _toy(path: Path, agent: str = "Oracle", **attrs) -> Path:
+    ds = results.make_dataset(
+        {agent: np.ones((4, 300))}, experiment="chain", domain="chain", seed=0,
+        config={"runs": 4},
+    )  # fmt: skip
+    ds.attrs.update(attrs)
+    results.save(ds, path)
+    return path
+
+
+@pytest.fixture
+def files(tmp_path):
+    """Paths a user may pass: results of another seed, damaged and foreign files."""
+    good = _toy(tmp_path / "good.nc")
+    data = good.read_bytes()
+    (tmp_path / "truncated.nc").write_bytes(data[: len(data) // 2])
+    (tmp_path / "empty.nc").write_bytes(b"")
+    (tmp_path / "text.nc").write_text("not netCDF\n")
+    xr.Dataset({"x": ("y", np.arange(3))}).to_netcdf(tmp_path / "foreign.nc", engine="h5netcdf")
+    _toy(tmp_path / "seed1.nc", seed=1)
+    _toy(tmp_path / "other_agent.nc", "BE")
+    (tmp_path / "a_file").write_text("a file\n")
+    return tmp_path
+
+
+REPRODUCE = ["reproduce", "chain", "--testing"]
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (REPRODUCE + ["--out", "{a_file}"], "out: cannot write"),
+        (REPRODUCE + ["--out", "/proc/x"], "out: cannot write"),
+        (["reproduce", "chain", "--runs", "100000000"], "GiB"),
+        (REPRODUCE + ["--run-slice", "5/5"], "run-slice"),
+        (REPRODUCE + ["--run-slice", "0/3"], "run-slice"),
+        (REPRODUCE + ["--run-slice", "4/3"], "run-slice"),
+        (REPRODUCE + ["--run-slice", "x"], "run-slice"),
+        (REPRODUCE + ["--runs", "2.5"], "positive integer, got '2.5'"),
+        (REPRODUCE + ["--agents", "Oracle", "Oracle"], "more than once"),
+        (REPRODUCE + ["--agents", "Nobody"], "unknown Nobody"),
+        (["reproduce", "nowhere"], "unknown name 'nowhere'"),
+        (REPRODUCE + ["--agents", "Oracle", "--resume"], "{parts}"),  # a damaged part
+        (["tune", "chain", "--testing", "--agents", "BE"], "BE has no ε"),
+        (["render", "loop"], "cannot render 'loop'"),
+        (["summarize", "{truncated}"], "truncated"),
+        (["summarize", "{empty}"], "not a readable netCDF"),
+        (["summarize", "{text}"], "not a readable netCDF"),
+        (["summarize", "{foreign}"], "not a results file"),
+        (["summarize", "{missing}"], "no file"),
+        (["merge", "{good}", "{truncated}"], "truncated"),
+        (["merge", "{good}", "{foreign}"], "not a results file"),
+        (["merge", "{good}", "{seed1}"], "seed differs (0 vs 1)"),
+        (["merge", "{good}"], "at least two"),
+        (["merge", "{good}", "{good}"], "more than one dataset"),
+        (["merge", "{good}", "{other_agent}", "--out", "{a_file}"], "out: cannot write"),
+    ],
+)
+def test_each_user_failure_is_one_line_exit_2_and_writes_nothing(args, match, files, capsys):
+    out = files / "out"
+    parts = out / "chain" / reproduce.PARTS
+    _previous_outputs(out / "chain")
+    if "--resume" in args:
+        parts.mkdir()
+        (parts / "Oracle.nc").write_bytes(b"damaged")
+    before = _checksums(files)
+    names = {p.stem: str(p) for p in files.iterdir()} | {"missing": str(files / "missing.nc")}
+    names["parts"] = str(parts / "Oracle.nc")
+    args = [a.format(**names) for a in args]
+    if "--out" not in args and args[0] in ("reproduce", "tune", "merge"):
+        args += ["--out", str(out)]
+    assert cli.main(args) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ppl-imitation: error:"), captured.err
+    assert match.format(**names) in err[0]
+    assert "np." not in err[0]
+    assert _checksums(files) == before
+
+
+def test_existing_parts_without_resume_are_refused(tmp_path, capsys):
+    parts = tmp_path / "chain" / reproduce.PARTS
+    parts.mkdir(parents=True)
+    _toy(parts / "Oracle.nc")
+    before = _checksums(tmp_path)
+    assert cli.main(REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path)]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert _checksums(tmp_path) == before
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes in read-only folders")
+def test_a_read_only_folder_is_refused(tmp_path, capsys):
+    tmp_path.chmod(0o500)
+    try:
+        assert cli.main(REPRODUCE + ["--out", str(tmp_path / "results")]) == 2
+    finally:
+        tmp_path.chmod(0o700)
+    assert "out: cannot write" in capsys.readouterr().err
+
+
+def test_a_write_failure_leaves_the_previous_outputs_byte_identical(
+    tmp_path, monkeypatch, capsys
+):
+    args = REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]
+    assert cli.main(args) == 0
+    folder = tmp_path / "chain"
+    before = _checksums(folder)
+    original = plots.plot_learning_curves
+
+    def full_disk(ds, path):
+        Path(path).write_bytes(b"half a figure")
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(plots, "plot_learning_curves", full_disk)
+    assert cli.main(args + ["--seed", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0]
+    now = _checksums(folder)
+    assert {k: v for k, v in now.items() if not k.startswith(reproduce.PARTS)} == before
+    assert list(now.keys() - before.keys()) == [f"{reproduce.PARTS}/Oracle.nc"]  # kept
+    monkeypatch.setattr(plots, "plot_learning_curves", original)
+    assert cli.main(args[:-1] + ["--seed", "1", "--resume"]) == 0
+    assert "Oracle: kept from" in capsys.readouterr().out
+    assert results.load(folder / "results.nc").attrs["seed"] == 1
+    assert sorted(_checksums(folder)) == sorted(before)
+
+
+def test_a_stop_request_ends_a_run_between_chunks_and_the_bar_shows_rate():
+    progress = reproduce.Progress()
+    progress.interactive = True  # as on a terminal
+    with progress.bar("BE", 100) as on_chunk:
+        on_chunk(40)
+        progress.stop.set()
+        with pytest.raises(KeyboardInterrupt):
+            on_chunk(80)
+
+
+def test_the_bar_shows_steps_rate_and_eta(capsys):
+    progress = reproduce.Progress()
+    progress.interactive = True
+    with progress.bar("BEBI", 100) as on_chunk:
+        for done in (25, 50, 100):
+            on_chunk(done)
+    err = capsys.readouterr().err
+    assert "BEBI" in err and "100/100" in err and "step/s" in err and "<" in err  # ETA
+
+
+def test_quiet_prints_no_progress(tmp_path, capsys):
+    assert cli.main(REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "[1/1]" not in out and "Oracle" not in out and "results.nc" in out
+
+
+def test_version_and_usage():
+    import importlib.metadata
+
+    result = _cli("--version")
+    assert result.returncode == 0
+    assert result.stdout.strip() == f"ppl-imitation {importlib.metadata.version('ppl-imitation')}"
+    result = _cli()
+    assert result.returncode == 2 and "usage: ppl-imitation" in result.stderr
+    assert "reproduce" in result.stderr
