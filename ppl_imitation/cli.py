@@ -282,10 +282,10 @@ def _enable_compile_cache() -> None:
 
 
 def _interruptible(work, progress) -> None:
-    """Run `work()` in a worker thread; on Ctrl-C ask it to stop (`progress.stop`), give it
-    `GRACE_S` to end cleanly (it raises `reproduce.Interrupted`), else leave at once with
-    exit status 130 (inside a compiled call that cannot be stopped; outputs are renamed into
-    place under `COMMIT_LOCK`, so none is half-written)."""
+    """Run `work()` in a worker thread. On Ctrl-C ask it to stop (`progress.stop`), give it
+    `GRACE_S` to end cleanly, print what was kept and leave at once with exit status 130:
+    an XLA computation may still be in flight, and finalizing the interpreter under it can
+    crash. Outputs are renamed into place under `COMMIT_LOCK`, so none is half-written."""
     from ppl_imitation import reproduce
 
     outcome = {}
@@ -307,11 +307,13 @@ def _interruptible(work, progress) -> None:
             worker.join(GRACE_S)
         except KeyboardInterrupt:
             pass
-        if worker.is_alive():
-            with reproduce.COMMIT_LOCK:
-                print(f"\nppl-imitation: {progress.on_interrupt}", file=sys.stderr, flush=True)
-                sys.stdout.flush()
-                os._exit(130)
+        with reproduce.COMMIT_LOCK:
+            error = outcome.get("error")
+            message = str(error) if isinstance(error, reproduce.Interrupted) else None
+            print(f"\nppl-imitation: {message or progress.on_interrupt}", file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
     if "error" in outcome:
         raise outcome["error"]
 

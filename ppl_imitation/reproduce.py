@@ -452,7 +452,7 @@ def reproduce(
         f"interrupted while writing the outputs; the previous ones in {folder} are intact "
         f"and the finished agents are kept in {parts}; rerun with --resume to write them"
     )
-    merged = results.merge(finished) if len(finished) > 1 else finished[0]
+    merged = results.merge(finished, whole=False) if len(finished) > 1 else finished[0]
     writers = output_writers(merged, progress=progress)
     for name in agent_names:
         if resolved_settings(experiment, name).get("none_of_the_above"):

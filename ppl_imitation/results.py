@@ -197,14 +197,15 @@ def _ranges(indices: np.ndarray) -> str:
     return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in spans)
 
 
-def merge(datasets: list[xr.Dataset]) -> xr.Dataset:
+def merge(datasets: list[xr.Dataset], *, whole: bool = True) -> xr.Dataset:
     """One dataset from results of one experiment, seed and steps that hold different agents
     or different runs of an agent (a long experiment run one agent per process, or in run
     slices): each agent's runs are joined in run order, agents in order of first appearance,
     the per-agent configuration is joined.
 
-    Paired seeds make this the dataset one run with all agents and runs would give. Raises
-    ValueError naming what differs, and runs that overlap or are missing."""
+    Paired seeds make this the dataset one run with all agents and runs would give. With
+    `whole`, every agent must have all the configuration's runs; without, the same runs (one
+    run slice). Raises ValueError naming what differs, and runs that overlap or are missing."""
     if len(datasets) < 2:
         raise ValueError(f"datasets: expected at least two to merge, got {len(datasets)}")
     first = datasets[0]
@@ -238,7 +239,7 @@ def merge(datasets: list[xr.Dataset]) -> xr.Dataset:
             pieces.setdefault(str(agent), []).append(ds.sel(agent=[agent]))
     all_runs = np.concatenate([ds["run"].values for ds in datasets])
     total = int(config.get("runs", all_runs.max() + 1))
-    joined = []
+    joined, expected = [], np.arange(total) if whole else None
     for agent, parts in pieces.items():
         runs, counts = np.unique(
             np.concatenate([p["run"].values for p in parts]), return_counts=True
@@ -248,15 +249,15 @@ def merge(datasets: list[xr.Dataset]) -> xr.Dataset:
                 f"datasets: runs {_ranges(runs[counts > 1])} of {agent} appear in more than "
                 "one dataset"
             )
-        outside = runs[(runs < 0) | (runs >= total)]
-        missing = np.setdiff1d(np.arange(total), runs)
+        expected = runs if expected is None else expected
+        outside, missing = np.setdiff1d(runs, expected), np.setdiff1d(expected, runs)
         if len(outside) or len(missing):
             problem = (
-                f"outside 0-{total - 1}: {_ranges(outside)}"
-                if len(outside)
-                else (f"missing: {_ranges(missing)}")
+                f"extra: {_ranges(outside)}" if len(outside) else f"missing: {_ranges(missing)}"
             )
-            raise ValueError(f"datasets: runs of {agent} do not make {total} runs ({problem})")
+            raise ValueError(
+                f"datasets: runs of {agent} do not make runs {_ranges(expected)} ({problem})"
+            )
         whole = parts[0] if len(parts) == 1 else xr.concat(parts, "run", combine_attrs="override")
         joined.append(whole.sortby("run"))
     merged = xr.concat(joined, dim="agent", combine_attrs="override")
