@@ -101,7 +101,7 @@ def test_merge_joins_agents_and_their_settings():
     [
         ({"seed": 4}, "seed differs"),
         ({"experiment": "other"}, "experiment differs"),
-        ({"runs": 5}, "number of runs differs"),
+        ({"runs": 5}, r"do not make runs 0-3 \(extra: 4\)"),
         ({"agent": "Oracle"}, "more than one dataset"),
         ({"config": {"runs": 5}}, "config 'runs' differs"),
     ],
@@ -120,3 +120,108 @@ def test_merge_refuses_results_that_do_not_belong_together(change, match):
         results.merge([first, second])
     with pytest.raises(ValueError, match="at least two"):
         results.merge([first])
+
+
+def test_results_describe_themselves(tmp_path):
+    """Units and long names, the provenance (UTC time, command, commit) and compression."""
+    import datetime
+    import subprocess
+
+    import h5py
+
+    ds = _dataset({"Oracle": np.ones((4, 300))})
+    for name in ("reward", "windowed"):
+        assert {"long_name", "units", "description"} <= set(ds[name].attrs)
+    assert "200" in ds["windowed"].attrs["long_name"]
+    created = datetime.datetime.fromisoformat(ds.attrs["created"])
+    assert created.utcoffset() == datetime.timedelta(0)
+    assert abs(datetime.datetime.now(datetime.UTC) - created) < datetime.timedelta(minutes=5)
+    assert ds.attrs["command"].startswith("ppl-imitation")
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:
+        assert ds.attrs["commit"].startswith(head.stdout.strip())
+    path = tmp_path / "r.nc"
+    results.save(ds, path)
+    with h5py.File(path) as f:
+        assert f["reward"].compression == "gzip" and f["windowed"].compression == "gzip"
+    back = results.load(path)
+    assert back["reward"].attrs["units"] == "reward"
+    assert back.attrs["commit"] == ds.attrs["commit"]
+
+
+def test_summary_csv_holds_the_table_values():
+    import csv
+    import io
+
+    rng = np.random.default_rng(4)
+    ds = _dataset({"Oracle": np.ones((4, 300)), "L": rng.random((4, 300))})
+    rows = list(csv.DictReader(io.StringIO(results.format_csv([ds]))))
+    assert list(rows[0]) == list(results.CSV_COLUMNS)
+    final = ds["windowed"].values[:, :, -1]
+    for row, agent in zip(rows, ("Oracle", "L"), strict=True):
+        i = ["Oracle", "L"].index(agent)
+        assert row["agent"] == agent and row["experiment"] == "toy"
+        assert (int(row["runs"]), int(row["steps"])) == (4, 300)
+        assert float(row["final_mean"]) == pytest.approx(final[i].mean())
+        half = 1.959964 * final[i].std(ddof=1) / 2
+        assert float(row["final_ci95"]) == pytest.approx(half, rel=1e-5, abs=1e-9)
+        assert float(row["total_reward"]) == pytest.approx(ds["reward"].values[i].sum(-1).mean())
+    assert rows[0]["step_to_90_oracle"] == "179" and rows[1]["step_to_90_oracle"] == "never"
+
+
+def test_one_run_and_no_oracle_say_what_cannot_be_told():
+    import csv
+
+    one = _dataset({"Oracle": np.ones((1, 300))})
+    table = results.format_summary(results.summarize(one))
+    assert "nan" not in table and "n/a" in table
+    assert next(csv.DictReader(results.format_csv([one]).splitlines()))["final_ci95"] == ""
+    rows = results.summarize(_dataset({"BE": np.ones((4, 300))}))
+    assert rows[0].steps_to_90 is None and not rows[0].has_reference
+    assert "n/a (no Oracle)" in results.format_summary(rows)
+    assert "never" not in results.format_summary(rows)
+
+
+def _slice(agent, runs, total=4, rewards=None):
+    runs = np.asarray(runs)
+    return results.make_dataset(
+        {agent: rewards[runs] if rewards is not None else np.ones((len(runs), 300))},
+        experiment="toy",
+        domain="chain",
+        seed=3,
+        config={"runs": total},
+        runs=runs,
+    )
+
+
+def test_merge_joins_run_slices_in_run_order_and_refuses_overlaps_and_gaps():
+    rng = np.random.default_rng(5)
+    a, b = rng.random((4, 300)), rng.random((4, 300))
+    parts = [_slice("B", [2, 3], rewards=b), _slice("A", [0, 1], rewards=a),
+             _slice("A", [2, 3], rewards=a), _slice("B", [0, 1], rewards=b)]  # fmt: skip
+    merged = results.merge(parts)
+    whole = _dataset({"B": b, "A": a})
+    assert list(merged["agent"].values) == ["B", "A"] and list(merged["run"].values) == [0, 1, 2, 3]
+    np.testing.assert_array_equal(merged["reward"].values, whole["reward"].values)
+    np.testing.assert_array_equal(merged["windowed"].values, whole["windowed"].values)
+    with pytest.raises(ValueError, match="runs 1 of A appear in more than one dataset"):
+        results.merge([_slice("A", [0, 1]), _slice("A", [1, 2, 3])])
+    with pytest.raises(ValueError, match="runs of A do not make runs 0-3 \\(missing: 2\\)"):
+        results.merge([_slice("A", [0, 1]), _slice("A", [3])])
+    # One slice's agents: the same runs, not all of them.
+    both = results.merge([_slice("A", [2, 3]), _slice("B", [2, 3])], whole=False)
+    assert list(both["run"].values) == [2, 3]
+    with pytest.raises(ValueError, match="missing: 2"):
+        results.merge([_slice("A", [2, 3]), _slice("B", [3])], whole=False)
+
+
+def test_merge_messages_show_plain_values(tmp_path):
+    for seed in (0, 1):
+        ds = results.make_dataset(
+            {f"A{seed}": np.ones((2, 300))}, experiment="toy", domain="chain", seed=seed, config={}
+        )
+        results.save(ds, tmp_path / f"{seed}.nc")
+    loaded = [results.load(tmp_path / f"{seed}.nc") for seed in (0, 1)]
+    with pytest.raises(ValueError) as error:
+        results.merge(loaded)
+    assert str(error.value) == "datasets: seed differs (0 vs 1)"
