@@ -6,8 +6,8 @@ learner domain and its mentors' domains (default: one mentor in
 (**reconstructed**: SPEC 4), the number of runs, the agents with their settings, and a tiny
 `testing` preset that runs in seconds. An experiment may name *variants*: labels for a
 registry agent with fixed settings (e.g. `BEBI-1-mentor`), run and plotted as agents of their
-own. Tuned ε values (SPEC 4) live in `tuned_epsilons.json`
-beside this file, written by `ppl-imitation tune`.
+own. Tuned ε values live in `tuned_epsilons.json` beside this file: `ppl-imitation tune`
+writes its choice to an output file, and `ppl-imitation use-epsilons FILE` copies it here.
 """
 
 import json
@@ -226,7 +226,7 @@ def get_experiment(name: str) -> Experiment:
 
 
 def tuned_epsilons() -> dict[str, dict[str, float]]:
-    """Tuned ε per experiment and ε-greedy agent (empty before `ppl-imitation tune`)."""
+    """Tuned ε per experiment and ε-greedy agent (`ppl-imitation use-epsilons` sets them)."""
     if not TUNED_EPSILONS_PATH.exists():
         return {}
     return json.loads(TUNED_EPSILONS_PATH.read_text())["epsilons"]

@@ -1,5 +1,5 @@
 """Figures: learning curves of an experiment (mean windowed reward and 95% band per agent), and
-maps of a per-state quantity on a grid domain (e.g. where the ⊥ weight goes, SPEC 1.3)."""
+maps of a per-state quantity on a grid domain (e.g. where the ⊥ weight goes, docs/model.md)."""
 
 from pathlib import Path
 

@@ -12,6 +12,7 @@ line, UTC time).
 
 import csv
 import datetime
+import functools
 import importlib.metadata
 import io
 import json
@@ -33,8 +34,9 @@ PACKAGES = ("ppl-imitation", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arv
 ENCODING = {"zlib": True, "complevel": 4, "shuffle": True}
 
 
+@functools.cache
 def package_versions() -> dict[str, str]:
-    """Installed versions of the packages that determine the numbers."""
+    """Installed versions of the packages that determine the numbers (read once)."""
     versions = {}
     for name in PACKAGES:
         try:
@@ -44,9 +46,11 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+@functools.cache
 def git_commit() -> str:
     """The git commit of the package's source (`+ local changes` when the work tree differs),
-    or `unknown` outside a git checkout."""
+    or `unknown` outside a git checkout; read once, so that every part of a run records the
+    code it started with."""
     folder = Path(__file__).resolve().parent
 
     def git(*args: str) -> str:
