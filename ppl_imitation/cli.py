@@ -329,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exit:  # --help, --version, or a one-line usage error
         return exit.code
+    import matplotlib
+
+    matplotlib.use("Agg")  # figures are drawn in the worker thread, to files only
     from ppl_imitation import reproduce
 
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))

@@ -110,8 +110,9 @@ def test_sigint_keeps_finished_agents_and_resume_completes_the_same_outputs(
     )
     assert result.returncode == 0, result.stderr
     assert "[1/3] Oracle: kept from" in result.stdout
-    got, want = _rewards_and_config(folder / "results.nc"), _rewards_and_config(
-        uninterrupted[0] / "results.nc"
+    got, want = (
+        _rewards_and_config(folder / "results.nc"),
+        _rewards_and_config(uninterrupted[0] / "results.nc"),
     )
     np.testing.assert_array_equal(got[0], want[0])
     assert got[2] == want[2]
@@ -243,9 +244,7 @@ def test_a_read_only_folder_is_refused(tmp_path, capsys):
     assert "out: cannot write" in capsys.readouterr().err
 
 
-def test_a_write_failure_leaves_the_previous_outputs_byte_identical(
-    tmp_path, monkeypatch, capsys
-):
+def test_a_write_failure_leaves_the_previous_outputs_byte_identical(tmp_path, monkeypatch, capsys):
     args = REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]
     assert cli.main(args) == 0
     folder = tmp_path / "chain"
