@@ -304,3 +304,26 @@ def test_version_and_usage():
     result = _cli()
     assert result.returncode == 2 and "usage: ppl-imitation" in result.stderr
     assert "reproduce" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        REPRODUCE + ["--agents", "Oracle", "EGPS"],
+        ["tune", "chain", "--testing", "--agents", "EGPS"],
+    ],
+)
+def test_no_shard_reaches_the_harness(args, tmp_path, monkeypatch):
+    from ppl_imitation import harness
+
+    seen = []
+
+    def fake_run_many(key, agent, learner, mentor, *, num_runs, num_steps, runs, shard, **_):
+        seen.append(shard)
+        return np.zeros((len(runs), num_steps), np.float32)
+
+    monkeypatch.setattr(harness, "run_many", fake_run_many)
+    for flags, want in (([], True), (["--no-shard"], False)):
+        seen.clear()
+        assert cli.main(args + flags + ["--quiet", "--out", str(tmp_path / str(want))]) == 0
+        assert seen and set(seen) == {want}
