@@ -6,7 +6,7 @@ step `i`, with the learner in `s_i` and mentor `j` in `m_i^j`:
 
 1. the agent picks `a_i = act(key_act_i, state, knowledge, s_i)`;
 2. the environment draws slot `j_i` from `probs[s_i, a_i]` by the inverse CDF of a uniform
-   `u_i`: `s_{i+1} = succ[s_i, j_i]`, `r_i = reward[s_i, j_i]`;
+   `u_i`: `s_{i+1} = succ[s_i, j_i]`, `r_i = reward[s_i, j_i]` (`environment.transition`);
 3. each mentor acts greedily and steps the same way in its own domain;
 4. the agent sees `Observation` (its transition unless `s_i` is a reset state, the mentors'
    unless they left a reset state of their domain or of the learner's) and updates with
@@ -38,35 +38,21 @@ from ppl_imitation.agents import (
     make_knowledge,
 )
 from ppl_imitation.domains import Domain
-
-
-class Environment(NamedTuple):
-    """The true dynamics of a domain, for stepping.
-
-    Fields:
-        succ: int32 [S, T].
-        cdf: [S, A, T] cumulative probabilities over slots, set to 2 from the last slot of
-            positive probability on (so that a uniform draw never lands past it).
-        reward: [S, T].
-    """
-
-    succ: jax.Array
-    cdf: jax.Array
-    reward: jax.Array
+from ppl_imitation.environment import EnvParams, EnvState, make_params, transition
 
 
 class Mentors(NamedTuple):
     """The `J` mentors of a run, stacked on a leading axis [J, ...]."""
 
     agent: Oracle
-    environment: Environment
+    environment: EnvParams
     knowledge: Knowledge
 
 
 class World(NamedTuple):
     """Everything a run needs besides the agent (arrays only, so it is a jit argument)."""
 
-    environment: Environment
+    environment: EnvParams
     knowledge: Knowledge
     mentors: Mentors | None
 
@@ -99,19 +85,6 @@ class Trajectory(NamedTuple):
     r: jax.Array
 
 
-def make_environment(domain: Domain) -> Environment:
-    """The `Environment` of a domain (its true dynamics as an inverse-CDF table)."""
-    cdf = np.cumsum(domain.probs, axis=-1)
-    last = domain.probs.shape[-1] - 1 - np.argmax(domain.probs[..., ::-1] > 0, axis=-1)
-    cdf[np.arange(cdf.shape[-1]) >= last[..., None]] = 2.0
-    dtype = jnp.result_type(float)
-    return Environment(
-        succ=jnp.asarray(domain.succ, jnp.int32),
-        cdf=jnp.asarray(cdf, dtype),
-        reward=jnp.asarray(domain.reward, dtype),
-    )
-
-
 def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> World:
     """The `World` of a learner domain and its mentors' domains (same state indexing).
 
@@ -137,19 +110,13 @@ def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> Wor
         per_mentor = [
             Mentors(
                 agent=make_agent("Oracle", m),
-                environment=make_environment(m),
+                environment=make_params(m),
                 knowledge=make_knowledge(m),
             )
             for m in mentor_domains
         ]
         mentors = jax.tree.map(lambda *xs: jnp.stack(xs), *per_mentor)
-    return World(make_environment(learner), make_knowledge(learner), mentors)
-
-
-def _step_environment(u: jax.Array, environment: Environment, s: jax.Array, a: jax.Array):
-    """The transition from `s` under `a` for the uniform draw `u`: returns `(slot, t, r)`."""
-    slot = jnp.sum(environment.cdf[s, a] <= u).astype(jnp.int32)
-    return slot, environment.succ[s, slot], environment.reward[s, slot]
+    return World(make_params(learner), make_knowledge(learner), mentors)
 
 
 class StepInputs(NamedTuple):
@@ -206,19 +173,24 @@ def _start(key: jax.Array, agent: Agent, world: World, num_steps: int):
     return carry, inputs
 
 
-def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs):
-    """The steps of `inputs` from `carry` (pure): the final carry and the `Trajectory`."""
+def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs, steps: jax.Array):
+    """The steps of `inputs` from `carry` (pure): the final carry and the `Trajectory`.
+
+    `steps`, int32 [n], are the steps' indices in the run (`Observation.step`).
+    """
     knowledge, mentors = world.knowledge, world.mentors
 
     def mentor_step(mentor: Mentors, key: jax.Array, u: jax.Array, state, s: jax.Array):
         a = mentor.agent.act(key, state, mentor.knowledge, s)
-        _, t, _ = _step_environment(u, mentor.environment, s, a)
+        t = transition(u, EnvState(s), a, mentor.environment)[0]
         return t, ~mentor.knowledge.reset[s]
 
-    def step(carry: Carry, xs: StepInputs):
+    def step(carry: Carry, xs: tuple[StepInputs, jax.Array]):
+        xs, i = xs
         s = carry.s
         a = agent.act(xs.key_act, carry.agent_state, knowledge, s)
-        slot, t, r = _step_environment(xs.u, world.environment, s, a)
+        t, _, r, _, info = transition(xs.u, EnvState(s), a, world.environment)
+        slot = info["slot"]
         mentor_t, mentor_valid = carry.mentor_s, jnp.zeros(carry.mentor_s.shape, bool)
         if xs.mentor is not None:
             mentor_t, mentor_valid = jax.vmap(mentor_step)(
@@ -236,17 +208,19 @@ def _scan(agent: Agent, world: World, carry: Carry, inputs: StepInputs):
             mentor_t=mentor_t,
             mentor_slot=mentor_slot.astype(jnp.int32),
             mentor_valid=mentor_valid,
+            step=i,
         )
         agent_state = agent.update(xs.key_update, carry.agent_state, knowledge, obs)
         carry = carry._replace(s=t, agent_state=agent_state, mentor_s=mentor_t)
         return carry, Trajectory(obs=obs, r=r)
 
-    return jax.lax.scan(step, carry, inputs)
+    return jax.lax.scan(step, carry, (inputs, steps))
 
 
 def _rollout(key: jax.Array, agent: Agent, world: World, num_steps: int):
     """One run (pure; see the module docstring). Returns the final carry and a Trajectory."""
-    return _scan(agent, world, *_start(key, agent, world, num_steps))
+    carry, inputs = _start(key, agent, world, num_steps)
+    return _scan(agent, world, carry, inputs, jnp.arange(num_steps, dtype=jnp.int32))
 
 
 @functools.partial(jax.jit, static_argnames="num_steps")
@@ -260,9 +234,13 @@ def _start_many(keys, agent, world, num_steps):
 
 
 @functools.partial(jax.jit, donate_argnums=2)
-def _scan_many(agent, world, carry, inputs):
-    """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk]."""
-    carry, trajectory = jax.vmap(lambda c, x: _scan(agent, world, c, x))(carry, inputs)
+def _scan_many(agent, world, carry, inputs, steps):
+    """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk].
+
+    `steps [chunk]` are not batched over runs, so that schedules on them stay branches.
+    """
+    scan = jax.vmap(lambda c, x: _scan(agent, world, c, x, steps))
+    carry, trajectory = scan(carry, inputs)
     return carry, trajectory.r
 
 
@@ -356,7 +334,8 @@ def run_many(
     for c in range(num_chunks):
         steps = slice(c * chunk_steps, (c + 1) * chunk_steps)
         chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
-        carry, r = _wait(_scan_many(agent, world, carry, chunk))
+        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
+        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
             on_chunk(min((c + 1) * chunk_steps, num_steps))

@@ -24,26 +24,32 @@ concentrations do not underflow, and rows with one supported slot are exact poin
 
 All functions are pure and work under ``jax.jit`` and ``jax.vmap``, in float32 and float64.
 Inputs are checked when concrete (``ValueError`` naming the argument); under a transformation
-only shapes are checked. ``method``, ``num_samples`` and ``coupled`` must be static.
+only shapes are checked, unless through ``checked`` and ``raising``, which check the values
+with ``checkify`` (docs/testing.md). ``method``, ``num_samples`` and ``coupled`` must be
+static.
 """
 
+import inspect
 import itertools
-from functools import partial
+from functools import partial, wraps
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import checkify
 from jax.scipy.special import betaln, gammaln, logsumexp, ndtri
 
 __all__ = [
     "METHODS",
+    "checked",
     "joint_mentor_posterior",
     "log_beta",
     "log_marginal_likelihood",
     "marginal_mentor_posteriors",
     "mentor_action_posterior",
     "posterior_moments",
+    "raising",
     "sample_dynamics",
 ]
 
@@ -114,6 +120,24 @@ def mentor_action_posterior(
       ``[..., A']`` weights, ``⊥`` last when ``none_prior`` is given. A candidate whose prior
       does not support every successor the mentor produced gets weight 0; inputs where no
       candidate with positive prior probability does raise ``ValueError``.
+
+    Examples:
+      Two actions, two successors, uniform prior; the observer saw action 0 lead to slot 0
+      twice and action 1 to slot 1 twice, the mentor went to slot 0 once. Then
+      ``L(a) = alpha_a0 / Σ_t alpha_at`` is 3/4 and 1/4; with ``⊥`` (prior ``[1, 1]``)
+      ``L(⊥) = 1/2``, and each candidate has prior 1/3:
+
+      >>> prior = np.ones((2, 2))
+      >>> observer_counts = np.array([[2.0, 0.0], [0.0, 2.0]])
+      >>> mentor_counts = np.array([1.0, 0.0])
+      >>> w = mentor_action_posterior(prior, observer_counts, mentor_counts)
+      >>> np.asarray(w, float).round(6)
+      array([0.75, 0.25])
+      >>> w_none = mentor_action_posterior(
+      ...     prior, observer_counts, mentor_counts, none_prior=np.ones(2)
+      ... )
+      >>> np.asarray(w_none, float).round(6)
+      array([0.5     , 0.166667, 0.333333])
     """
     inputs = _inputs(
         prior,
@@ -203,6 +227,19 @@ def posterior_moments(prior, observer_counts, mentor_counts, weights):
 
     Returns:
       ``(mean, var)``, each ``[..., A, T]``; 0 on unsupported slots.
+
+    Examples:
+      The problem of ``mentor_action_posterior``'s example: row 0 is ``0.75 Dir([4, 1]) +
+      0.25 Dir([3, 1])``, with mean ``0.75 [4, 1] / 5 + 0.25 [3, 1] / 4``:
+
+      >>> prior = np.ones((2, 2))
+      >>> observer_counts = np.array([[2.0, 0.0], [0.0, 2.0]])
+      >>> mentor_counts = np.array([1.0, 0.0])
+      >>> w = mentor_action_posterior(prior, observer_counts, mentor_counts)
+      >>> mean, var = posterior_moments(prior, observer_counts, mentor_counts, w)
+      >>> np.asarray(mean, float).round(6)
+      array([[0.7875, 0.2125],
+             [0.2875, 0.7125]])
     """
     inputs = _inputs(prior, observer_counts, mentor_counts, weights=weights)
     return _posterior_moments(inputs.alpha, inputs.mentor_counts, inputs.weights)
@@ -376,33 +413,44 @@ def _log_dirichlet(key, concentration):
 def _log_gamma(key, alpha):
     """``log G``, ``G ~ Gamma(alpha, 1)`` elementwise (exact; Marsaglia & Tsang 2000).
 
-    Vectorised rejection: every round proposes for all elements and keeps the first accepted
-    proposal, until all are accepted (a few rounds at acceptance >= 0.95). On CPU this is
-    about 5x faster than ``jax.random.loggamma`` (whose rejection loop runs per element, with
-    a key split per element) for 5·10^4 to 3·10^5 draws, and as fast for a few hundred.
-    ``alpha < 1`` is boosted: ``log G(alpha) = log G(alpha + 1) + log(U) / alpha``. The
-    acceptance test is written in ``log v = 3 log1p(c x)``, which the log-space draw needs.
+    Vectorised rejection: a first round proposes for every element; each later round
+    proposes for (at most ``n // 16 + 64`` of) the elements not yet accepted, gathered into a
+    small buffer, until all are accepted. Acceptance is at least 0.95 per proposal, so the
+    later rounds cost a few percent of the first; about 5x faster on CPU than
+    ``jax.random.loggamma`` (a rejection loop per element, with a key split per element) for
+    10^4 to 10^6 draws. ``alpha < 1`` is boosted: ``log G(alpha) = log G(alpha + 1) +
+    log(U) / alpha``. The acceptance test is written in ``log v = 3 log1p(c x)``, which the
+    log-space draw needs. Round ``i`` draws its uniforms with ``fold_in(key, i)``.
     """
     shape, alpha = alpha.shape, alpha.reshape(-1)  # flat draws compile several times faster
+    num = alpha.shape[0]
     boost = alpha < 1
     d = jnp.where(boost, alpha + 1, alpha) - 1 / 3
     c = jax.lax.rsqrt(9 * d)
 
-    def round_(state):
-        i, done, log_g = state
-        # One draw per round: the normal proposal, the acceptance uniform and the boost
-        # uniform (independent of the acceptance, so it may come from the same round).
+    def propose(i, alpha, boost, d, c):
+        # The normal proposal, the acceptance uniform and the boost uniform (independent of
+        # the acceptance, so it may come from the same round).
         u = jax.random.uniform(jax.random.fold_in(key, i), (3,) + alpha.shape, alpha.dtype)
         x = ndtri(u[0])
         valid = c * x > -1
         log_v = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
         accept = valid & (jnp.log(u[1]) < 0.5 * x * x + d * (log_v - jnp.expm1(log_v)))
         log_boost = jnp.where(boost, jnp.log1p(-u[2]) / alpha, 0)
-        proposal = jnp.log(d) + log_v + log_boost
-        return i + 1, done | accept, jnp.where(accept & ~done, proposal, log_g)
+        return accept, jnp.log(d) + log_v + log_boost
 
-    start = (0, jnp.zeros(alpha.shape, bool), jnp.zeros_like(alpha))
-    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, start)
+    done, log_g = propose(0, alpha, boost, d, c)
+    capacity = min(num, num // 16 + 64)
+
+    def round_(state):
+        i, done, log_g = state
+        index = jnp.nonzero(~done, size=capacity, fill_value=num)[0]  # `num`: no element
+        params = (x.at[index].get(mode="fill", fill_value=1) for x in (alpha, boost, d, c))
+        accept, proposal = propose(i, *params)
+        log_g = log_g.at[index].set(jnp.where(accept, proposal, 0), mode="drop")
+        return i + 1, done.at[index].set(accept, mode="drop"), log_g
+
+    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, (1, done, log_g))
     return log_g.reshape(shape)
 
 
@@ -515,11 +563,32 @@ def _check_values(
     prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis
 ):
     """The value checks of ``_inputs`` on concrete numpy arrays (``mentor_counts [J, ..., T]``)."""
+    conditions = _value_conditions(
+        prior,
+        observer_counts,
+        mentor_counts,
+        none_prior,
+        action_prior,
+        weights,
+        mentor_axis=mentor_axis,
+        xp=np,
+    )
+    for name, what, mask in conditions:
+        if np.any(mask):
+            index = tuple(int(i) for i in np.argwhere(mask)[0])
+            raise ValueError(f"{name}: {what}" + (f" (first at index {index})" if index else ""))
 
-    def fail(name, what, mask):
-        index = tuple(int(i) for i in np.argwhere(mask)[0])
-        raise ValueError(f"{name}: {what}" + (f" (first at index {index})" if index else ""))
 
+def _value_conditions(
+    prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis, xp
+):
+    """The value conditions on the arguments, ``(name, what, mask)`` in the order they are reported.
+
+    ``mask`` is True where the condition fails. ``xp`` is ``numpy`` (concrete arrays: the eager
+    checks stop at the first failure, so later masks never see invalid values) or
+    ``jax.numpy`` (traced arrays, for ``checked``). ``mentor_counts`` is ``[J, ..., T]``;
+    ``mentor_axis`` says whether the caller's has that axis (it sets the index reported).
+    """
     named = {
         "prior": prior,
         "observer_counts": observer_counts,
@@ -529,60 +598,134 @@ def _check_values(
         "weights": weights,
     }
     for name, x in named.items():
-        if x is not None and not np.all(np.isfinite(x) & (x >= 0)):
-            fail(name, "expected finite, non-negative entries", ~(np.isfinite(x) & (x >= 0)))
+        if x is not None:
+            yield name, "expected finite, non-negative entries", ~(xp.isfinite(x) & (x >= 0))
     support = prior > 0
-    if not np.all(support.any(-1)):
-        fail("prior", "a row has no supported slot", ~support.any(-1))
-    if np.any(observer_counts[~support] > 0):
-        fail(
-            "observer_counts",
-            "counts on a slot the prior does not support",
-            (observer_counts > 0) & ~support,
-        )
-    if none_prior is not None and not np.all((none_prior > 0).any(-1)):
-        fail("none_prior", "a row has no supported slot", ~(none_prior > 0).any(-1))
+    yield "prior", "a row has no supported slot", ~support.any(-1)
+    yield (
+        "observer_counts",
+        "counts on a slot the prior does not support",
+        (observer_counts > 0) & ~support,
+    )
+    if none_prior is not None:
+        yield "none_prior", "a row has no supported slot", ~(none_prior > 0).any(-1)
     # covers[j, ..., a]: candidate a supports every successor mentor j produced; the ⊥
     # column is that of none_prior, or True for a ⊥ column of weights (it carries no counts).
     hit = mentor_counts > 0
-    covers = np.all(~hit[..., None, :] | support, -1)
-    covers_none = np.ones(covers.shape[:-1], bool)
+    covers = xp.all(~hit[..., None, :] | support, -1)
+    covers_none = xp.ones(covers.shape[:-1], bool)
     if none_prior is not None:
-        covers_none = np.all(~hit | (none_prior > 0), -1)
-    covers = np.concatenate([covers, covers_none[..., None]], -1)  # [J, ..., A + 1]
+        covers_none = xp.all(~hit | (none_prior > 0), -1)
+    covers = xp.concatenate([covers, covers_none[..., None]], -1)  # [J, ..., A + 1]
     if action_prior is not None:
-        if np.any(np.abs(action_prior.sum(-1) - 1) > SUM_TOL):
-            fail(
-                "action_prior",
-                "expected it to sum to 1 over the last axis",
-                np.abs(action_prior.sum(-1) - 1) > SUM_TOL,
-            )
-        impossible = ~np.any(covers[..., : action_prior.shape[-1]] & (action_prior > 0), -1)
-        if np.any(impossible):
-            fail(
-                "mentor_counts",
-                "no candidate action with positive prior probability supports every "
-                "successor the mentor produced",
-                impossible if mentor_axis else impossible[0],
-            )
+        off = xp.abs(action_prior.sum(-1) - 1) > SUM_TOL
+        yield "action_prior", "expected it to sum to 1 over the last axis", off
+        impossible = ~xp.any(covers[..., : action_prior.shape[-1]] & (action_prior > 0), -1)
+        yield (
+            "mentor_counts",
+            "no candidate action with positive prior probability supports every "
+            "successor the mentor produced",
+            impossible if mentor_axis else impossible[0],
+        )
     if weights is not None:
         num_mentors = mentor_counts.shape[0]
         total = weights.reshape(weights.shape[: weights.ndim - num_mentors] + (-1,)).sum(-1)
-        if np.any(np.abs(total - 1) > SUM_TOL):
-            fail(
-                "weights",
-                "expected them to sum to 1 over the action axes",
-                np.abs(total - 1) > SUM_TOL,
-            )
+        yield (
+            "weights",
+            "expected them to sum to 1 over the action axes",
+            xp.abs(total - 1) > SUM_TOL,
+        )
         covers = covers[..., : weights.shape[-1]]
-        feasible = np.ones(weights.shape, bool)
+        feasible = xp.ones(weights.shape, bool)
         for j in range(num_mentors):
             shape = (1,) * j + (-1,) + (1,) * (num_mentors - j - 1)
             feasible = feasible & covers[j].reshape(covers[j].shape[:-1] + shape)
-        if np.any((weights > 0) & ~feasible):
-            fail(
-                "weights",
-                "positive weight on giving mentor counts to an action whose prior does not "
-                "support them",
-                (weights > 0) & ~feasible,
-            )
+        yield (
+            "weights",
+            "positive weight on giving mentor counts to an action whose prior does not "
+            "support them",
+            (weights > 0) & ~feasible,
+        )
+
+
+def checked(function):
+    """``function``, a public function of this module, with its value checks under ``jax.jit``.
+
+    On concrete arguments it is ``function`` (which raises ``ValueError``). On traced ones
+    (under ``jax.jit``, ``jax.vmap``, ``lax.scan``) it adds ``checkify.check``s of the same
+    value conditions with the same messages: entries finite and non-negative, every prior row
+    with a supported slot, no counts on unsupported slots, action priors and weights summing to
+    1, mentor counts that some candidate with positive prior probability supports, no weight
+    on a candidate that does not. Under ``vmap`` the reported index is within one mapped slice.
+    Functionalise the outermost function with ``raising`` (or ``checkify.checkify``); without
+    it JAX refuses to stage the checks. checkify cannot batch a while loop, so do not ``vmap``
+    ``checked(sample_dynamics)`` inside ``raising``: give it leading batch axes instead.
+
+    Example: ``raising(jax.jit(jax.vmap(checked(mentor_action_posterior))))(prior, ...)``.
+    """
+    if function not in _CHECKABLE:
+        names = ", ".join(f.__name__ for f in _CHECKABLE)
+        raise ValueError(f"function: expected one of {names}, got {function!r}")
+    signature = inspect.signature(function)
+
+    @wraps(function)
+    def run(*args, **kwargs):
+        out = function(*args, **kwargs)
+        arguments = signature.bind(*args, **kwargs).arguments
+        names = ("prior", "observer_counts", "mentor_counts", "none_prior", "action_prior")
+        given = {name: arguments.get(name) for name in names + ("weights",)}
+        if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(given)):
+            return out  # function checked the values
+        joint = _CHECKABLE[function]
+        inputs = _inputs(**given, joint=joint)
+        prior, observer_counts = (
+            jnp.asarray(given[name], inputs.mentor_counts.dtype) for name in names[:2]
+        )
+        mentor_axis = inputs.mentor_counts.ndim == jnp.ndim(given["mentor_counts"])
+        conditions = _value_conditions(
+            prior,
+            observer_counts,
+            inputs.mentor_counts,
+            inputs.none_prior,
+            inputs.action_prior,
+            inputs.weights,
+            mentor_axis=mentor_axis,
+            xp=jnp,
+        )
+        for name, what, mask in conditions:
+            # The message of the eager check: the index as a Python tuple, (i,) or (i, j, ...).
+            index = jnp.unravel_index(jnp.argmax(mask.reshape(-1)), mask.shape) if mask.ndim else ()
+            where = f" (first at index ({', '.join(['{}'] * mask.ndim)}{',' * (mask.ndim == 1)}))"
+            checkify.check(~jnp.any(mask), f"{name}: {what}" + where * bool(mask.ndim), *index)
+        return out
+
+    return run
+
+
+def raising(function):
+    """``function`` under ``checkify.checkify``, raising ``ValueError`` when a check fails.
+
+    Wrap the outermost function: it may be jitted and vmapped and call ``checked``
+    functions. The ``ValueError`` has the message of the first failed check, e.g.
+    ``"mentor_counts: expected finite, non-negative entries (first at index (0, 2))"``.
+    """
+    checkified = checkify.checkify(function)
+
+    @wraps(function)
+    def run(*args, **kwargs):
+        error, out = checkified(*args, **kwargs)
+        message = error.get()
+        if message is not None:
+            raise ValueError(message.removesuffix(" (`check` failed)"))
+        return out
+
+    return run
+
+
+# The functions `checked` accepts, with the `joint` argument of `_inputs` for their arguments.
+_CHECKABLE = {
+    mentor_action_posterior: False,
+    joint_mentor_posterior: True,
+    posterior_moments: None,
+    sample_dynamics: None,
+}
