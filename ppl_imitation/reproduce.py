@@ -51,9 +51,10 @@ FILE_MODE = 0o666 & ~_UMASK  # what open() would give (mkstemp's files are 0o600
 
 
 class Progress:
-    """How a run reports: lines (start and end of each agent, the table), a progress bar with
-    rate and ETA while an agent runs (only when stdout is a terminal), and a stop request
-    (`stop`, set from another thread) honoured between chunks of a run."""
+    """How a run reports: lines (one per agent as it ends, also one as it starts on a
+    terminal; the table), a progress bar with rate and ETA while an agent runs (only when
+    stdout is a terminal), none of these when `quiet`, and a stop request (`stop`, set from
+    another thread) honoured between chunks of a run."""
 
     def __init__(self, *, quiet: bool = False, stop: threading.Event | None = None):
         self.quiet = quiet
