@@ -8,11 +8,16 @@ Importing the package registers the Gymnasium environments `ppl_imitation/<domai
 per name of `domains.DOMAIN_NAMES` (nothing of JAX is imported until `gymnasium.make`).
 """
 
+import importlib.metadata
+
 import gymnasium
 
 from ppl_imitation.domains import DOMAIN_NAMES
 
-__version__ = "0.1.0"
+try:
+    __version__ = importlib.metadata.version("ppl-imitation")  # one version: pyproject.toml
+except importlib.metadata.PackageNotFoundError:  # a source tree that is not installed
+    __version__ = "0+unknown"
 
 
 def _register_environments() -> None:
