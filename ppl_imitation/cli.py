@@ -281,6 +281,22 @@ def _enable_compile_cache() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def _use_every_core() -> None:
+    """One JAX CPU device per core, so that sharded runs use them all (docs/protocol.md §4.9).
+
+    Left as it is when `XLA_FLAGS` already sets a host device count, or when JAX has started
+    (a caller that ran JAX before `main`).
+    """
+    import jax
+
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return
+    try:
+        jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
+    except RuntimeError:  # the backends are up already: keep their devices
+        pass
+
+
 def _interruptible(work, progress) -> None:
     """Run `work()` in a worker thread. On Ctrl-C ask it to stop (`progress.stop`), give it
     `GRACE_S` to end cleanly, print what was kept and leave at once with exit status 130:
@@ -337,6 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))
     try:
         _enable_compile_cache()
+        _use_every_core()
         _interruptible(lambda: _run(args, progress), progress)
     except KeyboardInterrupt as interrupt:
         message = str(interrupt) or progress.on_interrupt
