@@ -1,10 +1,10 @@
-"""The experiments of SPEC section 4, as data.
+"""The experiments of docs/protocol.md §4, as data.
 
 One registry drives the command line, the tests and the notebooks. Each experiment names its
 learner domain and its mentors' domains (default: one mentor in
 `domains.mentor_domain(domain)`), the default horizon
-(**reconstructed**: SPEC 4), the number of runs, the agents with their settings, and a tiny
-`testing` preset that runs in seconds. An experiment may name *variants*: labels for a
+(**reconstructed**: docs/protocol.md §4), the number of runs, the agents with their settings, and a
+tiny `testing` preset that runs in seconds. An experiment may name *variants*: labels for a
 registry agent with fixed settings (e.g. `BEBI-1-mentor`), run and plotted as agents of their
 own. Tuned ε values live in `tuned_epsilons.json` beside this file: `ppl-imitation tune`
 writes its choice to an output file, and `ppl-imitation use-epsilons FILE` copies it here.
@@ -48,7 +48,7 @@ class Variant(NamedTuple):
 
 
 class Experiment(NamedTuple):
-    """One experiment of SPEC 4.
+    """One experiment of docs/protocol.md §4.
 
     Fields:
       name: registry id (the CLI's EXPERIMENT).
@@ -130,13 +130,14 @@ EXPERIMENTS: dict[str, Experiment] = {
     )
 }
 
-# Beyond the paper: one learner watching two mentors at once (SPEC 1.4), exact joint weights.
+# Beyond the paper: one learner watching two mentors at once (docs/model.md §1.4), exact
+# joint weights.
 _ONE_MENTOR = {"num_mentors": 1, "mentor_likelihood": "exact"}
 _TWO_MENTORS = {"num_mentors": 2, "mentor_likelihood": "exact"}
 EXPERIMENTS["flagworld-two-mentors"] = _paper(
     "flagworld-two-mentors",
     5000,
-    "Beyond the paper (SPEC 1.4): the learner's goal is G1; one mentor goes to G1, a "
+    "Beyond the paper (docs/model.md §1.4): the learner's goal is G1; one mentor goes to G1, a "
     "second to G2. Does watching both (exact joint assignment posterior) beat watching the "
     "G1 mentor alone (the -1-mentor variants)?",
     domain="flagworld",
@@ -150,11 +151,11 @@ EXPERIMENTS["flagworld-two-mentors"] = _paper(
 )
 
 # Beyond the paper: a mentor that also moves diagonally, which no N/E/S/W move of the
-# learner reproduces (SPEC 1.3); BEBI with and without "none of the above".
+# learner reproduces (docs/model.md §1.3); BEBI with and without "none of the above".
 EXPERIMENTS["flagworld-diagonal"] = _paper(
     "flagworld-diagonal",
     5000,
-    "Beyond the paper (SPEC 1.3): the mentor (G1) also moves diagonally. Does BEBI "
+    "Beyond the paper (docs/model.md §1.3): the mentor (G1) also moves diagonally. Does BEBI "
     "with the ⊥ option (the -none variants) keep the diagonal moves out of its dynamics, "
     "and what do they cost BEBI without it?",
     domain="flagworld",

@@ -1,20 +1,20 @@
-"""The closed-form imitation posterior (Price & Boutilier, IJCAI 2003; SPEC 1.2-1.4).
+"""The closed-form imitation posterior (Price & Boutilier, IJCAI 2003; docs/model.md §1.2-1.4).
 
 Index conventions. Arrays have leading batch axes ``...`` (usually states ``[S]``), then ``A``
 observer actions, then ``T`` successor slots: ``prior`` and ``observer_counts`` are
 ``[..., A, T]``; ``mentor_counts`` is ``[..., T]`` for one mentor or ``[J, ..., T]`` for ``J``
 mentors. A prior entry of 0 marks an unsupported slot. ``alpha = prior + observer_counts`` is
-the observer-only posterior (SPEC 1.1). The candidates for the mentor's action at a state are
-the ``A`` observer actions and, when ``none_prior`` (the Dirichlet prior of "none of the
-above", ``[..., T]``, SPEC 1.3) is given, ``⊥`` as index ``A``: weights have ``A' = A`` or
+the observer-only posterior (docs/model.md §1.1). The candidates for the mentor's action at a state
+are the ``A`` observer actions and, when ``none_prior`` (the Dirichlet prior of "none of the
+above", ``[..., T]``, docs/model.md §1.3) is given, ``⊥`` as index ``A``: weights have ``A' = A`` or
 ``A + 1`` entries, one trailing axis per mentor.
 
 * Eq. 4: ``w(a) = P(π_m = a | H) ∝ P(π_m = a) L(a)`` with, exactly,
   ``log L(a) = log B(alpha_a + c_m) - log B(alpha_a)``, or the paper's Eq. 5 estimator
   ``L̂(a) = (1/K) Σ_k Π_t θ_kt^{c_mt}``, ``θ_k ~ Dir(alpha_a)``.
 * Eq. 3: ``P(D^a | H) = w(a) Dir(alpha_a + c_m) + (1 - w(a)) Dir(alpha_a)``. With ``J``
-  mentors (SPEC 1.4) it is a mixture over joint assignments ``(a_1, ..., a_J)``; mentors with
-  the same action pool their counts in that action's row.
+  mentors (docs/model.md §1.4) it is a mixture over joint assignments ``(a_1, ..., a_J)``; mentors
+  with the same action pool their counts in that action's row.
 
 Numerics: the exact weights use the Dirichlet-multinomial pmf of ``c_m`` (``L`` times the
 multinomial coefficient of ``c_m``, the same for every candidate), built from ``betaln``, so
@@ -175,7 +175,7 @@ def mentor_action_posterior(
 def joint_mentor_posterior(
     prior, observer_counts, mentor_counts, *, action_prior=None, none_prior=None
 ):
-    """Exact posterior over the joint assignment of ``J`` mentors' actions (SPEC 1.4).
+    """Exact posterior over the joint assignment of ``J`` mentors' actions (docs/model.md §1.4).
 
     ``P(a_1..a_J | H) ∝ Π_j P(a_j) Π_a B(alpha_a + Σ_{j: a_j = a} c^j) / B(alpha_a)``, times
     ``B(n_⊥ + c^j) / B(n_⊥)`` for each mentor with ``a_j = ⊥`` (each such mentor has its own
@@ -259,7 +259,7 @@ def posterior_moments(prior, observer_counts, mentor_counts, weights):
 def sample_dynamics(
     key, prior, observer_counts, mentor_counts, weights, *, num_samples, coupled=True
 ):
-    """Transition rows drawn from the imitation posterior (SPEC 1.2).
+    """Transition rows drawn from the imitation posterior (docs/model.md §1.2).
 
     ``coupled=True`` draws the exact joint: one mentor action per state from ``weights`` (all
     mentors' actions, for joint weights), then ``D^{s,a} ~ Dir(alpha + counts of the mentors

@@ -1,9 +1,9 @@
 """Slow, obviously-correct NumPy reference of the domains and the planners (tests only).
 
-Domains are rebuilt from the SPEC text by plain loops, in dense form: `probs [S, A, S]`,
-`reward [S, S]` (`r(s, t)`), `support [S, S]` (the prior's support; a reset state supports
-only the start), with the package's state numbering (documented in each domain module).
-Planners work on the slot form (`probs [S, A, T]`, `reward [S, T]`, `succ [S, T]`) with
+Domains are rebuilt from their description in docs/domains.md by plain loops, in dense form:
+`probs [S, A, S]`, `reward [S, S]` (`r(s, t)`), `support [S, S]` (the prior's support; a reset
+state supports only the start), with the package's state numbering (documented in each domain
+module). Planners work on the slot form (`probs [S, A, T]`, `reward [S, T]`, `succ [S, T]`) with
 explicit loops, in float64.
 """
 
@@ -132,7 +132,7 @@ def _grid_domain(
 
 
 def flagworld(goal=(6, 0), slip=0.05, diagonal=False) -> DenseDomain:
-    """FlagWorld from the SPEC map; the goal pays the number of flags held."""
+    """FlagWorld from the map of docs/domains.md §2.4; the goal pays the number of flags held."""
     rows = [line.split() for line in FLAGWORLD_MAP.strip().splitlines()]
     flags = ((0, 5), (2, 0), (6, 4))
     reward_of = lambda held: bin(held).count("1")  # noqa: E731

@@ -83,7 +83,8 @@ class ReferenceOracle:
 
 
 class ReferencePosterior:
-    """The counts, and for imitation the mentor's and the weights `w [S, A]` (SPEC 1.1-1.2).
+    """The counts, and for imitation the mentor's and the weights `w [S, A]` (docs/model.md
+    §1.1-1.2).
 
     The weights are recomputed at a state when its counts change: exactly in NumPy (Eq. 4,
     `gammaln`), or by `posterior.mentor_action_posterior` with the agent's key ("sampled":
@@ -95,7 +96,7 @@ class ReferencePosterior:
                  coupled=True, none_of_the_above=False):  # fmt: skip
         self.domain, self.imitation = domain, imitation
         self.likelihood, self.num_samples, self.coupled = likelihood, num_samples, coupled
-        # ⊥ (SPEC 1.3): one more candidate, last, with the prior max_a n^{s,a}.
+        # ⊥ (docs/model.md §1.3): one more candidate, last, with the prior max_a n^{s,a}.
         self.none_prior = domain.prior.max(axis=1) if none_of_the_above else None
         num_states, num_actions, num_slots = domain.prior.shape
         num_choices = num_actions + none_of_the_above

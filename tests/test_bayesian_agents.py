@@ -36,7 +36,7 @@ def _mentor_counts(agent_or_state) -> np.ndarray:
         ("EGNBI", "chain", {}),
         ("EGNBI", "nosouth", {}),
         ("PSRL", "chain", {}),
-        # ⊥ (SPEC 1.3). With sampled w on Chain the runs part at step 273 over float32 vs
+        # ⊥ (docs/model.md §1.3). With sampled w on Chain the runs part at step 273 over float32 vs
         # float64 prioritized sweeping (models and weights still equal to the bit).
         ("BEBI", "chain", {"none_of_the_above": True, "mentor_likelihood": "exact"}),
         ("EGBI", "loop", {"none_of_the_above": True, "mentor_likelihood": "exact"}),

@@ -1,5 +1,5 @@
-"""Beyond the paper (issue 6): posterior sampling (PSRL, PSBI), several mentors (SPEC 1.4),
-heterogeneous actions (SPEC 1.3)."""
+"""Beyond the paper (issue 6): posterior sampling (PSRL, PSBI), several mentors (docs/model.md
+§1.4), heterogeneous actions (docs/model.md §1.3)."""
 
 import jax
 import numpy as np
@@ -142,7 +142,7 @@ def test_imitation_posterior_weights_are_the_closed_form_after_a_run(
     num_mentors, none_of_the_above
 ):
     """After a BEBI run on Chain with two mentors, the agent's counts are the trajectory's and
-    its weights at every state are the brute-force NumPy posterior (SPEC 1.3, 1.4) of the
+    its weights at every state are the brute-force NumPy posterior (docs/model.md §1.3, 1.4) of the
     final counts (weights are recomputed at every change of the counts at a state)."""
     chain = domains.make_domain("chain")
     bebi = agents.make_agent(
@@ -192,8 +192,8 @@ def _one_state_posterior(posterior, learner, s, observer_counts, mentor_counts):
 
 
 def test_none_of_the_above_takes_a_diagonal_mentors_weight_and_leaves_the_observer_alone():
-    """SPEC 1.3. At FlagWorld cell (2, 2), no flags: observer counts `N P(s, a, ·)` for each
-    of N/E/S/W and mentor counts `N P_m(s, NE, ·)` (the diagonal mentor's move, which no
+    """docs/model.md §1.3. At FlagWorld cell (2, 2), no flags: observer counts `N P(s, a, ·)` for
+    each of N/E/S/W and mentor counts `N P_m(s, NE, ·)` (the diagonal mentor's move, which no
     observer action makes). As `N` grows the ⊥ weight goes to 1 (as the NumPy closed form
     says) and the posterior-mean rows at `s` approach the observer-only Dirichlet mean;
     without ⊥ the mentor's diagonal counts are pushed into an observer action's row."""

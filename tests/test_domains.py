@@ -1,4 +1,5 @@
-"""Domains (SPEC section 2) against the loop-built reference, the slot conventions and SPEC."""
+"""Domains (docs/domains.md §2) against the loop-built reference, the slot conventions and the
+stated figures."""
 
 import numpy as np
 import pytest

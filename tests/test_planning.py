@@ -58,10 +58,10 @@ def test_value_iteration_solves_the_oracle_linear_system(domain, solved):
     np.testing.assert_allclose(values, optimal, atol=value_error_bound(domain, values))
 
 
-# SPEC section 2: the Oracle's reward per 200 steps, and the precision the SPEC states it to.
-# chain: SPEC's "about 3664 per 1000 steps" is the expected total of the first 1000 steps
+# docs/domains.md §2.8: the Oracle's reward per 200 steps, to the precision it was stated to.
+# chain: the stated "about 3664 per 1000 steps" is the expected total of the first 1000 steps
 # from the start (checked below); the long-run rate is exactly 200 · 3.6768 = 735.36.
-SPEC_PER_200 = {
+STATED_PER_200 = {
     "loop": (80.0, 1e-9),
     "chain": (735.36, 1e-9),
     "flagworld": (18.25, 0.05),
@@ -71,11 +71,11 @@ SPEC_PER_200 = {
 }
 
 
-def test_oracle_long_run_reward_matches_spec(domain, solved):
-    if domain.name not in SPEC_PER_200:
-        pytest.skip(f"SPEC gives no Oracle figure for {domain.name} (checked below)")
+def test_oracle_long_run_reward_matches_the_stated_figure(domain, solved):
+    if domain.name not in STATED_PER_200:
+        pytest.skip(f"docs/domains.md §2.8 states no Oracle figure for {domain.name}")
     _, policy = solved
-    expected, tolerance = SPEC_PER_200[domain.name]
+    expected, tolerance = STATED_PER_200[domain.name]
     assert 200 * average_reward_per_step(domain, policy) == pytest.approx(expected, abs=tolerance)
 
 
@@ -101,8 +101,9 @@ def test_chain_oracle_first_1000_steps_match_spec():
     assert total == pytest.approx(3664, abs=0.5)
 
 
-def test_secondary_spec_figures():
-    """SPEC: always teaching the weakest concept ≈ 10.2; FlagWorld at γ = 0.95 ≈ 12.7."""
+def test_secondary_stated_figures():
+    """docs/domains.md §2.8: always teaching the weakest concept ≈ 10.2; FlagWorld at γ = 0.95 ≈
+    12.7."""
     tutoring = make_domain("tutoring")
     levels = np.array([[s // 3**n % 3 for n in range(5)] for s in range(243)])
     weakest = levels.argmin(axis=1)

@@ -62,7 +62,7 @@ def np_weights(prior, observer_counts, mentor_counts, action_prior=None, none_pr
 
 
 def np_joint(prior, observer_counts, mentor_counts, action_prior, none_prior=None):
-    """Brute-force SPEC 1.4 for one state: loop over every joint assignment."""
+    """Brute-force docs/model.md §1.4 for one state: loop over every joint assignment."""
     alpha = prior + observer_counts
     num_mentors, num_actions = len(mentor_counts), len(alpha)
     num_choices = num_actions + (none_prior is not None)
@@ -496,8 +496,8 @@ def test_joint_with_two_mentors_matches_enumeration(with_none):
 
 @pytest.mark.parametrize("tied_prior", ["uniform", "skewed"])
 def test_two_tied_mentors_reduce_to_one_mentor_with_summed_counts(tied_prior):
-    """Tied policies (SPEC 1.4 with `π^1 = π^2 = π`, prior `P(π(s) = a)`): both mentors' counts
-    fall on the row of `a`, the other rows' ratios are 1, so
+    """Tied policies (docs/model.md §1.4 with `π^1 = π^2 = π`, prior `P(π(s) = a)`): both mentors'
+    counts fall on the row of `a`, the other rows' ratios are 1, so
     `P(a | H) ∝ P(a) B(α_a + c^1 + c^2) / B(α_a)`: Eq. 4 on the summed counts. The joint of
     independent policies with priors `(P, uniform)` is `∝ P(a_1) Π_a B(α_a + Σ_{j: a_j = a} c^j)
     / B(α_a)`, which on the diagonal `a_1 = a_2 = a` is that same expression (over `A`), so

@@ -1,4 +1,4 @@
-"""The agents of SPEC section 3 behind one interface (`base.py`), and their registry.
+"""The agents of docs/agents.md §3 behind one interface (`base.py`), and their registry.
 
 `make_agent(name, learner, **settings)` builds an agent for the learner domain;
 `AGENT_NAMES` lists the names, `agent_settings(name)` the settings with their defaults.

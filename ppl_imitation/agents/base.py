@@ -1,4 +1,4 @@
-"""The agent interface and the pieces the agents share (SPEC section 3).
+"""The agent interface and the pieces the agents share (docs/agents.md §3).
 
 An agent is a frozen dataclass registered as a pytree: structural settings (names, loop
 sizes) are static metadata, numeric settings (ε, a threshold) and arrays (the Oracle's
@@ -105,7 +105,7 @@ class Observation(NamedTuple):
 
 
 class Agent(Protocol):
-    """The interface every agent of SPEC 3 implements (see the module docstring)."""
+    """The interface every agent of docs/agents.md §3 implements (see the module docstring)."""
 
     name: str
 
@@ -274,20 +274,20 @@ def set_rows(model: jax.Array, states: jax.Array, refresh: jax.Array, rows: jax.
 def single_mentor(obs: Observation, who: str) -> bool:
     """Whether `obs` holds one mentor (`J = 1`) rather than none; ValueError for `J > 1`.
 
-    Implicit imitation (EGNBI) models one mentor (SPEC 1.2); the Bayesian imitators model
-    several through `DynamicsPosterior.num_mentors` (SPEC 1.4).
+    Implicit imitation (EGNBI) models one mentor (docs/model.md §1.2); the Bayesian imitators model
+    several through `DynamicsPosterior.num_mentors` (docs/model.md §1.4).
     """
     num_mentors = obs.mentor_s.shape[0]
     if num_mentors > 1:
         raise ValueError(
-            f"{who} models one mentor (SPEC 1.2), got {num_mentors} mentors; several "
-            "mentors (SPEC 1.4) are implemented for the Bayesian imitators only"
+            f"{who} models one mentor (docs/model.md §1.2), got {num_mentors} mentors; several "
+            "mentors (docs/model.md §1.4) are implemented for the Bayesian imitators only"
         )
     return num_mentors == 1
 
 
 def initial_sweep(knowledge: Knowledge, probs: jax.Array) -> planning.SweepState:
-    """Values 0 (SPEC 3), each state queued with the change its first backup would make.
+    """Values 0 (docs/agents.md §3), each state queued with the change its first backup would make.
 
     The priority of `s` is `|max_a Q(s, a)|` at `V = 0` in the model `probs [S, A, T]`, so
     the states where the known reward pays are queued from the start (**reconstructed**:

@@ -1,5 +1,5 @@
-"""BE and BEBI (SPEC 3): Bayesian exploration by myopic VPI (Dearden, Friedman & Andre 1999);
-PSRL and PSBI: posterior sampling (Strens 2000), the same agent with one held sample.
+"""BE and BEBI (docs/agents.md §3): Bayesian exploration by myopic VPI (Dearden, Friedman & Andre
+1999); PSRL and PSBI: posterior sampling (Strens 2000), the same agent with one held sample.
 
 The agent's Q-value distribution at `s` is given by `M` MDPs (default 5) sampled from its
 posterior (`dynamics.DynamicsPosterior`: observer only for BE, the imitation posterior for

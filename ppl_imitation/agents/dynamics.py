@@ -1,17 +1,18 @@
-"""The agents' posterior over the dynamics: observer only (SPEC 1.1) or with a mentor (1.2).
+"""The agents' posterior over the dynamics: observer only (docs/model.md §1.1) or with a mentor
+(1.2).
 
 `DynamicsPosterior` keeps the counts and, for imitation, the mentor-action weights, and gives
 the rows `[A, T]` of a state: their posterior mean (EGPS, EGBI) or draws (BE, BEBI). The
 mathematics is `ppl_imitation.posterior`'s (Eq. 3-5: `mentor_action_posterior`,
 `posterior_moments`, `sample_dynamics`); this module decides what is recomputed when.
 
-Without imitation the mentor counts are 0 and the weights uniform, where SPEC 1.2 reduces to
-1.1; draws go through `sample_dynamics` either way, so that BE and BEBI share one sampler.
+Without imitation the mentor counts are 0 and the weights uniform, where docs/model.md §1.2 reduces
+to 1.1; draws go through `sample_dynamics` either way, so that BE and BEBI share one sampler.
 The imitation posterior models the first `num_mentors` mentors of the observations (`J`,
 default 1); with no mentor in the observations it is the observer-only posterior. With
-`J = 1` the weights are Eq. 4's `[S, A']`; with `J >= 2` (SPEC 1.4) they are the exact joint
-assignment posterior `[S, A', ..., A']` (`joint_mentor_posterior`, one axis per mentor),
-and the mean and draws use it directly. `none_of_the_above` adds ⊥ (SPEC 1.3) as the last
+`J = 1` the weights are Eq. 4's `[S, A']`; with `J >= 2` (docs/model.md §1.4) they are the exact
+joint assignment posterior `[S, A', ..., A']` (`joint_mentor_posterior`, one axis per mentor),
+and the mean and draws use it directly. `none_of_the_above` adds ⊥ (docs/model.md §1.3) as the last
 candidate, `A' = A + 1`, with the prior `Dir(n_⊥^s)`, `n_⊥^s = max_a n^{s,a}` (the locally
 uniform prior of the state: every successor some action may reach, at `prior_strength`).
 """
@@ -54,13 +55,13 @@ class DynamicsPosterior:
     """The posterior over the dynamics of an agent (Dirichlet, or the Eq. 3 mixture).
 
     Fields:
-        imitation: also count the mentor's transitions (SPEC 1.2); False: SPEC 1.1.
+        imitation: also count the mentor's transitions (docs/model.md §1.2); False: §1.1.
         mentor_likelihood: how `w` is computed, "sampled" (Eq. 5, the paper) or "exact".
         num_likelihood_samples: `K` of Eq. 5 (the paper: 10).
         coupled: draws from the exact joint (one mentor action per state) or factored.
         num_mentors: `J`, the mentors modelled (the first `J` of the observations); `J >= 2`
             needs `mentor_likelihood="exact"` (the joint posterior is exact only).
-        none_of_the_above: add ⊥ to the mentor's candidate actions (SPEC 1.3).
+        none_of_the_above: add ⊥ to the mentor's candidate actions (docs/model.md §1.3).
     """
 
     imitation: bool = static(False)

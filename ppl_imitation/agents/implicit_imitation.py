@@ -1,7 +1,7 @@
-"""EGNBI (SPEC 3): implicit imitation, reconstructed from Price & Boutilier (ICML 1999).
+"""EGNBI (docs/agents.md §3): implicit imitation, reconstructed from Price & Boutilier (ICML 1999).
 
 The observer's model is the Dirichlet posterior mean `P̂_o(s, a, ·)` of its own counts
-(SPEC 1.1). The mentor model `P̂_m(s, ·)` is the Dirichlet mean of the mentor's counts at
+(docs/model.md §1.1). The mentor model `P̂_m(s, ·)` is the Dirichlet mean of the mentor's counts at
 `s` under the prior `n_m(s) = max_a n(s, a)`: `prior_strength` on every slot some action
 supports (**reconstructed**). With `x_t = r(s, t) + γ V(t)` over the slots of `s`:
 

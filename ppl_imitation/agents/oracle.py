@@ -1,4 +1,5 @@
-"""The Oracle (SPEC 3): greedy on the exact values of the true dynamics. The mentor is one."""
+"""The Oracle (docs/agents.md §3): greedy on the exact values of the true dynamics. The mentor is
+one."""
 
 import dataclasses
 from typing import NamedTuple

@@ -1,11 +1,11 @@
-"""EGBS, EGPS and EGBI (SPEC 3): ε-greedy on the posterior-mean model, one planner each.
+"""EGBS, EGPS and EGBI (docs/agents.md §3): ε-greedy on the posterior-mean model, one planner each.
 
 After each step the agent updates its posterior (`dynamics.DynamicsPosterior`): the
 observer's counts, and for EGBI the mentor's and the weights `w` (Eq. 4). It rewrites the
 rows of its model at the states whose posterior changed with their posterior mean: the
-Dirichlet mean `(prior + observer_counts) / Σ` (Dearden 1999, SPEC 1.1) or Eq. 3's mixture
-mean (SPEC 1.2). Then it plans from the state just left (`base.plan`): a full Bellman sweep
-(EGBS) or prioritized sweeping (EGPS, EGBI). It acts ε-greedily on `Q(s, ·)` of the model.
+Dirichlet mean `(prior + observer_counts) / Σ` (Dearden 1999, docs/model.md §1.1) or Eq. 3's mixture
+mean (docs/model.md §1.2). Then it plans from the state just left (`base.plan`): a full Bellman
+sweep (EGBS) or prioritized sweeping (EGPS, EGBI). It acts ε-greedily on `Q(s, ·)` of the model.
 """
 
 import dataclasses

@@ -1,7 +1,7 @@
-"""The domains of SPEC section 2, by name.
+"""The domains of docs/domains.md §2, by name.
 
 `make_domain(name, **params)` builds a `Domain` (see `base.py` for the slot conventions);
-every reconstructed value is a keyword parameter with the SPEC value as default.
+every reconstructed value is a keyword parameter with the documented value as default.
 """
 
 import inspect

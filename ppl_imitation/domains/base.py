@@ -1,4 +1,4 @@
-"""The `Domain` record shared by every domain, and the helpers that build it (SPEC section 2).
+"""The `Domain` record shared by every domain, and the helpers that build it (docs/domains.md §2).
 
 Conventions: `S` states, `A` actions, `T` successor slots. Slot `j` of state `s` stands for
 state `succ[s, j]`. The slots of a row hold distinct states, sorted, followed by padding

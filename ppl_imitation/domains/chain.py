@@ -1,4 +1,4 @@
-"""The Chain domain (Dearden, Friedman & Russell 1998; Strens 2000; SPEC section 2).
+"""The Chain domain (Dearden, Friedman & Russell 1998; Strens 2000; docs/domains.md §2).
 
 Five states, actions a = 0 (forward) and b = 1 (back), start 0. With probability `slip`
 the other action's effect happens. Forward from 0-3 moves to the next state (reward 0),

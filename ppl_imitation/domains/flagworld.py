@@ -1,4 +1,4 @@
-"""FlagWorld (Dearden, Friedman & Andre 1999), and its moved-goal variant (SPEC section 2).
+"""FlagWorld (Dearden, Friedman & Andre 1999), and its moved-goal variant (docs/domains.md §2).
 
 The map (x = 0..6 left to right, y = 0..5 top to bottom) is `MAP`: start S (0, 0), flags
 F1 (0, 5), F2 (2, 0), F3 (6, 4) (bits 0, 1, 2), walls `#`. State `s = f · C + c` for free
@@ -10,7 +10,7 @@ supports `(c', f | bit(c'))` for the free cells `c'` of the 3×3 block around `c
 `flagworld` has the goal G1 = (6, 0); `flagworld-moved-goal` the learner's goal G2
 (reconstructed: (3, 5)), where G1 is an ordinary cell. Both share the state indexing, so
 the mentor's transitions in `flagworld` are transitions between the learner's states.
-`flagworld-diagonal` (beyond the paper, SPEC 1.3) is G1's FlagWorld for an agent that can
+`flagworld-diagonal` (beyond the paper, docs/model.md §1.3) is G1's FlagWorld for an agent that can
 also move diagonally (`A = 8`): a heterogeneous mentor, whose diagonal moves no N/E/S/W
 learner can make. Its slots and prior are `flagworld`'s (the diagonal neighbours are in
 the 3×3 block already).

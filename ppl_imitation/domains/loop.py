@@ -1,4 +1,4 @@
-"""The Loop domain (Dearden, Friedman & Russell 1998; SPEC section 2).
+"""The Loop domain (Dearden, Friedman & Russell 1998; docs/domains.md §2).
 
 Nine states, actions a = 0 and b = 1, deterministic, start 0. From 0: a -> 1, b -> 5.
 States 1-3: any action -> next; 4: any action -> 0 with reward 1. States 5-7: b -> next,

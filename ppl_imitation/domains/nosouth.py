@@ -1,4 +1,4 @@
-"""No-South (SPEC section 2; grid size reconstructed).
+"""No-South (docs/domains.md §2; grid size reconstructed).
 
 An open `size × size` grid (default 8), start (0, 0) top left, goal (size−1, size−1)
 bottom right; in the goal every action gives reward 1 and resets to the start. Moves as in

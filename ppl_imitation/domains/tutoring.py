@@ -1,4 +1,4 @@
-"""Tutoring: a simulated student with forgetting (SPEC section 2; reconstructed).
+"""Tutoring: a simulated student with forgetting (docs/domains.md §2; reconstructed).
 
 `N` concepts (default 5), each at a memory level `k ∈ {0, .., L−1}` (default L = 3); state
 `s = Σ_n k_n L^n`, so `S = L^N = 243` and the start (all 0) is state 0. Action `teach(i)`
