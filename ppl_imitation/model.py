@@ -54,6 +54,8 @@ from numpyro.distributions import constraints
 from numpyro.distributions.transforms import Transform, biject_to
 from numpyro.infer import MCMC, NUTS
 
+from ppl_imitation import posterior
+
 __all__ = [
     "Diagnostics",
     "NutsResult",
@@ -64,6 +66,7 @@ __all__ = [
     "mcse_errors",
     "run_nuts",
     "sparse_simplex",
+    "squares_sd",
 ]
 
 # Plate dims: mentors -3, states -2, actions -1; enumeration starts left of them.
@@ -788,36 +791,73 @@ def _diagnostics(D, D_none, prior, none_prior, diverging) -> Diagnostics:
 # ---------------------------------------------------------------------------------------------
 
 
-def mcse_errors(draws, expected, statistic="mean"):
-    """`|estimate - expected| / MCSE` per entry, the MCSE from the draws' ESS.
+def mcse_errors(draws, expected, statistic="mean", *, sd=None):
+    """Signed errors `(estimate - expected) / MCSE` per entry, `MCSE = sd / sqrt(ESS)`.
 
-    * `"mean"`: the draws' mean; MCSE `sd / sqrt(ESS_mean)` (`arviz.mcse`).
-    * `"var"`: the second central moment; MCSE of the mean of the `(x - mean)^2` draws.
-    * `"freq"`: draws are 0/1 indicators, `expected` a probability `p`; MCSE
-      `sqrt(p (1 - p) / ESS)`, ESS of the indicators (the number of draws when constant).
-    A zero difference counts as 0 units (an entry that is exactly right, e.g. a constant).
+    * `"mean"`: the draws' mean; `sd` of the draws, ESS of the draws (`arviz.ess`, "mean").
+    * `"var"`: the mean of the squared deviations `(x - mean)^2`; `sd` of those squares, ESS
+      of the squares.
+    * `"freq"`: draws are 0/1 indicators, `expected` a probability `p`; `sd` is
+      `sqrt(p (1 - p))`.
+    Where an ESS is undefined (constant draws) it is the number of draws. A zero difference
+    counts as 0 units (an entry that is exactly right, e.g. a constant).
 
     Args:
       draws: `[chains, samples, ...]`.
       expected: `[...]` exact values.
       statistic: `"mean"`, `"var"` or `"freq"`.
+      sd: `[...]` the exact standard deviation of the summand: `sqrt(var)` for `"mean"`,
+        `squares_sd` for `"var"` (ignored for `"freq"`). None: the draws' sample standard
+        deviation, whose ratio to the exact one has a heavy left tail when the summand is
+        skewed (the squares of a small Dirichlet entry), so the errors' tails are too heavy.
 
     Returns:
-      `[...]` errors in MCSE units.
+      `[...]` signed errors in MCSE units (positive: the draws' estimate is too large).
     """
     draws = np.asarray(draws, np.float64)
     expected = np.asarray(expected, np.float64)
     if statistic == "mean":
-        estimate, mcse = draws.mean((0, 1)), np.asarray(az.mcse(draws, method="mean"))
+        summand = draws
     elif statistic == "var":
-        squares = (draws - draws.mean((0, 1))) ** 2
-        estimate, mcse = squares.mean((0, 1)), np.asarray(az.mcse(squares, method="mean"))
+        summand = (draws - draws.mean((0, 1))) ** 2
     elif statistic == "freq":
-        ess = np.asarray(az.ess(draws, method="mean"))
-        ess = np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
-        estimate, mcse = draws.mean((0, 1)), np.sqrt(expected * (1 - expected) / ess)
+        summand, sd = draws, np.sqrt(expected * (1 - expected))
     else:
         raise ValueError(f"statistic: expected 'mean', 'var' or 'freq', got {statistic!r}")
-    error = np.abs(estimate - expected)
+    if sd is None:
+        sd = summand.reshape((-1,) + summand.shape[2:]).std(0, ddof=1)
+    ess = np.asarray(az.ess(summand, method="mean"))
+    ess = np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
+    error = summand.mean((0, 1)) - expected
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(error == 0, 0.0, error / mcse)
+        return np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
+
+
+def squares_sd(prior, observer_counts, mentor_counts, weights):
+    """Exact standard deviation of the squared deviation `(D - E D)^2` of every entry of `D`.
+
+    `sqrt(E (D - E D)^4 - var^2)` under the Eq. 3 mixture (arguments as
+    `posterior.posterior_moments`): the sum over the joint assignments `k` (probability
+    `p_k`, row `Dir(α_k)`, entry `Beta(a, b)`, `n = a + b`, offset `d = E_k D - E D`) of
+    `p_k (μ4 + 4 μ3 d + 6 μ2 d^2 + d^4)`, with the Beta central moments
+    `μ2 = ab / (n^2 (n+1))`, `μ3 = 2ab (b - a) / (n^3 (n+1)(n+2))`,
+    `μ4 = 3ab (ab (n - 6) + 2 n^2) / (n^4 (n+1)(n+2)(n+3))`. In float64.
+
+    Returns:
+      `[..., A, T]`; 0 on unsupported slots and on rows with one supported slot.
+    """
+    inputs = posterior._inputs(prior, observer_counts, mentor_counts, weights=weights)
+    p, concentration = posterior._mixture(inputs.alpha, inputs.mentor_counts, inputs.weights)
+    p, a = np.asarray(p, np.float64), np.asarray(concentration, np.float64)
+    n = a.sum(-1, keepdims=True)
+    b = n - a
+    mean_k = a / n
+    mean = np.sum(p * mean_k, -3, keepdims=True)
+    d = mean_k - mean
+    ab = a * b
+    mu2 = ab / (n**2 * (n + 1))
+    mu3 = 2 * ab * (b - a) / (n**3 * (n + 1) * (n + 2))
+    mu4 = 3 * ab * (ab * (n - 6) + 2 * n**2) / (n**4 * (n + 1) * (n + 2) * (n + 3))
+    fourth = np.sum(p * (mu4 + 4 * mu3 * d + 6 * mu2 * d**2 + d**4), -3)
+    var = np.sum(p * (mu2 + d**2), -3)
+    return np.sqrt(np.maximum(fourth - var**2, 0.0))

@@ -280,16 +280,22 @@ def _joint_mentor_posterior(alpha, mentor_counts, none_prior, log_action_prior):
 
 
 @jax.jit
-def _posterior_moments(alpha, mentor_counts, weights):
+def _mixture(alpha, mentor_counts, weights):
+    """The Eq. 3 mixture's components: probabilities ``[..., K, 1, 1]`` and Dirichlet
+    concentrations ``[..., K, A, T]``, one per joint assignment ``k``."""
     batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
     table = _assignments(weights.shape[-1], mentor_counts.shape[0])
     counts = jnp.moveaxis(mentor_counts, 0, -2)[..., None, :, :]  # [..., 1, J, T]
     loads = jnp.asarray(_carries(table, num_actions), alpha.dtype) @ counts  # [..., K, A, T]
     concentration = jnp.where(alpha[..., None, :, :] > 0, alpha[..., None, :, :] + loads, 0)
+    return weights.reshape(batch + (-1, 1, 1)), concentration
+
+
+def _posterior_moments(alpha, mentor_counts, weights):
+    p, concentration = _mixture(alpha, mentor_counts, weights)
     total = jnp.sum(concentration, -1, keepdims=True)
     mean_k = concentration / total
     var_k = mean_k * (1 - mean_k) / (total + 1)
-    p = weights.reshape(batch + (-1, 1, 1))
     mean = jnp.sum(p * mean_k, -3)
     # Σ_k p_k (var_k + mean_k²) - mean², written without the cancellation.
     var = jnp.sum(p * (var_k + (mean_k - mean[..., None, :, :]) ** 2), -3)

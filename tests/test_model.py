@@ -424,17 +424,24 @@ def _by_chain(result, x):
     return x.reshape((result.num_chains, -1) + x.shape[1:])
 
 
-def _errors(result, mean, var, weights, states):
-    """Max errors in MCSE units of the mean, variance and `π_m` frequencies (non-constant)."""
+def _errors(result, args, weights, marginals, states):
+    """Max |errors| in MCSE units of the mean, variance and `π_m` frequencies (non-constant
+    entries), each MCSE from the exact standard deviation (`sqrt(var)`, `model.squares_sd`).
+
+    `args`: `(prior, observer_counts, mentor_counts)`; `weights`: as `posterior_moments`
+    takes them; `marginals`: `[J, S, A']`.
+    """
+    mean, var = (np.asarray(x)[states] for x in posterior.posterior_moments(*args, weights))
+    squares = model.squares_sd(*args, weights)[states]
     D = _by_chain(result, result.D)
-    varying = np.asarray(var)[states] > 0
-    z_mean = model.mcse_errors(D, np.asarray(mean)[states], "mean")[varying]
-    z_var = model.mcse_errors(D, np.asarray(var)[states], "var")[varying]
+    varying = var > 0
+    z_mean = model.mcse_errors(D, mean, "mean", sd=np.sqrt(var))[varying]
+    z_var = model.mcse_errors(D, var, "var", sd=squares)[varying]
     actions = _by_chain(result, result.mentor_action)  # [C, N, J, S']
-    num_choices = np.shape(weights)[-1]
+    num_choices = np.shape(marginals)[-1]
     indicators = actions[..., None] == np.arange(num_choices)  # [C, N, J, S', A']
-    z_freq = model.mcse_errors(indicators, np.asarray(weights)[:, states], "freq")
-    return dict(mean=z_mean.max(), var=z_var.max(), freq=z_freq.max())
+    z_freq = model.mcse_errors(indicators, np.asarray(marginals)[:, states], "freq")
+    return {q: np.abs(z).max() for q, z in dict(mean=z_mean, var=z_var, freq=z_freq).items()}
 
 
 def _check_diagnostics(result):
@@ -447,8 +454,7 @@ def test_nuts_homogeneous_and_coupled_joint():
     problem, result = _nuts("homogeneous")
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args)
-    mean, var = posterior.posterior_moments(*args, weights)
-    errors = _errors(result, mean, var, np.asarray(weights)[None], np.arange(2))
+    errors = _errors(result, args, weights, np.asarray(weights)[None], np.arange(2))
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
     _check_coupled_joint(problem, result)  # one NUTS run for both checks
@@ -468,8 +474,8 @@ def _check_coupled_joint(problem, result):
     assert coupled < -0.01
     x = _by_chain(result, result.D[:, 0, :, 0])  # [C, N, A]
     product = (x[..., 0] - x[..., 0].mean()) * (x[..., 1] - x[..., 1].mean())
-    assert model.mcse_errors(product, coupled, "mean") < MAX_MCSE
-    assert model.mcse_errors(product, 0.0, "mean") > 2 * MAX_MCSE  # not the factored joint
+    assert abs(model.mcse_errors(product, coupled, "mean")) < MAX_MCSE
+    assert abs(model.mcse_errors(product, 0.0, "mean")) > 2 * MAX_MCSE  # not the factored joint
     # The closed-form samplers: coupled has this covariance, factored has none.
     num_samples = 20_000
     for coupled_sampling, expected in [(True, coupled), (False, 0.0)]:
@@ -490,8 +496,7 @@ def test_nuts_with_none():
         *args, none_prior=none_prior, action_prior=problem["action_prior"]
     )
     assert np.all((np.asarray(weights) > 0.1) & (np.asarray(weights) < 0.9))  # all mixed
-    mean, var = posterior.posterior_moments(*args, weights)
-    errors = _errors(result, mean, var, np.asarray(weights)[None], np.arange(2))
+    errors = _errors(result, args, weights, np.asarray(weights)[None], np.arange(2))
     # The ⊥ row is Dir(n_⊥ + c_m) with probability w(⊥), else Dir(n_⊥): the Eq. 3 mixture of
     # a one-action problem with prior n_⊥ and weights (w(⊥), 1 - w(⊥)).
     w_none = np.asarray(weights)[:, -1]
@@ -502,8 +507,10 @@ def test_nuts_with_none():
         np.stack([w_none, 1 - w_none], -1),
     )
     D_none = _by_chain(result, result.D_none[:, 0])  # [C, N, S, T]
-    errors["mean_none"] = model.mcse_errors(D_none, np.asarray(mean_none)[:, 0], "mean").max()
-    errors["var_none"] = model.mcse_errors(D_none, np.asarray(var_none)[:, 0], "var").max()
+    errors["mean_none"] = np.abs(
+        model.mcse_errors(D_none, np.asarray(mean_none)[:, 0], "mean")
+    ).max()
+    errors["var_none"] = np.abs(model.mcse_errors(D_none, np.asarray(var_none)[:, 0], "var")).max()
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
 
@@ -513,13 +520,12 @@ def test_nuts_two_mentors():
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"])
     joint = posterior.joint_mentor_posterior(*args)
     marginals = posterior.marginal_mentor_posteriors(joint, 2)  # [J, S, A]
-    mean, var = posterior.posterior_moments(*args, joint)
-    errors = _errors(result, mean, var, marginals, np.arange(2))
+    errors = _errors(result, args, joint, marginals, np.arange(2))
     # The joint assignment frequencies too (the mentors share D, so they are dependent).
     actions = _by_chain(result, result.mentor_action)
     pairs = actions[:, :, 0, :, None, None] == np.arange(2)[:, None]
     pairs = pairs & (actions[:, :, 1, :, None, None] == np.arange(2))  # [C, N, S, A, A]
-    errors["joint"] = model.mcse_errors(pairs, joint, "freq").max()
+    errors["joint"] = np.abs(model.mcse_errors(pairs, joint, "freq")).max()
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
     _check_layout(result)
@@ -545,8 +551,7 @@ def test_nuts_sparse_prior_on_a_subset_of_states():
     assert np.all(result.D[:, ~(problem["prior"][SPARSE_STATES] > 0)] == 0)
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args)
-    mean, var = posterior.posterior_moments(*args, weights)
-    errors = _errors(result, mean, var, np.asarray(weights)[None], SPARSE_STATES)
+    errors = _errors(result, args, weights, np.asarray(weights)[None], SPARSE_STATES)
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
 
@@ -580,20 +585,75 @@ def test_nuts_on_a_flagworld_history():
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args)
     mean, var = posterior.posterior_moments(*args, weights)
-    errors = _errors(result, mean, var, np.asarray(weights)[None], states)
+    errors = _errors(result, args, weights, np.asarray(weights)[None], states)
     num_entries = 2 * np.sum(np.asarray(var)[states] > 0) + weights[states].size
     bound = max(MAX_MCSE, scipy.stats.norm.isf(0.05 / (2 * num_entries)))
     assert max(errors.values()) < bound, errors
 
 
 def test_mcse_errors_on_independent_draws():
-    """On i.i.d. normal draws the errors in MCSE units are |N(0, 1)| (max of 200 < 4)."""
+    """On i.i.d. normal draws the errors in MCSE units are N(0, 1) (max |z| of 200 < 4), signed."""
     draws = np.random.default_rng(6).normal(size=(2, 1000, 200))
-    assert model.mcse_errors(draws, np.zeros(200), "mean").max() < MAX_MCSE
-    assert model.mcse_errors(draws, np.ones(200), "var").max() < MAX_MCSE
+    assert np.abs(model.mcse_errors(draws, np.zeros(200), "mean")).max() < MAX_MCSE
+    for sd in (None, np.sqrt(2.0)):  # the sd of the squares of N(0, 1): sqrt(3 - 1)
+        assert np.abs(model.mcse_errors(draws, np.ones(200), "var", sd=sd)).max() < MAX_MCSE
     indicators = draws > 0
-    assert model.mcse_errors(indicators, np.full(200, 0.5), "freq").max() < MAX_MCSE
-    assert model.mcse_errors(draws, np.full(200, 0.5), "mean").min() > 10
+    assert np.abs(model.mcse_errors(indicators, np.full(200, 0.5), "freq")).max() < MAX_MCSE
+    assert model.mcse_errors(draws, np.full(200, 0.5), "mean").max() < -10  # too small: < 0
+    assert model.mcse_errors(draws, np.full(200, 0.5), "var").min() > 10  # too large: > 0
+
+
+def test_variance_errors_have_normal_tails_with_the_exact_sd():
+    """4,000 i.i.d. Beta(1, 8) draws (2 chains) in 20,000 replicates: the variance's error in
+    MCSE units, MCSE from the sample sd of the squares, has a heavy left tail; from the exact
+    sd (`squares_sd` of the one-row problem) its tails are normal. Tolerance: 4 binomial
+    standard errors of the tail frequency `P(z < -3)` of a normal."""
+    prior = np.array([[[1.0, 8.0]]])  # one state, one action, slot 0 ~ Beta(1, 8)
+    zeros, weights = np.zeros((1, 1, 2)), np.ones((1, 1))
+    sd = model.squares_sd(prior, zeros, zeros[0], weights)[0, 0, 0]
+    var = 8 / (81 * 10)
+    rng = np.random.default_rng(12)
+    z = {"sample": [], "exact": []}
+    for _ in range(10):
+        draws = rng.beta(1.0, 8.0, size=(2, 2000, 2000))
+        for label, scale in (("sample", None), ("exact", sd)):
+            z[label].append(model.mcse_errors(draws, np.full(2000, var), "var", sd=scale))
+    z = {k: np.concatenate(v) for k, v in z.items()}
+    p = scipy.stats.norm.cdf(-3.0)
+    tolerance = 4 * np.sqrt(p * (1 - p) / z["exact"].size)
+    assert abs(np.mean(z["exact"] < -3) - p) < tolerance
+    assert abs(np.mean(z["exact"] > 3) - p) < tolerance
+    assert np.mean(z["sample"] < -3) > p + tolerance  # the yardstick this replaces
+
+
+def test_squares_sd_matches_beta_moments():
+    """Against an independent sum over the mentor's action (⊥ included) of the mixture's
+    raw moments from scipy's Beta: `sd((D - E D)^2) = sqrt(μ4 - μ2^2)`."""
+    problem = _with_none()
+    prior, observer, mentor = problem["prior"], problem["observer_counts"], problem["mentor_counts"]
+    weights = np.asarray(
+        posterior.mentor_action_posterior(
+            prior,
+            observer,
+            mentor[0],
+            none_prior=np.ones((2, 3)),
+            action_prior=problem["action_prior"],
+        )
+    )  # [S, A + 1]
+    S, A, T = prior.shape
+    expected = np.zeros((S, A, T))
+    for s, a, t in np.ndindex(S, A, T):
+        raw = np.zeros(5)
+        for m in range(A + 1):  # the mentor's action; row a carries its counts iff m == a
+            alpha = prior[s, a] + observer[s, a] + (m == a) * mentor[0, s]
+            beta = scipy.stats.beta(alpha[t], alpha.sum() - alpha[t])
+            raw += weights[s, m] * np.array([beta.moment(n) for n in range(5)])
+        mu = raw[1]
+        central2 = raw[2] - mu**2
+        central4 = raw[4] - 4 * mu * raw[3] + 6 * mu**2 * raw[2] - 3 * mu**4
+        expected[s, a, t] = np.sqrt(central4 - central2**2)
+    actual = model.squares_sd(prior, observer, mentor[0], weights)
+    np.testing.assert_allclose(actual, expected, rtol=1e-4)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -713,7 +773,7 @@ def test_nuts_on_a_single_state_with_one_mentor():
     assert result.mentor_action.shape[1:] == (1, 1)
     weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts[0])
     assert np.all((np.asarray(weights) > 0.05) & (np.asarray(weights) < 0.95))  # mixed
-    mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts[0], weights)
-    errors = _errors(result, mean, var, np.asarray(weights)[None], np.arange(1))
+    args = (prior, observer_counts, mentor_counts[0])
+    errors = _errors(result, args, weights, np.asarray(weights)[None], np.arange(1))
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)

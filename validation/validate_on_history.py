@@ -39,9 +39,18 @@ minority mode NUTS falls into from its random start and does not leave (the firs
 of this report, before the rule, had R-hat 1.09 to 1.73 and errors up to 245 MCSE at all
 six such states it ran, and R-hat <= 1.003 at the decided states where an action was top).
 
-Threshold: per NUTS run, 4 MCSE or the Bonferroni bound of a 5% family-wise test over the
-run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is larger
-(`validate_posterior.threshold`).
+At a `decided` state the means and variances are compared with the closed-form moments
+given the top assignment (the mode NUTS stays in), not with the full mixture: the minority
+candidates' share of the variance, `p_min (var_min + Δ^2)`, grows with the mentor's counts
+(400 mentor moves and 3 tries of each action: a bias of about 25 MCSE from a minority of
+4.5e-4). Their `π_m` frequencies are compared with the exact weights (the minority's
+entries are rare events there, counted but not compared).
+
+Errors are signed (`model.mcse_errors`, MCSE from the exact standard deviations); the
+threshold, per NUTS run, is on the largest |error|: 4 MCSE or the Bonferroni bound of a 5%
+family-wise test over the run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is
+larger (`validate_posterior.threshold`). Diagnostic limits: `validate_posterior`'s
+(`diagnostics_within_limits`).
 
 Writes to `--out`: `report.json` (per domain and step: the states and their categories, the
 errors, the NUTS diagnostics, the agent's weight errors), `oracle_errors.png` (the error
@@ -66,7 +75,14 @@ from ppl_imitation import harness, model, posterior, results
 from ppl_imitation.agents import make_knowledge
 from ppl_imitation.experiments import EXPERIMENTS, agent_settings
 from ppl_imitation.reproduce import build
-from validation.validate_posterior import MAX_MCSE, closed_form, finite, plot_errors, threshold
+from validation.validate_posterior import (
+    MAX_MCSE,
+    closed_form,
+    entry_errors,
+    finite,
+    nuts_record,
+    plot_errors,
+)
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -377,41 +393,28 @@ def assignment_frequencies(mentor_action, num_choices):
 
 
 def state_errors(result, exact):
-    """Errors (MCSE units) of a `NutsResult` against the closed form, the largest per state.
+    """Signed errors (MCSE units, exact sds) of a `NutsResult` against the closed form.
 
     Means and variances over the entries of `D` (and of the mentors' ⊥ rows) that are not
-    constant; frequencies of each mentor's candidate (`freq`) and, for two mentors, of the
-    joint assignment (`joint_freq`) over the entries whose expected count `N min(w, 1 - w)`
-    in the `N` draws is at least `MIN_EXPECTED_COUNT` (the others are rare events: one draw
-    of an action with `w = 1e-5` is 7 "MCSE" from it, so their MCSE is no normal error bar;
-    their draws are counted).
+    constant (`validate_posterior.entry_errors`); frequencies of each mentor's candidate
+    (`freq`) and, for two mentors, of the joint assignment (`joint_freq`) over the entries
+    whose expected count `N min(w, 1 - w)` in the `N` draws is at least `MIN_EXPECTED_COUNT`
+    (the others are rare events: one draw of an action with `w = 1e-5` is 7 "MCSE" from it,
+    so their MCSE is no normal error bar; their draws are counted).
 
     Args:
       result: `NutsResult` on the states `S'`.
-      exact: `closed_form` at those states (`mean`, `var` `[S', A, T]`, `weights [J, S', A']`,
-        `joint [S', A', A']` for two mentors, `mean_none`, `var_none` `[J, S', T]` with ⊥).
+      exact: `closed_form` at those states (`mean`, `var`, `squares_sd` `[S', A, T]`,
+        `weights [J, S', A']`, `joint [S', A', A']` for two mentors, `mean_none`,
+        `var_none`, `squares_sd_none` `[J, S', T]` with ⊥).
 
     Returns:
-      `(errors, num_entries, rare)`: dicts quantity -> `[S']` largest error per state (0
-      without entries) and -> number of entries compared; `rare`: the rare entries' number,
-      draws of them and expected draws (over `freq` and `joint_freq`).
+      `(largest, signed, rare)`: dicts quantity -> `[S']` largest |error| per state (0
+      without entries) and -> 1-D signed errors of the compared entries; `rare`: the rare
+      entries' number, draws of them and expected draws (over `freq` and `joint_freq`).
     """
-    chains = result.num_chains
-
-    def by_chain(x):
-        return x.reshape((chains, -1) + x.shape[1:])
-
-    compared = {}  # quantity -> (errors, compared), the state axis first
-    D = by_chain(result.D)  # [C, N, S', A, T]
-    for q in ("mean", "var"):
-        compared[q] = (model.mcse_errors(D, exact[q], q), exact["var"] > 0)
-    if "mean_none" in exact:
-        D_none = by_chain(result.D_none)  # [C, N, J, S', T]
-        for q in ("mean", "var"):
-            errors = model.mcse_errors(D_none, exact[f"{q}_none"], q)
-            varying = np.moveaxis(exact["var_none"] > 0, 1, 0)
-            compared[f"{q}_none"] = (np.moveaxis(errors, 1, 0), varying)
-    actions = by_chain(result.mentor_action)  # [C, N, J, S']
+    compared = entry_errors(result, exact)  # quantity -> (errors, compared), state axis first
+    actions = result.mentor_action.reshape((result.num_chains, -1) + result.mentor_action.shape[1:])
     choices = np.arange(exact["weights"].shape[-1])
     probabilities = {"freq": (actions[..., None] == choices, exact["weights"], 1)}
     if "joint" in exact:
@@ -429,13 +432,13 @@ def state_errors(result, exact):
         rare_summary["num_entries"] += int(rare.sum())
         rare_summary["draws"] += int(np.where(p < 0.5, hits, num_draws - hits)[rare].sum())
         rare_summary["expected_draws"] += float((num_draws * np.minimum(p, 1 - p))[rare].sum())
-    num_states = D.shape[2]
-    errors = {
-        q: np.where(mask, e, 0.0).reshape(num_states, -1).max(-1)
+    num_states = len(result.states)
+    largest = {
+        q: np.where(mask, np.abs(e), 0.0).reshape(num_states, -1).max(-1)
         for q, (e, mask) in compared.items()
     }
-    entries = {q: int(mask.sum()) for q, (_, mask) in compared.items()}
-    return errors, entries, rare_summary
+    signed = {q: e[mask] for q, (e, mask) in compared.items()}
+    return largest, signed, rare_summary
 
 
 def state_rhat(result, prior):
@@ -481,38 +484,25 @@ def compare_step(key, history, p, settings):
     start = time.perf_counter()
     result = model.run_nuts(key, **problem, states=states, **settings.nuts)
     seconds = time.perf_counter() - start
-    at_states = dict(mean=exact["mean"][states], var=exact["var"][states])
+    # Decided states: the moments given the top assignment, the mode NUTS stays in (the
+    # minority's share of the variance grows with the mentor's counts); weights stay exact.
+    given_top = closed_form(problem, given_top=category == "decided")
+    at_states = {q: given_top[q][states] for q in ("mean", "var", "squares_sd")}
     at_states["weights"] = weights[:, states]
     if "joint" in exact:
         at_states["joint"] = exact["joint"][states]
-    if "mean_none" in exact:
-        for q in ("mean_none", "var_none"):
-            at_states[q] = exact[q][:, states]
-    errors, entries, rare = state_errors(result, at_states)
+    for q in ("mean_none", "var_none", "squares_sd_none"):
+        if q in given_top:
+            at_states[q] = given_top[q][:, states]
+    errors, signed, rare = state_errors(result, at_states)
     rhat = state_rhat(result, domain.prior[states])
-    S, A, T = domain.prior.shape
-    record = dict(
-        kind=f"{case.label} t={t}",
-        sizes=dict(S=len(states), A=A, T=T, J=num_mentors),
-        errors={k: float(v.max()) for k, v in errors.items()},
-        num_entries=entries,
-        max_error=max(float(v.max()) for v in errors.values()),
-        threshold=threshold(sum(entries.values())),
-        diagnostics=result.diagnostics._asdict(),
-        rare_frequencies=rare,
-        seconds=seconds,
-    )
-    record["within_threshold"] = record["max_error"] < record["threshold"]
+    record = nuts_record(f"{case.label} t={t}", problem, result, signed, seconds)
+    record["rare_frequencies"] = rare
     worst = int(np.argmax(np.max(np.stack(list(errors.values())), 0)))
-    d = result.diagnostics
     print(
-        f"  NUTS: max error {record['max_error']:.2f} MCSE (threshold "
-        f"{record['threshold']:.2f}; "
-        + ", ".join(f"{k} {v:.2f}" for k, v in record["errors"].items())
-        + f"; worst at state {states[worst]}, {category[states[worst]]}); R-hat "
-        f"{d.max_rhat:.3f}, bulk ESS {d.min_ess_bulk:.0f}, {d.num_divergences} divergences; "
+        f"  worst at state {states[worst]} ({category[states[worst]]}); "
         f"{rare['num_entries']} rare π_m entries: {rare['draws']} draws, "
-        f"{rare['expected_draws']:.1f} expected; {seconds:.1f} s",
+        f"{rare['expected_draws']:.1f} expected",
         flush=True,
     )
 

@@ -25,11 +25,12 @@ import time
 from pathlib import Path
 from typing import NamedTuple
 
+import arviz_plots as azp
 import jax
 import jax.numpy as jnp
 import matplotlib
 import numpy as np
-from arviz_stats.ecdf_utils import ecdf_pit
+import xarray as xr
 from scipy.special import logsumexp
 from scipy.stats import norm
 
@@ -54,6 +55,8 @@ class Settings(NamedTuple):
     sbc_posterior_draws: int  # posterior draws per dataset for the ranks
     weight_replicates: int  # problems per mentor count level
     sample_sizes: tuple[int, ...]  # K of Eq. 5
+    yardstick_datasets: int  # single-state SBC-like datasets for the yardstick's calibration
+    yardstick_replicates: int  # replicates of exact draws (the NUTS draws' size) per dataset
 
 
 DEFAULT = Settings(
@@ -64,6 +67,8 @@ DEFAULT = Settings(
     sbc_posterior_draws=99,
     weight_replicates=200,
     sample_sizes=SAMPLE_SIZES,
+    yardstick_datasets=100,
+    yardstick_replicates=200,
 )
 QUICK = Settings(  # < 1 minute of CPU, for the tests: NUTS only on the SBC datasets
     kinds=(),
@@ -73,6 +78,8 @@ QUICK = Settings(  # < 1 minute of CPU, for the tests: NUTS only on the SBC data
     sbc_posterior_draws=99,
     weight_replicates=10,
     sample_sizes=(1, 10, 10_000),
+    yardstick_datasets=50,
+    yardstick_replicates=40,
 )
 
 
@@ -135,81 +142,129 @@ def _dirichlet(rng, concentration):
 # ---------------------------------------------------------------------------------------------
 
 
-def closed_form(problem):
+def closed_form(problem, given_top=None):
     """The closed-form answers for `problem`: weights, moments, `⊥`-row moments.
 
+    Args:
+      problem: `run_nuts` keyword arguments.
+      given_top: optional bool `[S]`: at these states the moments (not the weights) are those
+        given the most probable assignment of the mentors' actions (the joint's top entry
+        for two mentors), the mode a local sampler stays in when the rest is negligible.
+
     Returns:
-      dict: `mean`, `var` `[S, A, T]`; `weights` `[J, S, A']` (marginal per mentor); `joint`
-      `[S, A', A']` (two mentors only); `mean_none`, `var_none` `[J, S, T]` (with `⊥`).
+      dict: `mean`, `var`, `squares_sd` `[S, A, T]` (`squares_sd`: the exact sd of the
+      squared deviation, `model.squares_sd`); `weights` `[J, S, A']` (marginal per mentor);
+      `joint` `[S, A', A']` (two mentors only); `mean_none`, `var_none`, `squares_sd_none`
+      `[J, S, T]` (with `⊥`).
     """
     prior, observer, mentor = (problem[k] for k in ("prior", "observer_counts", "mentor_counts"))
     none_prior, action_prior = problem.get("none_prior"), problem.get("action_prior")
     num_mentors = mentor.shape[0]
     out = {}
     if num_mentors == 1:
-        weights = posterior.mentor_action_posterior(
-            prior, observer, mentor[0], action_prior=action_prior, none_prior=none_prior
+        mixture = np.asarray(
+            posterior.mentor_action_posterior(
+                prior, observer, mentor[0], action_prior=action_prior, none_prior=none_prior
+            )
         )
-        out["mean"], out["var"] = posterior.posterior_moments(prior, observer, mentor[0], weights)
-        out["weights"] = np.asarray(weights)[None]
+        out["weights"] = mixture[None]
+        args = (prior, observer, mentor[0])
     else:
-        joint = posterior.joint_mentor_posterior(
-            prior, observer, mentor, action_prior=action_prior, none_prior=none_prior
+        mixture = np.asarray(
+            posterior.joint_mentor_posterior(
+                prior, observer, mentor, action_prior=action_prior, none_prior=none_prior
+            )
         )
-        out["mean"], out["var"] = posterior.posterior_moments(prior, observer, mentor, joint)
-        out["weights"] = np.asarray(posterior.marginal_mentor_posteriors(joint, num_mentors))
-        out["joint"] = np.asarray(joint)
+        out["weights"] = np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
+        out["joint"] = mixture
+        args = (prior, observer, mentor)
+    if given_top is not None:
+        flat = mixture.reshape(len(mixture), -1)
+        top = np.eye(flat.shape[1])[flat.argmax(-1)].reshape(mixture.shape)
+        mixture = np.where(np.reshape(given_top, (-1,) + (1,) * (mixture.ndim - 1)), top, mixture)
+    out["mean"], out["var"] = posterior.posterior_moments(*args, mixture)
+    out["squares_sd"] = model.squares_sd(*args, mixture)
     if none_prior is not None:
+        marginals = (
+            mixture[None]
+            if num_mentors == 1
+            else np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
+        )
         # Mentor j's ⊥ row: Dir(n_⊥ + c_j) with probability w_j(⊥), else Dir(n_⊥) (a
         # one-action Eq. 3 mixture).
-        means, variances = [], []
+        moments = []
         for j in range(num_mentors):
-            w_none = out["weights"][j, :, -1]
-            m, v = posterior.posterior_moments(
-                none_prior[:, None, :],
-                np.zeros_like(none_prior[:, None, :]),
-                mentor[j],
-                np.stack([w_none, 1 - w_none], -1),
-            )
-            means.append(np.asarray(m)[:, 0])
-            variances.append(np.asarray(v)[:, 0])
-        out["mean_none"], out["var_none"] = np.stack(means), np.stack(variances)
-    return {k: np.asarray(v) for k, v in out.items()}
+            w_none = marginals[j, :, -1]
+            none_args = (none_prior[:, None, :], np.zeros_like(none_prior[:, None, :]), mentor[j])
+            none_weights = np.stack([w_none, 1 - w_none], -1)
+            m, v = posterior.posterior_moments(*none_args, none_weights)
+            moments.append([m, v, model.squares_sd(*none_args, none_weights)])
+        for k, name in enumerate(("mean_none", "var_none", "squares_sd_none")):
+            out[name] = np.stack([np.asarray(m[k])[:, 0] for m in moments])
+    return {k: np.asarray(v, np.float64) for k, v in out.items()}
+
+
+def entry_errors(result, exact):
+    """Signed errors (MCSE units, exact standard deviations) of a `NutsResult` against
+    `closed_form` at the states run, for the entries of `D` and `D_⊥` that are not constant.
+
+    Returns:
+      dict quantity (`mean`, `var`, `mean_none`, `var_none`) -> `(errors, compared)`, both
+      `[S', ...]` (the state axis first; `compared`: the entry is not constant).
+    """
+    D = _by_chain(result, result.D)  # [C, N, S', A, T]
+    compared = {
+        "mean": (model.mcse_errors(D, exact["mean"], "mean", sd=np.sqrt(exact["var"])), None),
+        "var": (model.mcse_errors(D, exact["var"], "var", sd=exact["squares_sd"]), None),
+    }
+    compared = {k: (v, exact["var"] > 0) for k, (v, _) in compared.items()}
+    if "mean_none" in exact:
+        D_none = _by_chain(result, result.D_none)  # [C, N, J, S', T]
+        varying = np.moveaxis(exact["var_none"] > 0, 1, 0)
+        sd = {"mean": np.sqrt(exact["var_none"]), "var": exact["squares_sd_none"]}
+        for q in ("mean", "var"):
+            errors = model.mcse_errors(D_none, exact[f"{q}_none"], q, sd=sd[q])
+            compared[f"{q}_none"] = (np.moveaxis(errors, 1, 0), varying)
+    return compared
+
+
+def _by_chain(result, x):
+    return x.reshape((result.num_chains, -1) + x.shape[1:])
+
+
+def signed_summary(errors):
+    """Per quantity: the largest |error|, the most negative and most positive errors, the
+    mean error and the number of entries (`errors`: quantity -> 1-D signed errors)."""
+    return {
+        q: dict(
+            max_abs=float(np.max(np.abs(e))),
+            min=float(np.min(e)),
+            max=float(np.max(e)),
+            mean=float(np.mean(e)),
+            num_entries=int(e.size),
+        )
+        for q, e in errors.items()
+    }
 
 
 def oracle_errors(result, exact):
-    """Errors (MCSE units) of a `NutsResult` against `closed_form`, per quantity.
+    """Signed errors (MCSE units) of a `NutsResult` against `closed_form`, per quantity.
 
     Returns:
-      `(max_errors, num_entries)`: dicts quantity -> max error, and -> number of entries
-      compared (constant entries, e.g. point-mass rows, are left out).
+      dict quantity -> 1-D signed errors over the compared entries (constant entries, e.g.
+      point-mass rows, are left out).
     """
-    chains = result.num_chains
-
-    def by_chain(x):
-        return x.reshape((chains, -1) + x.shape[1:])
-
-    D = by_chain(result.D)
-    varying = exact["var"] > 0
-    errors = {
-        "mean": model.mcse_errors(D, exact["mean"], "mean")[varying],
-        "var": model.mcse_errors(D, exact["var"], "var")[varying],
-    }
-    actions = by_chain(result.mentor_action)  # [C, N, J, S]
+    errors = {q: e[mask] for q, (e, mask) in entry_errors(result, exact).items()}
+    actions = _by_chain(result, result.mentor_action)  # [C, N, J, S]
     choices = np.arange(exact["weights"].shape[-1])
-    errors["freq"] = model.mcse_errors(actions[..., None] == choices, exact["weights"], "freq")
+    freq = model.mcse_errors(actions[..., None] == choices, exact["weights"], "freq")
+    errors["freq"] = freq.ravel()
     if "joint" in exact:
         pairs = (actions[:, :, 0, :, None, None] == choices[:, None]) & (
             actions[:, :, 1, :, None, None] == choices
         )
-        errors["joint_freq"] = model.mcse_errors(pairs, exact["joint"], "freq")
-    if "mean_none" in exact:
-        D_none = by_chain(result.D_none)
-        varying = exact["var_none"] > 0
-        errors["mean_none"] = model.mcse_errors(D_none, exact["mean_none"], "mean")[varying]
-        errors["var_none"] = model.mcse_errors(D_none, exact["var_none"], "var")[varying]
-    maxima = {k: float(np.max(v)) for k, v in errors.items()}
-    return maxima, {k: int(np.size(v)) for k, v in errors.items()}
+        errors["joint_freq"] = model.mcse_errors(pairs, exact["joint"], "freq").ravel()
+    return dict(sorted(errors.items(), key=lambda item: _quantity_order(item[0])))
 
 
 def threshold(num_entries):
@@ -220,30 +275,53 @@ def threshold(num_entries):
 
 def oracle_record(kind, problem, result, seconds):
     """The report's entry for one NUTS run, printed as a progress line."""
-    errors, entries = oracle_errors(result, closed_form(problem))
-    S, A, T = problem["prior"].shape
+    return nuts_record(kind, problem, result, oracle_errors(result, closed_form(problem)), seconds)
+
+
+def nuts_record(kind, problem, result, errors, seconds):
+    """The report's entry for one NUTS run (`errors`: quantity -> 1-D signed errors)."""
+    signed = signed_summary(errors)
+    S = len(result.states)
+    _, A, T = problem["prior"].shape
     J = problem["mentor_counts"].shape[0]
+    d = result.diagnostics
     record = dict(
         kind=kind,
         sizes=dict(S=S, A=A, T=T, J=J),
-        errors=errors,
-        num_entries=entries,
-        max_error=max(errors.values()),
-        threshold=threshold(sum(entries.values())),
-        diagnostics=result.diagnostics._asdict(),
+        errors={q: v["max_abs"] for q, v in signed.items()},
+        signed_errors=signed,
+        num_entries={q: v["num_entries"] for q, v in signed.items()},
+        max_error=max(v["max_abs"] for v in signed.values()),
+        threshold=threshold(sum(v["num_entries"] for v in signed.values())),
+        diagnostics=d._asdict(),
+        diagnostics_within_limits=diagnostics_within_limits(d, result.D.shape[0]),
         seconds=seconds,
     )
     record["within_threshold"] = record["max_error"] < record["threshold"]
-    d = result.diagnostics
     print(
-        f"  {kind} S={S} A={A} T={T} J={J}: max error {record['max_error']:.2f} MCSE "
+        f"  {kind} S={S} A={A} T={T} J={J}: max |error| {record['max_error']:.2f} MCSE "
         f"(threshold {record['threshold']:.2f}; "
-        + ", ".join(f"{k} {v:.2f}" for k, v in errors.items())
+        + ", ".join(f"{q} {v['min']:+.2f}..{v['max']:+.2f}" for q, v in signed.items())
         + f"); R-hat {d.max_rhat:.3f}, bulk ESS {d.min_ess_bulk:.0f}, "
         f"{d.num_divergences} divergences; {seconds:.1f} s",
         flush=True,
     )
     return record
+
+
+# Diagnostic limits of every NUTS check, as `tests/test_model.py` (R-hat < 1.01, bulk ESS > 400
+# of 2,000 draws, no divergences): R-hat, bulk ESS per draw, divergences.
+MAX_RHAT, MIN_ESS_PER_DRAW, MAX_DIVERGENCES = 1.01, 0.2, 0
+
+
+def diagnostics_within_limits(diagnostics, num_draws):
+    """R-hat below `MAX_RHAT`, no divergences, bulk ESS at least `MIN_ESS_PER_DRAW` times the
+    number of draws (all chains)."""
+    return bool(
+        diagnostics.max_rhat < MAX_RHAT
+        and diagnostics.min_ess_bulk >= MIN_ESS_PER_DRAW * num_draws
+        and diagnostics.num_divergences <= MAX_DIVERGENCES
+    )
 
 
 def run_oracle(key, rng, settings):
@@ -344,16 +422,123 @@ def sbc_nuts(key, rng, num_datasets, num_draws, nuts_settings):
     return randomised_pit(rng, draws, truth_q), record
 
 
-def sbc_summary(pit, rng):
-    """Per quantity: inside the 95% simultaneous ECDF band, and the largest ECDF deviation."""
+SBC_ALPHA = 0.05 / 8  # 5% family-wise over 4 quantities x 2 methods (Bonferroni)
+SBC_NAMES = ("D_0_0", "D_1_2", "D_2_3", "pi_m")  # SBC_QUANTITIES as variable names
+SBC_FIGURES = {"closed form": "sbc_closed_form.png", "NUTS": "sbc_nuts.png"}
+
+
+def sbc_datatree(pit):
+    """The PIT values `[N, Q]` as an ArviZ `DataTree` (group `prior_sbc`, one chain)."""
+    data = {name: (("chain", "draw"), pit[None, :, q]) for q, name in enumerate(SBC_NAMES)}
+    return xr.DataTree.from_dict({"prior_sbc": xr.Dataset(data)})
+
+
+def sbc_summary(pit):
+    """Per quantity: the p-value of ArviZ's PIT uniformity test (`pot_c`), calibrated when it
+    is at least `SBC_ALPHA`, and the largest ECDF deviation from the uniform CDF."""
+    data = sbc_datatree(pit)["prior_sbc"].to_dataset()
+    p_values, _, _ = data.azstats.uniformity_test(dim=["chain", "draw"], method="pot_c")
     out = {}
-    for q, name in enumerate(SBC_QUANTITIES):
-        grid, ecdf, lower, upper = ecdf_pit(pit[:, q], 0.95, 1000, rng=rng)
-        out[name] = dict(
-            inside_band=bool(np.all((ecdf >= lower) & (ecdf <= upper))),
-            max_ecdf_difference=float(np.max(np.abs(ecdf - grid))),
+    for q, (name, label) in enumerate(zip(SBC_NAMES, SBC_QUANTITIES, strict=True)):
+        u = np.sort(pit[:, q])
+        n = len(u)
+        deviation = np.maximum(np.arange(1, n + 1) / n - u, u - np.arange(n) / n).max()
+        p_value = float(p_values[name])
+        out[label] = dict(
+            p_value=p_value, calibrated=p_value >= SBC_ALPHA, max_ecdf_difference=float(deviation)
         )
     return out
+
+
+def plot_sbc(pit, label, path):
+    """ArviZ's ECDF-PIT difference plot (`plot_ecdf_pit`, `pot_c` test; points flagged at
+    `SBC_ALPHA`), one panel per quantity."""
+    collection = azp.plot_ecdf_pit(
+        sbc_datatree(pit), method="pot_c", envelope_prob=1 - SBC_ALPHA, backend="matplotlib"
+    )
+    figure = collection.viz["figure"].item()
+    figure.suptitle(f"SBC, {label} ({len(pit)} datasets): ECDF-PIT difference")
+    collection.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+# ---------------------------------------------------------------------------------------------
+# The yardstick on independent draws from the exact posterior
+# ---------------------------------------------------------------------------------------------
+
+TAIL_CUTS = (2.0, 3.0, 4.0)
+
+
+def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
+    """Signed errors of exact, independent posterior draws (`sample_dynamics`, no NUTS) in
+    MCSE units: the yardstick's own calibration, standard normal when it is right.
+
+    Each replicate is `num_chains x num_samples` draws of `D` at every state of `problem`
+    (one mentor), measured as the NUTS draws are; the MCSE from the exact sd (`"exact"`) and
+    from the draws' sample sd (`"sample"`).
+
+    Returns:
+      dict `(quantity, sd)` -> 1-D errors (`quantity` `"mean"` or `"var"`).
+    """
+    args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
+    weights = posterior.mentor_action_posterior(*args, none_prior=problem.get("none_prior"))
+    exact = closed_form(problem)
+    varying = exact["var"] > 0
+    sds = {"mean": np.sqrt(exact["var"]), "var": exact["squares_sd"]}
+    out = {(q, sd): [] for q in ("mean", "var") for sd in ("exact", "sample")}
+    for key_r in jax.random.split(key, num_replicates):
+        D = posterior.sample_dynamics(key_r, *args, weights, num_samples=num_chains * num_samples)
+        D = np.asarray(D, np.float64).reshape((num_chains, num_samples) + D.shape[1:])
+        for q, sd in out:
+            scale = sds[q] if sd == "exact" else None
+            out[q, sd].append(model.mcse_errors(D, exact[q], q, sd=scale)[varying])
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def tail_summary(errors, row_size):
+    """Per `(quantity, sd)`: the fractions of errors below `-c` and above `c` for `c` in
+    `TAIL_CUTS`, the normal's, and whether every count is within 4 standard errors of the
+    normal's. Errors of one row of `D` are dependent (its entries sum to 1): the count's
+    variance is at most `row_size` times the binomial one, the bound used."""
+    out = {}
+    for (q, sd), z in errors.items():
+        n, tails = z.size, []
+        normal_tails = True
+        for c in TAIL_CUTS:
+            p = float(norm.sf(c))
+            tolerance = 4 * np.sqrt(row_size * n * p * (1 - p))
+            below, above = int(np.sum(z < -c)), int(np.sum(z > c))
+            normal_tails &= max(abs(below - n * p), abs(above - n * p)) <= tolerance
+            tails.append(dict(cut=c, below=below / n, above=above / n, normal=p))
+        out[f"{q}, {sd} sd"] = dict(
+            num_errors=n, tails=tails, normal_tails=bool(normal_tails), mean=float(z.mean())
+        )
+    return out
+
+
+def plot_yardstick(errors, path):
+    """Tail frequencies `P(z < -c)` and `P(z > c)` of the yardstick errors against a normal."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    grid = np.linspace(0, 5, 101)
+    for ax, q in zip(axes, ("mean", "var"), strict=True):
+        for n, sd in enumerate(("sample", "exact")):
+            z = np.sort(errors[q, sd])
+            below = np.searchsorted(z, -grid) / z.size
+            above = 1 - np.searchsorted(z, grid, side="right") / z.size
+            ax.step(grid, below, where="post", color=f"C{n}", label=f"{sd} sd: P(z < −c)")
+            ax.step(grid, above, ":", where="post", color=f"C{n}", label=f"{sd} sd: P(z > c)")
+        ax.plot(grid, norm.sf(grid), "k-", lw=0.8, label="normal")
+        ax.set(yscale="log", xlabel="c", ylim=(0.5 / z.size, 1), title=f"{q} of D")
+    axes[0].set_ylabel("tail frequency")
+    axes[1].legend(fontsize=7)
+    fig.suptitle(
+        f"The yardstick on exact independent draws ({errors['var', 'exact'].size} errors "
+        "per panel and line)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -478,33 +663,6 @@ def _quantity_order(q):
     return order.index(q) if q in order else len(order)
 
 
-def plot_sbc(pits, path, rng):
-    """ECDF − uniform CDF of the PIT values, with 95% simultaneous bands; a row per method."""
-    fig, axes = plt.subplots(
-        len(pits),
-        len(SBC_QUANTITIES),
-        figsize=(3.2 * len(SBC_QUANTITIES), 2.6 * len(pits)),
-        squeeze=False,
-        sharex=True,
-    )
-    for row, (label, pit) in enumerate(pits.items()):
-        for q, name in enumerate(SBC_QUANTITIES):
-            grid, ecdf, lower, upper = ecdf_pit(pit[:, q], 0.95, 1000, rng=rng)
-            ax = axes[row, q]
-            ax.fill_between(grid, lower - grid, upper - grid, step="post", alpha=0.3, color="C0")
-            ax.step(grid, ecdf - grid, where="post", color="C3")
-            ax.axhline(0, color="k", lw=0.5)
-            ax.set_title(f"{label}: {name} (N={len(pit)})", fontsize=9)
-            if q == 0:
-                ax.set_ylabel("ECDF − u")
-            if row == len(pits) - 1:
-                ax.set_xlabel("PIT u")
-    fig.suptitle("Simulation-based calibration: ECDF-PIT difference, 95% simultaneous band")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
     """Sampled-weight error vs K per count level, and the log-space bias at K = 10."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
@@ -544,7 +702,8 @@ def main(argv=None):
     settings = QUICK if args.quick else DEFAULT
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    key_oracle, key_sbc, key_sbc_nuts, key_weights = jax.random.split(jax.random.key(args.seed), 4)
+    keys = jax.random.split(jax.random.key(args.seed), 5)
+    key_oracle, key_sbc, key_sbc_nuts, key_weights, key_yardstick = keys
     rng = np.random.default_rng(args.seed)
 
     print(
@@ -566,17 +725,19 @@ def main(argv=None):
     records.append(sbc_record)
     plot_errors(records, args.out / "oracle_errors.png")
     sbc = {
-        label: dict(num_datasets=len(pit), quantities=sbc_summary(pit, rng))
+        label: dict(num_datasets=len(pit), quantities=sbc_summary(pit))
         for label, pit in pits.items()
     }
     sbc["NUTS"]["diagnostics"] = sbc_record["diagnostics"]
     for label, summary in sbc.items():
-        inside = [name for name, s in summary["quantities"].items() if s["inside_band"]]
+        good = [name for name, s in summary["quantities"].items() if s["calibrated"]]
         print(
-            f"[sbc] {label}: inside the 95% band for {len(inside)}/{len(SBC_QUANTITIES)}",
+            f"[sbc] {label}: uniformity p-value >= {SBC_ALPHA:.4f} for "
+            f"{len(good)}/{len(SBC_QUANTITIES)}",
             flush=True,
         )
-    plot_sbc(pits, args.out / "sbc_ecdf_pit.png", rng)
+    for label, pit in pits.items():
+        plot_sbc(pit, label, args.out / SBC_FIGURES[label])
 
     print("Sampled vs exact weights", flush=True)
     tv_error, tv_error_independent, log_bias = weight_errors(
@@ -589,6 +750,23 @@ def main(argv=None):
         settings.sample_sizes,
         args.out / "sampled_weights.png",
     )
+
+    n = settings.yardstick_datasets
+    print(f"Yardstick: exact draws, {settings.yardstick_replicates} replicates x {n} datasets")
+    problem, _ = simulate_datasets(rng, n)
+    num_chains, num_samples = 2, settings.nuts["num_samples"]
+    errors = yardstick_errors(
+        key_yardstick, problem, settings.yardstick_replicates, num_chains, num_samples
+    )
+    yardstick = tail_summary(errors, SBC_SLOTS)
+    for label, summary in yardstick.items():
+        tail = {t["cut"]: t for t in summary["tails"]}[3.0]
+        print(
+            f"[yardstick] {label}: P(z < -3) {tail['below']:.2e}, P(z > 3) {tail['above']:.2e} "
+            f"(normal {tail['normal']:.2e}); normal tails: {summary['normal_tails']}",
+            flush=True,
+        )
+    plot_yardstick(errors, args.out / "yardstick.png")
 
     seconds = time.perf_counter() - start
     report = dict(
@@ -603,7 +781,14 @@ def main(argv=None):
         oracle=records,
         max_error_mcse=max(r["max_error"] for r in records),
         all_within_threshold=all(r["within_threshold"] for r in records),
+        all_diagnostics_within_limits=all(r["diagnostics_within_limits"] for r in records),
         sbc=sbc,
+        yardstick=dict(
+            num_datasets=n,
+            replicates=settings.yardstick_replicates,
+            draws=dict(num_chains=num_chains, num_samples=num_samples),
+            errors=yardstick,
+        ),
         sampled_weights=dict(
             sample_sizes=list(settings.sample_sizes),
             mentor_steps=list(COUNT_LEVELS),
@@ -612,7 +797,12 @@ def main(argv=None):
             tv_error_independent=tv_error_independent.tolist(),
             log_likelihood_bias=log_bias.tolist(),
         ),
-        figures=["oracle_errors.png", "sbc_ecdf_pit.png", "sampled_weights.png"],
+        figures=[
+            "oracle_errors.png",
+            *SBC_FIGURES.values(),
+            "sampled_weights.png",
+            "yardstick.png",
+        ],
         seconds=seconds,
     )
     (args.out / "report.json").write_text(json.dumps(finite(report), indent=2, allow_nan=False))
