@@ -71,6 +71,12 @@ def _parser() -> argparse.ArgumentParser:
     summ = sub.add_parser("summarize", help="one summary table over several results.nc")
     summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
 
+    find = sub.add_parser(
+        "findings", help="the paper's findings against results.nc files: verdicts, CSV"
+    )
+    find.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
+    find.add_argument("--csv", type=Path, default=Path("results/findings.csv"), help="CSV to write")
+
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain")
     return parser
@@ -105,6 +111,21 @@ def _run(args: argparse.Namespace) -> None:
         _list()
     elif args.command == "render":
         print(domains.render(domains.make_domain(args.domain)))
+    elif args.command == "findings":
+        import xarray as xr
+
+        from ppl_imitation import findings
+
+        verdicts = []
+        for path in args.results:
+            if not path.is_file():
+                raise ValueError(f"results: no file {str(path)!r}")
+            verdicts += findings.evaluate_all(xr.load_dataset(path, engine="h5netcdf"))
+        if not verdicts:
+            raise ValueError("results: no paper findings for these experiments")
+        print(findings.format_table(verdicts))
+        findings.write_csv(verdicts, args.csv)
+        print(f"csv: {args.csv}")
     elif args.command in ("merge", "summarize"):
         import xarray as xr
 
