@@ -93,7 +93,8 @@ def compare(ds: xr.Dataset, comparison: Comparison) -> tuple[str, float, float, 
     n = d.size
     mean = float(d.mean())
     se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
-    text = f"{comparison.a} − {comparison.b} {comparison.measure}: {mean:+.2f} ± {se:.2f}"
+    text = f"{comparison.a} − {comparison.b} {comparison.measure}: {mean:+.2f} ± {se:.2f} (SE, "
+    text += f"{n} paired runs"
     if comparison.margin is None:
         low, high = mean - Z * se, mean + Z * se  # NaN when n = 1: cannot tell
         verdict = AGREES if low > 0 else DIFFERS if high < 0 else CANNOT_TELL
@@ -103,8 +104,8 @@ def compare(ds: xr.Dataset, comparison: Comparison) -> tuple[str, float, float, 
         low, high = mean - Z * se, mean + Z * se
         verdict = AGREES if low > bound else DIFFERS if high < bound else CANNOT_TELL
         strength = (mean - bound) / se if se > 0 else np.inf if mean > bound else -np.inf
-        text += f" (margin {bound:+.2f})"
-    return verdict, mean, se, float(strength), f"{text} (SE, {n} paired runs)"
+        text += f"; bound {bound:+.2f}"
+    return verdict, mean, se, float(strength), text + ")"
 
 
 def evaluate(ds: xr.Dataset, finding: Finding) -> Verdict:

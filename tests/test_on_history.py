@@ -4,8 +4,9 @@ BEBI runs on FlagWorld (120 steps): the paper's agent (NUTS at steps 60 and 120)
 watching the diagonal mentor, and BEBI watching two mentors (step 120). NUTS on 6 states of
 each history must match the closed form within the threshold of each run: 4 MCSE, or the Bonferroni
 bound of a 5% family-wise test over the run's entries when larger
-(`validate_posterior.threshold`). The report's history checks (counts, replay) raise inside
-the script, so a zero exit status means they passed.
+(`validate_posterior.threshold`), with the diagnostic limits of `tests/test_model.py`
+(R-hat < 1.01, bulk ESS > 400 of 2,000 draws, no divergences). The report's history checks
+(counts, replay) raise inside the script, so a zero exit status means they passed.
 """
 
 import json
@@ -73,14 +74,22 @@ def test_quick_report_on_a_bebi_history(tmp_path):
         assert set(record["errors"]) == quantities[record["case"]]
         assert all(math.isfinite(v) and v >= 0 for v in record["errors"].values())
         assert all(record["num_entries"][q] > 0 for q in record["errors"])
+        for q, signed in record["signed_errors"].items():  # signed, the largest |error| kept
+            assert signed["min"] <= signed["mean"] <= signed["max"]
+            assert signed["max_abs"] == max(-signed["min"], signed["max"]) == record["errors"][q]
         # NUTS on the agent's history matches the closed form (fixed keys; the threshold
         # is 4 MCSE or the Bonferroni bound over the run's entries, whichever is larger).
         assert record["threshold"] >= MAX_MCSE
         assert record["max_error"] < record["threshold"], record["errors"]
         assert record["within_threshold"]
+        # The diagnostic limits of tests/test_model.py (2 chains x 1,000 draws there and here).
         diagnostics = record["diagnostics"]
-        assert diagnostics["max_rhat"] < 1.05 and diagnostics["min_ess_bulk"] > 100
+        assert (
+            report["config"]["nuts"]["num_chains"] * report["config"]["nuts"]["num_samples"] == 2000
+        )
+        assert diagnostics["max_rhat"] < 1.01 and diagnostics["min_ess_bulk"] > 400
         assert diagnostics["num_divergences"] == 0
+        assert record["diagnostics_within_limits"]
         # The states checked have mentor data NUTS can mix on, or observer data only.
         assert 2 <= len(record["states"]) <= report["config"]["max_states"]
         assert set(record["state_categories"]) <= {"overlapping", "decided", "observer_only"}

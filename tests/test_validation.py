@@ -1,7 +1,6 @@
 """The posterior validation report (`validation/validate_posterior.py`) end to end, `--quick`."""
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -32,28 +31,46 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000, name
     assert set(report["figures"]) == {
         "oracle_errors.png",
-        "sbc_ecdf_pit.png",
+        "sbc_closed_form.png",
+        "sbc_nuts.png",
         "sampled_weights.png",
+        "yardstick.png",
     }
 
     assert report["config"]["quick"] is True and report["config"]["seed"] == 1
     assert len(report["oracle"]) >= 1
     for record in report["oracle"]:
         assert {"mean", "var", "freq"} <= set(record["errors"])
-        assert all(math.isfinite(v) and v >= 0 for v in record["errors"].values())
         assert record["max_error"] == max(record["errors"].values())
+        for q, signed in record["signed_errors"].items():  # signed errors, |max| reported
+            assert signed["max_abs"] == max(-signed["min"], signed["max"]) == record["errors"][q]
+        # The report's claims: NUTS within the threshold of the run (4 MCSE or the
+        # Bonferroni bound), diagnostics within the limits of tests/test_model.py.
+        assert record["max_error"] < record["threshold"], record["errors"]
         diagnostics = record["diagnostics"]
-        assert diagnostics["max_rhat"] >= 1 - 1e-3 and diagnostics["min_ess_bulk"] > 0
-        assert diagnostics["num_divergences"] >= 0
-    assert report["max_error_mcse"] == max(r["max_error"] for r in report["oracle"])
+        draws = 2 * report["config"]["nuts"]["num_samples"]
+        assert diagnostics["max_rhat"] < 1.01
+        assert diagnostics["min_ess_bulk"] > 400 * draws / 2000
+        assert diagnostics["num_divergences"] == 0
+        assert record["within_threshold"] and record["diagnostics_within_limits"]
+    assert report["all_within_threshold"] and report["all_diagnostics_within_limits"]
 
+    # SBC: ArviZ's uniformity test (pot_c) passes at the report's family-wise level.
     for label in ("closed form", "NUTS"):
         sbc = report["sbc"][label]
-        assert sbc["num_datasets"] >= 20
+        assert sbc["num_datasets"] >= 10
         assert set(sbc["quantities"]) == {"D[0, 0]", "D[1, 2]", "D[2, 3]", "π_m"}
-        for summary in sbc["quantities"].values():
-            assert isinstance(summary["inside_band"], bool)
-            assert 0 <= summary["max_ecdf_difference"] <= 1
+        for name, summary in sbc["quantities"].items():
+            assert summary["p_value"] >= 0.05 / 8 and summary["calibrated"], (label, name)
+
+    # The yardstick on exact independent draws: normal tails with the exact sd; the sample
+    # sd of the squares gives the variance a heavy left tail (what the exact sd replaces).
+    yardstick = report["yardstick"]["errors"]
+    assert yardstick["mean, exact sd"]["normal_tails"]
+    assert yardstick["var, exact sd"]["normal_tails"]
+    assert not yardstick["var, sample sd"]["normal_tails"]
+    tails = {t["cut"]: t for t in yardstick["var, sample sd"]["tails"]}
+    assert tails[3.0]["below"] > 2 * tails[3.0]["normal"]
 
     weights = report["sampled_weights"]
     shape = (len(weights["mentor_steps"]), len(weights["sample_sizes"]))

@@ -134,7 +134,7 @@ QUICK = Settings(  # about a minute of CPU, for the tests: FlagWorld, short hist
     ),
     max_states=6,
     max_observer_only=2,
-    nuts=dict(num_warmup=300, num_samples=500, num_chains=2),
+    nuts=dict(num_warmup=300, num_samples=1000, num_chains=2),  # tests/test_model.py's draws
 )
 
 
@@ -404,9 +404,9 @@ def state_errors(result, exact):
 
     Args:
       result: `NutsResult` on the states `S'`.
-      exact: `closed_form` at those states (`mean`, `var`, `squares_sd` `[S', A, T]`,
-        `weights [J, S', A']`, `joint [S', A', A']` for two mentors, `mean_none`,
-        `var_none`, `squares_sd_none` `[J, S', T]` with ⊥).
+      exact: `closed_form` at those states (`mean`, `var`, `squares_sd`, `varying`
+        `[S', A, T]`, `weights [J, S', A']`, `joint [S', A', A']` for two mentors,
+        `mean_none`, `var_none`, `squares_sd_none`, `varying_none` `[J, S', T]` with ⊥).
 
     Returns:
       `(largest, signed, rare)`: dicts quantity -> `[S']` largest |error| per state (0
@@ -487,11 +487,11 @@ def compare_step(key, history, p, settings):
     # Decided states: the moments given the top assignment, the mode NUTS stays in (the
     # minority's share of the variance grows with the mentor's counts); weights stay exact.
     given_top = closed_form(problem, given_top=category == "decided")
-    at_states = {q: given_top[q][states] for q in ("mean", "var", "squares_sd")}
+    at_states = {q: given_top[q][states] for q in ("mean", "var", "squares_sd", "varying")}
     at_states["weights"] = weights[:, states]
     if "joint" in exact:
         at_states["joint"] = exact["joint"][states]
-    for q in ("mean_none", "var_none", "squares_sd_none"):
+    for q in ("mean_none", "var_none", "squares_sd_none", "varying_none"):
         if q in given_top:
             at_states[q] = given_top[q][:, states]
     errors, signed, rare = state_errors(result, at_states)

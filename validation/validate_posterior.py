@@ -4,16 +4,29 @@
 
 Writes to `--out`:
 
-* `report.json`: per random problem the max error of the NUTS estimates against the closed
-  form in Monte Carlo standard errors (means and variances of `D` and `D_⊥`, `π_m`
-  frequencies, joint frequencies of two mentors), the ArviZ diagnostics (R-hat, bulk ESS,
-  divergences), the simulation-based calibration (SBC) summary and the sampled-vs-exact
+* `report.json`: per random problem the signed errors of the NUTS estimates against the
+  closed form in Monte Carlo standard errors (means and variances of `D` and `D_⊥`, `π_m`
+  frequencies, joint frequencies of two mentors; per quantity the largest |error|, the most
+  negative and most positive ones, their mean), the ArviZ diagnostics (R-hat, bulk ESS,
+  divergences) against the limits of `tests/test_model.py`, the simulation-based
+  calibration (SBC) summary, the yardstick's own calibration and the sampled-vs-exact
   mentor-weight errors (Eq. 5 against Eq. 4).
 * `oracle_errors.png`: the error table in MCSE units.
-* `sbc_ecdf_pit.png`: ECDF-PIT differences with 95% simultaneous bands: the closed form
-  (`sample_dynamics`, exact weights) on many simulated datasets, NUTS on fewer.
+* `sbc_closed_form.png`, `sbc_nuts.png`: ArviZ's ECDF-PIT difference plots with its PIT
+  uniformity test (`pot_c`): the closed form (`sample_dynamics`, exact weights) on many
+  simulated datasets, NUTS on fewer.
 * `sampled_weights.png`: the error of the paper's sampled weights as `K` grows, per mentor
   count level, and the bias of `log L̂` in log space, which grows with the counts.
+* `yardstick.png`: the tails of the errors of exact independent draws (no NUTS) in MCSE
+  units against a normal's, with the MCSE from the draws' sample sd and from the exact sd.
+
+Errors in MCSE units (`model.mcse_errors`) use the exact standard deviations of the closed
+form: `sqrt(var)` for a mean, the sd of the squared deviations (`model.squares_sd`, from
+the fourth central moments) for a variance, `sqrt(p (1 - p))` for a frequency; the ESS is the
+draws'. The draws' own sd of the squares would do for large samples, but its ratio to the
+exact one has a heavy left tail for the skewed squares of small Dirichlet entries, which
+makes the variances' errors heavy-tailed on the negative side (the yardstick section shows
+it on exact draws).
 
 SBC with NUTS is vectorised over datasets: the posterior factorises over states, so `N`
 single-state datasets are one `N`-state problem and one NUTS run.
@@ -70,11 +83,11 @@ DEFAULT = Settings(
     yardstick_datasets=100,
     yardstick_replicates=200,
 )
-QUICK = Settings(  # < 1 minute of CPU, for the tests: NUTS only on the SBC datasets
+QUICK = Settings(  # about 2 minutes of CPU, for the tests: NUTS only on the SBC datasets
     kinds=(),
-    nuts=dict(num_warmup=150, num_samples=200),
+    nuts=dict(num_warmup=300, num_samples=1000),  # tests/test_model.py's draws
     sbc_closed_form=100,
-    sbc_nuts=20,
+    sbc_nuts=12,
     sbc_posterior_draws=99,
     weight_replicates=10,
     sample_sizes=(1, 10, 10_000),
@@ -152,10 +165,11 @@ def closed_form(problem, given_top=None):
         for two mentors), the mode a local sampler stays in when the rest is negligible.
 
     Returns:
-      dict: `mean`, `var`, `squares_sd` `[S, A, T]` (`squares_sd`: the exact sd of the
-      squared deviation, `model.squares_sd`); `weights` `[J, S, A']` (marginal per mentor);
-      `joint` `[S, A', A']` (two mentors only); `mean_none`, `var_none`, `squares_sd_none`
-      `[J, S, T]` (with `⊥`).
+      dict: `mean`, `var`, `squares_sd`, `varying` `[S, A, T]` (`squares_sd`: the exact sd
+      of the squared deviation, `model.squares_sd`; `varying`: the entry is not constant,
+      by the prior's support); `weights` `[J, S, A']` (marginal per mentor); `joint`
+      `[S, A', A']` (two mentors only); `mean_none`, `var_none`, `squares_sd_none`,
+      `varying_none` `[J, S, T]` (with `⊥`).
     """
     prior, observer, mentor = (problem[k] for k in ("prior", "observer_counts", "mentor_counts"))
     none_prior, action_prior = problem.get("none_prior"), problem.get("action_prior")
@@ -184,6 +198,7 @@ def closed_form(problem, given_top=None):
         mixture = np.where(np.reshape(given_top, (-1,) + (1,) * (mixture.ndim - 1)), top, mixture)
     out["mean"], out["var"] = posterior.posterior_moments(*args, mixture)
     out["squares_sd"] = model.squares_sd(*args, mixture)
+    out["varying"] = _varying(prior)
     if none_prior is not None:
         marginals = (
             mixture[None]
@@ -201,7 +216,16 @@ def closed_form(problem, given_top=None):
             moments.append([m, v, model.squares_sd(*none_args, none_weights)])
         for k, name in enumerate(("mean_none", "var_none", "squares_sd_none")):
             out[name] = np.stack([np.asarray(m[k])[:, 0] for m in moments])
-    return {k: np.asarray(v, np.float64) for k, v in out.items()}
+        out["varying_none"] = np.broadcast_to(_varying(none_prior), out["mean_none"].shape)
+    return {
+        k: np.asarray(v, bool if k.startswith("varying") else np.float64) for k, v in out.items()
+    }
+
+
+def _varying(prior):
+    """The entries that are not constant: supported slots of rows with two or more."""
+    support = np.asarray(prior) > 0
+    return support & (support.sum(-1, keepdims=True) > 1)
 
 
 def entry_errors(result, exact):
@@ -213,14 +237,14 @@ def entry_errors(result, exact):
       `[S', ...]` (the state axis first; `compared`: the entry is not constant).
     """
     D = _by_chain(result, result.D)  # [C, N, S', A, T]
+    varying = exact["varying"]
     compared = {
-        "mean": (model.mcse_errors(D, exact["mean"], "mean", sd=np.sqrt(exact["var"])), None),
-        "var": (model.mcse_errors(D, exact["var"], "var", sd=exact["squares_sd"]), None),
+        "mean": (model.mcse_errors(D, exact["mean"], "mean", sd=np.sqrt(exact["var"])), varying),
+        "var": (model.mcse_errors(D, exact["var"], "var", sd=exact["squares_sd"]), varying),
     }
-    compared = {k: (v, exact["var"] > 0) for k, (v, _) in compared.items()}
     if "mean_none" in exact:
         D_none = _by_chain(result, result.D_none)  # [C, N, J, S', T]
-        varying = np.moveaxis(exact["var_none"] > 0, 1, 0)
+        varying = np.moveaxis(exact["varying_none"], 1, 0)
         sd = {"mean": np.sqrt(exact["var_none"]), "var": exact["squares_sd_none"]}
         for q in ("mean", "var"):
             errors = model.mcse_errors(D_none, exact[f"{q}_none"], q, sd=sd[q])
@@ -457,8 +481,8 @@ def plot_sbc(pit, label, path):
         sbc_datatree(pit), method="pot_c", envelope_prob=1 - SBC_ALPHA, backend="matplotlib"
     )
     figure = collection.viz["figure"].item()
-    figure.suptitle(f"SBC, {label} ({len(pit)} datasets): ECDF-PIT difference")
-    collection.savefig(path, dpi=110)
+    figure.suptitle(f"SBC, {label} ({len(pit)} datasets): ECDF-PIT difference", y=1.04)
+    collection.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(figure)
 
 
@@ -483,7 +507,7 @@ def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args, none_prior=problem.get("none_prior"))
     exact = closed_form(problem)
-    varying = exact["var"] > 0
+    varying = exact["varying"]
     sds = {"mean": np.sqrt(exact["var"]), "var": exact["squares_sd"]}
     out = {(q, sd): [] for q in ("mean", "var") for sd in ("exact", "sample")}
     for key_r in jax.random.split(key, num_replicates):
