@@ -39,6 +39,7 @@ The posterior factorises over states, so `run_nuts(states=...)` may run NUTS on 
 states of a large history (e.g. FlagWorld, S = 264) and gives the exact posterior there.
 """
 
+import math
 from typing import NamedTuple
 
 import arviz as az
@@ -58,15 +59,16 @@ from ppl_imitation import posterior
 
 __all__ = [
     "Diagnostics",
+    "ExactMoments",
     "NutsResult",
     "SparseDirichlet",
     "SparseStickBreakingTransform",
+    "exact_moments",
     "imitation_model",
     "log_density_enumerated",
     "mcse_errors",
     "run_nuts",
     "sparse_simplex",
-    "squares_sd",
 ]
 
 # Plate dims: mentors -3, states -2, actions -1; enumeration starts left of them.
@@ -791,8 +793,9 @@ def _diagnostics(D, D_none, prior, none_prior, diverging) -> Diagnostics:
 # ---------------------------------------------------------------------------------------------
 
 
-def mcse_errors(draws, expected, statistic="mean", *, sd=None):
-    """Signed errors `(estimate - expected) / MCSE` per entry, `MCSE = sd / sqrt(ESS)`.
+def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None):
+    """Signed errors in MCSE units per entry: `t = (estimate - expected) / MCSE`,
+    `MCSE = sd / sqrt(ESS)`, normalised for the estimate's skewness when it is known.
 
     * `"mean"`: the draws' mean; `sd` of the draws, ESS of the draws (`arviz.ess`, "mean").
     * `"var"`: the mean of the squared deviations `(x - mean)^2`; `sd` of those squares, ESS
@@ -802,14 +805,21 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None):
     Where an ESS is undefined (constant draws) it is the number of draws. A zero difference
     counts as 0 units (an entry that is exactly right, e.g. a constant).
 
+    A mean of `ESS` skewed summands (skewness `γ`) is skewed too, `g = γ / sqrt(ESS)`; with
+    `skewness` given, `t` is mapped to the normal scale by inverting the first Cornish-Fisher
+    term `t = z + g (z^2 - 1) / 6` on its increasing branch,
+    `z = (3 / g) (sqrt(1 + (2 g / 3) (t + g / 6)) - 1)` (`z = -3 / g` below its domain).
+
     Args:
       draws: `[chains, samples, ...]`.
       expected: `[...]` exact values.
       statistic: `"mean"`, `"var"` or `"freq"`.
-      sd: `[...]` the exact standard deviation of the summand: `sqrt(var)` for `"mean"`,
-        `squares_sd` for `"var"` (ignored for `"freq"`). None: the draws' sample standard
-        deviation, whose ratio to the exact one has a heavy left tail when the summand is
-        skewed (the squares of a small Dirichlet entry), so the errors' tails are too heavy.
+      sd: `[...]` the exact standard deviation of the summand (`ExactMoments`; ignored for
+        `"freq"`). None: the draws' sample standard deviation, whose ratio to the exact one
+        has a heavy left tail when the summand is skewed (the squares of a small Dirichlet
+        entry), so the errors' tails are too heavy.
+      skewness: `[...]` the exact skewness of the summand (`ExactMoments`), or None (no
+        normalisation).
 
     Returns:
       `[...]` signed errors in MCSE units (positive: the draws' estimate is too large).
@@ -830,34 +840,54 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None):
     ess = np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
     error = summand.mean((0, 1)) - expected
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
+        t = np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
+        if skewness is None:
+            return t
+        g = np.asarray(skewness, np.float64) / np.sqrt(ess)
+        g = np.where(np.abs(g) < 1e-12, 1e-12, g)  # g -> 0: z -> t
+        root = np.sqrt(np.maximum(1 + (2 * g / 3) * (t + g / 6), 0.0))
+        return np.where(error == 0, 0.0, (3 / g) * (root - 1))
 
 
-def squares_sd(prior, observer_counts, mentor_counts, weights):
-    """Exact standard deviation of the squared deviation `(D - E D)^2` of every entry of `D`.
+class ExactMoments(NamedTuple):
+    """The exact scale and shape of the summands of `mcse_errors`, per entry `[..., A, T]`.
 
-    `sqrt(E (D - E D)^4 - var^2)` under the Eq. 3 mixture (arguments as
-    `posterior.posterior_moments`): the sum over the joint assignments `k` (probability
-    `p_k`, row `Dir(α_k)`, entry `Beta(a, b)`, `n = a + b`, offset `d = E_k D - E D`) of
-    `p_k (μ4 + 4 μ3 d + 6 μ2 d^2 + d^4)`, with the Beta central moments
-    `μ2 = ab / (n^2 (n+1))`, `μ3 = 2ab (b - a) / (n^3 (n+1)(n+2))`,
-    `μ4 = 3ab (ab (n - 6) + 2 n^2) / (n^4 (n+1)(n+2)(n+3))`. In float64.
+    Fields:
+      mean_sd, mean_skewness: standard deviation and skewness of `D` (for `"mean"`).
+      var_sd, var_skewness: of the squared deviation `(D - E D)^2` (for `"var"`).
+    """
 
-    Returns:
-      `[..., A, T]`; 0 on unsupported slots and on rows with one supported slot.
+    mean_sd: np.ndarray
+    mean_skewness: np.ndarray
+    var_sd: np.ndarray
+    var_skewness: np.ndarray
+
+
+def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoments:
+    """`ExactMoments` of every entry of `D` under the Eq. 3 mixture (arguments as
+    `posterior.posterior_moments`), in float64.
+
+    From the central moments `c_m = E (D - E D)^m`: the mixture over the joint assignments
+    `k` (probability `p_k`, entry `Beta(a, b)`) of the raw moments
+    `E_k D^m = Π_{i<m} (a + i) / (a + b + i)`, centred by the binomial expansion; then
+    `sd(D) = sqrt(c2)`, `skew(D) = c3 / c2^1.5`, `sd(Y) = sqrt(c4 - c2^2)` and
+    `skew(Y) = (c6 - 3 c2 c4 + 2 c2^3) / sd(Y)^3` for `Y = (D - E D)^2`. All 0 on
+    unsupported slots and on rows with one supported slot.
     """
     inputs = posterior._inputs(prior, observer_counts, mentor_counts, weights=weights)
     p, concentration = posterior._mixture(inputs.alpha, inputs.mentor_counts, inputs.weights)
     p, a = np.asarray(p, np.float64), np.asarray(concentration, np.float64)
     n = a.sum(-1, keepdims=True)
-    b = n - a
-    mean_k = a / n
-    mean = np.sum(p * mean_k, -3, keepdims=True)
-    d = mean_k - mean
-    ab = a * b
-    mu2 = ab / (n**2 * (n + 1))
-    mu3 = 2 * ab * (b - a) / (n**3 * (n + 1) * (n + 2))
-    mu4 = 3 * ab * (ab * (n - 6) + 2 * n**2) / (n**4 * (n + 1) * (n + 2) * (n + 3))
-    fourth = np.sum(p * (mu4 + 4 * mu3 * d + 6 * mu2 * d**2 + d**4), -3)
-    var = np.sum(p * (mu2 + d**2), -3)
-    return np.sqrt(np.maximum(fourth - var**2, 0.0))
+    raw_k = np.cumprod([(a + i) / (n + i) for i in range(6)], axis=0)  # [6, ..., K, A, T]
+    raw = (np.concatenate([np.ones_like(raw_k[:1]), raw_k]) * p).sum(-3)  # [7, ..., A, T]
+    mu = raw[1]
+    central = [
+        sum(math.comb(m, j) * raw[j] * (-mu) ** (m - j) for j in range(m + 1)) for m in range(7)
+    ]
+    c2 = np.maximum(central[2], 0.0)
+    c3, c4, c6 = central[3], np.maximum(central[4], 0.0), np.maximum(central[6], 0.0)
+    var_sd = np.sqrt(np.maximum(c4 - c2**2, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean_skewness = np.where(c2 > 0, c3 / c2**1.5, 0.0)
+        var_skewness = np.where(var_sd > 0, (c6 - 3 * c2 * c4 + 2 * c2**3) / var_sd**3, 0.0)
+    return ExactMoments(np.sqrt(c2), mean_skewness, var_sd, var_skewness)

@@ -426,22 +426,23 @@ def _by_chain(result, x):
 
 def _errors(result, args, weights, marginals, states):
     """Max |errors| in MCSE units of the mean, variance and `π_m` frequencies (non-constant
-    entries), each MCSE from the exact standard deviation (`sqrt(var)`, `model.squares_sd`).
+    entries), each from the exact moments (`model.exact_moments`).
 
     `args`: `(prior, observer_counts, mentor_counts)`; `weights`: as `posterior_moments`
     takes them; `marginals`: `[J, S, A']`.
     """
     mean, var = (np.asarray(x)[states] for x in posterior.posterior_moments(*args, weights))
-    squares = model.squares_sd(*args, weights)[states]
+    m = model.ExactMoments(*(x[states] for x in model.exact_moments(*args, weights)))
     D = _by_chain(result, result.D)
     varying = var > 0
-    z_mean = model.mcse_errors(D, mean, "mean", sd=np.sqrt(var))[varying]
-    z_var = model.mcse_errors(D, var, "var", sd=squares)[varying]
+    z_mean = model.mcse_errors(D, mean, "mean", sd=m.mean_sd, skewness=m.mean_skewness)
+    z_var = model.mcse_errors(D, var, "var", sd=m.var_sd, skewness=m.var_skewness)
     actions = _by_chain(result, result.mentor_action)  # [C, N, J, S']
     num_choices = np.shape(marginals)[-1]
     indicators = actions[..., None] == np.arange(num_choices)  # [C, N, J, S', A']
     z_freq = model.mcse_errors(indicators, np.asarray(marginals)[:, states], "freq")
-    return {q: np.abs(z).max() for q, z in dict(mean=z_mean, var=z_var, freq=z_freq).items()}
+    errors = dict(mean=z_mean[varying], var=z_var[varying], freq=z_freq)
+    return {q: np.abs(z).max() for q, z in errors.items()}
 
 
 def _check_diagnostics(result):
@@ -603,21 +604,24 @@ def test_mcse_errors_on_independent_draws():
     assert model.mcse_errors(draws, np.full(200, 0.5), "var").min() > 10  # too large: > 0
 
 
-def test_variance_errors_have_normal_tails_with_the_exact_sd():
+def test_variance_errors_have_normal_tails_with_the_exact_moments():
     """4,000 i.i.d. Beta(1, 8) draws (2 chains) in 20,000 replicates: the variance's error in
     MCSE units, MCSE from the sample sd of the squares, has a heavy left tail; from the exact
-    sd (`squares_sd` of the one-row problem) its tails are normal. Tolerance: 4 binomial
-    standard errors of the tail frequency `P(z < -3)` of a normal."""
+    sd and skewness of the squares (`exact_moments` of the one-row problem) its tails are
+    normal. Tolerance: 4 binomial standard errors of the tail frequency `P(z < -3)` of a
+    normal."""
     prior = np.array([[[1.0, 8.0]]])  # one state, one action, slot 0 ~ Beta(1, 8)
     zeros, weights = np.zeros((1, 1, 2)), np.ones((1, 1))
-    sd = model.squares_sd(prior, zeros, zeros[0], weights)[0, 0, 0]
+    moments = model.exact_moments(prior, zeros, zeros[0], weights)
+    sd, skewness = moments.var_sd[0, 0, 0], moments.var_skewness[0, 0, 0]
     var = 8 / (81 * 10)
     rng = np.random.default_rng(12)
     z = {"sample": [], "exact": []}
     for _ in range(10):
         draws = rng.beta(1.0, 8.0, size=(2, 2000, 2000))
-        for label, scale in (("sample", None), ("exact", sd)):
-            z[label].append(model.mcse_errors(draws, np.full(2000, var), "var", sd=scale))
+        expected = np.full(2000, var)
+        z["sample"].append(model.mcse_errors(draws, expected, "var"))
+        z["exact"].append(model.mcse_errors(draws, expected, "var", sd=sd, skewness=skewness))
     z = {k: np.concatenate(v) for k, v in z.items()}
     p = scipy.stats.norm.cdf(-3.0)
     tolerance = 4 * np.sqrt(p * (1 - p) / z["exact"].size)
@@ -626,9 +630,9 @@ def test_variance_errors_have_normal_tails_with_the_exact_sd():
     assert np.mean(z["sample"] < -3) > p + tolerance  # the yardstick this replaces
 
 
-def test_squares_sd_matches_beta_moments():
+def test_exact_moments_match_beta_moments():
     """Against an independent sum over the mentor's action (⊥ included) of the mixture's
-    raw moments from scipy's Beta: `sd((D - E D)^2) = sqrt(μ4 - μ2^2)`."""
+    raw moments from scipy's Beta: sd and skewness of `D` and of `(D - E D)^2`."""
     problem = _with_none()
     prior, observer, mentor = problem["prior"], problem["observer_counts"], problem["mentor_counts"]
     weights = np.asarray(
@@ -638,22 +642,34 @@ def test_squares_sd_matches_beta_moments():
             mentor[0],
             none_prior=np.ones((2, 3)),
             action_prior=problem["action_prior"],
-        )
+        ),
+        np.float64,
     )  # [S, A + 1]
     S, A, T = prior.shape
-    expected = np.zeros((S, A, T))
+    expected = np.zeros((4, S, A, T))
     for s, a, t in np.ndindex(S, A, T):
-        raw = np.zeros(5)
+        raw = np.zeros(7)
         for m in range(A + 1):  # the mentor's action; row a carries its counts iff m == a
             alpha = prior[s, a] + observer[s, a] + (m == a) * mentor[0, s]
             beta = scipy.stats.beta(alpha[t], alpha.sum() - alpha[t])
-            raw += weights[s, m] * np.array([beta.moment(n) for n in range(5)])
-        mu = raw[1]
-        central2 = raw[2] - mu**2
-        central4 = raw[4] - 4 * mu * raw[3] + 6 * mu**2 * raw[2] - 3 * mu**4
-        expected[s, a, t] = np.sqrt(central4 - central2**2)
-    actual = model.squares_sd(prior, observer, mentor[0], weights)
-    np.testing.assert_allclose(actual, expected, rtol=1e-4)
+            raw += weights[s, m] * np.array([beta.moment(n) for n in range(7)])
+        c = [
+            sum(scipy.special.comb(k, j) * raw[j] * (-raw[1]) ** (k - j) for j in range(k + 1))
+            for k in range(7)
+        ]
+        sd_y = np.sqrt(c[4] - c[2] ** 2)
+        expected[:, s, a, t] = [
+            np.sqrt(c[2]),
+            c[3] / c[2] ** 1.5,
+            sd_y,
+            (c[6] - 3 * c[2] * c[4] + 2 * c[2] ** 3) / sd_y**3,
+        ]
+    actual = np.stack(model.exact_moments(prior, observer, mentor[0], weights))
+    np.testing.assert_allclose(actual, expected, rtol=1e-5)  # float32 weights inside
+    # Beta(1, 8) in closed form: skewness 2 (b - a) sqrt(a + b + 1) / ((a + b + 2) sqrt(ab)).
+    one = model.exact_moments(np.array([[[1.0, 8.0]]]), np.zeros((1, 1, 2)), np.zeros((1, 2)),
+                              np.ones((1, 1)))  # fmt: skip
+    assert one.mean_skewness[0, 0, 0] == pytest.approx(14 * np.sqrt(10) / (11 * np.sqrt(8)))
 
 
 # ---------------------------------------------------------------------------------------------

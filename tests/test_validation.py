@@ -63,13 +63,13 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         for name, summary in sbc["quantities"].items():
             assert summary["p_value"] >= 0.05 / 8 and summary["calibrated"], (label, name)
 
-    # The yardstick on exact independent draws: normal tails with the exact sd; the sample
-    # sd of the squares gives the variance a heavy left tail (what the exact sd replaces).
+    # The yardstick on exact independent draws: normal tails with the exact sd and skewness
+    # (the report's); the sample sd of the squares gives the variance a heavy left tail.
     yardstick = report["yardstick"]["errors"]
-    assert yardstick["mean, exact sd"]["normal_tails"]
-    assert yardstick["var, exact sd"]["normal_tails"]
-    assert not yardstick["var, sample sd"]["normal_tails"]
-    tails = {t["cut"]: t for t in yardstick["var, sample sd"]["tails"]}
+    assert yardstick["mean, exact+skew"]["normal_tails"]
+    assert yardstick["var, exact+skew"]["normal_tails"]
+    assert not yardstick["var, sample"]["normal_tails"]
+    tails = {t["cut"]: t for t in yardstick["var, sample"]["tails"]}
     assert tails[3.0]["below"] > 2 * tails[3.0]["normal"]
 
     weights = report["sampled_weights"]

@@ -46,7 +46,7 @@ candidates' share of the variance, `p_min (var_min + Δ^2)`, grows with the ment
 4.5e-4). Their `π_m` frequencies are compared with the exact weights (the minority's
 entries are rare events there, counted but not compared).
 
-Errors are signed (`model.mcse_errors`, MCSE from the exact standard deviations); the
+Errors are signed (`model.mcse_errors`, MCSE from the exact moments); the
 threshold, per NUTS run, is on the largest |error|: 4 MCSE or the Bonferroni bound of a 5%
 family-wise test over the run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is
 larger (`validate_posterior.threshold`). Diagnostic limits: `validate_posterior`'s
@@ -77,6 +77,7 @@ from ppl_imitation.experiments import EXPERIMENTS, agent_settings
 from ppl_imitation.reproduce import build
 from validation.validate_posterior import (
     MAX_MCSE,
+    MOMENTS,
     closed_form,
     entry_errors,
     finite,
@@ -393,7 +394,7 @@ def assignment_frequencies(mentor_action, num_choices):
 
 
 def state_errors(result, exact):
-    """Signed errors (MCSE units, exact sds) of a `NutsResult` against the closed form.
+    """Signed errors (MCSE units, exact moments) of a `NutsResult` against the closed form.
 
     Means and variances over the entries of `D` (and of the mentors' ⊥ rows) that are not
     constant (`validate_posterior.entry_errors`); frequencies of each mentor's candidate
@@ -404,9 +405,9 @@ def state_errors(result, exact):
 
     Args:
       result: `NutsResult` on the states `S'`.
-      exact: `closed_form` at those states (`mean`, `var`, `squares_sd`, `varying`
-        `[S', A, T]`, `weights [J, S', A']`, `joint [S', A', A']` for two mentors,
-        `mean_none`, `var_none`, `squares_sd_none`, `varying_none` `[J, S', T]` with ⊥).
+      exact: `closed_form` at those states (`mean`, `var`, the `ExactMoments` fields and
+        `varying` `[S', A, T]`, `weights [J, S', A']`, `joint [S', A', A']` for two mentors,
+        the same with a `_none` suffix `[J, S', T]` with ⊥).
 
     Returns:
       `(largest, signed, rare)`: dicts quantity -> `[S']` largest |error| per state (0
@@ -487,13 +488,14 @@ def compare_step(key, history, p, settings):
     # Decided states: the moments given the top assignment, the mode NUTS stays in (the
     # minority's share of the variance grows with the mentor's counts); weights stay exact.
     given_top = closed_form(problem, given_top=category == "decided")
-    at_states = {q: given_top[q][states] for q in ("mean", "var", "squares_sd", "varying")}
+    per_entry = ("mean", "var", *MOMENTS, "varying")
+    at_states = {q: given_top[q][states] for q in per_entry}
     at_states["weights"] = weights[:, states]
     if "joint" in exact:
         at_states["joint"] = exact["joint"][states]
-    for q in ("mean_none", "var_none", "squares_sd_none", "varying_none"):
-        if q in given_top:
-            at_states[q] = given_top[q][:, states]
+    for q in per_entry:
+        if f"{q}_none" in given_top:
+            at_states[f"{q}_none"] = given_top[f"{q}_none"][:, states]
     errors, signed, rare = state_errors(result, at_states)
     rhat = state_rhat(result, domain.prior[states])
     record = nuts_record(f"{case.label} t={t}", problem, result, signed, seconds)

@@ -18,15 +18,18 @@ Writes to `--out`:
 * `sampled_weights.png`: the error of the paper's sampled weights as `K` grows, per mentor
   count level, and the bias of `log L̂` in log space, which grows with the counts.
 * `yardstick.png`: the tails of the errors of exact independent draws (no NUTS) in MCSE
-  units against a normal's, with the MCSE from the draws' sample sd and from the exact sd.
+  units against a normal's: the MCSE from the draws' sample sd, from the exact sd, and from
+  the exact sd and skewness.
 
 Errors in MCSE units (`model.mcse_errors`) use the exact standard deviations of the closed
-form: `sqrt(var)` for a mean, the sd of the squared deviations (`model.squares_sd`, from
-the fourth central moments) for a variance, `sqrt(p (1 - p))` for a frequency; the ESS is the
-draws'. The draws' own sd of the squares would do for large samples, but its ratio to the
-exact one has a heavy left tail for the skewed squares of small Dirichlet entries, which
-makes the variances' errors heavy-tailed on the negative side (the yardstick section shows
-it on exact draws).
+form (`model.exact_moments`): `sqrt(var)` for a mean, the sd of the squared deviations
+(from the fourth central moments) for a variance, `sqrt(p (1 - p))` for a frequency; the
+ESS is the draws'; and the exact skewness of the summand (third and sixth central moments)
+maps the error to the normal scale (`model.mcse_errors`). The draws' own sd of the squares
+would do for large samples, but its ratio to the exact one has a heavy left tail for the
+skewed squares of small Dirichlet entries, which makes the variances' errors heavy-tailed on
+the negative side; with the exact sd alone, the skewness of a mean of skewed squares leaves
+the positive tail heavy (the yardstick section shows both on exact draws).
 
 SBC with NUTS is vectorised over datasets: the posterior factorises over states, so `N`
 single-state datasets are one `N`-state problem and one NUTS run.
@@ -165,11 +168,11 @@ def closed_form(problem, given_top=None):
         for two mentors), the mode a local sampler stays in when the rest is negligible.
 
     Returns:
-      dict: `mean`, `var`, `squares_sd`, `varying` `[S, A, T]` (`squares_sd`: the exact sd
-      of the squared deviation, `model.squares_sd`; `varying`: the entry is not constant,
-      by the prior's support); `weights` `[J, S, A']` (marginal per mentor); `joint`
-      `[S, A', A']` (two mentors only); `mean_none`, `var_none`, `squares_sd_none`,
-      `varying_none` `[J, S, T]` (with `⊥`).
+      dict: `mean`, `var`, the `model.ExactMoments` fields (`mean_sd`, `mean_skewness`,
+      `var_sd`, `var_skewness`: the MCSE scale and shape) and `varying` (the entry is not
+      constant, by the prior's support), each `[S, A, T]`; `weights` `[J, S, A']` (marginal
+      per mentor); `joint` `[S, A', A']` (two mentors only); the same quantities of the ⊥
+      rows with a `_none` suffix, `[J, S, T]` (with `⊥`).
     """
     prior, observer, mentor = (problem[k] for k in ("prior", "observer_counts", "mentor_counts"))
     none_prior, action_prior = problem.get("none_prior"), problem.get("action_prior")
@@ -197,7 +200,7 @@ def closed_form(problem, given_top=None):
         top = np.eye(flat.shape[1])[flat.argmax(-1)].reshape(mixture.shape)
         mixture = np.where(np.reshape(given_top, (-1,) + (1,) * (mixture.ndim - 1)), top, mixture)
     out["mean"], out["var"] = posterior.posterior_moments(*args, mixture)
-    out["squares_sd"] = model.squares_sd(*args, mixture)
+    out.update(zip(MOMENTS, model.exact_moments(*args, mixture), strict=True))
     out["varying"] = _varying(prior)
     if none_prior is not None:
         marginals = (
@@ -213,13 +216,16 @@ def closed_form(problem, given_top=None):
             none_args = (none_prior[:, None, :], np.zeros_like(none_prior[:, None, :]), mentor[j])
             none_weights = np.stack([w_none, 1 - w_none], -1)
             m, v = posterior.posterior_moments(*none_args, none_weights)
-            moments.append([m, v, model.squares_sd(*none_args, none_weights)])
-        for k, name in enumerate(("mean_none", "var_none", "squares_sd_none")):
-            out[name] = np.stack([np.asarray(m[k])[:, 0] for m in moments])
+            moments.append([m, v, *model.exact_moments(*none_args, none_weights)])
+        for k, name in enumerate(("mean", "var", *MOMENTS)):
+            out[f"{name}_none"] = np.stack([np.asarray(m[k])[:, 0] for m in moments])
         out["varying_none"] = np.broadcast_to(_varying(none_prior), out["mean_none"].shape)
     return {
         k: np.asarray(v, bool if k.startswith("varying") else np.float64) for k, v in out.items()
     }
+
+
+MOMENTS = model.ExactMoments._fields  # mean_sd, mean_skewness, var_sd, var_skewness
 
 
 def _varying(prior):
@@ -237,17 +243,16 @@ def entry_errors(result, exact):
       `[S', ...]` (the state axis first; `compared`: the entry is not constant).
     """
     D = _by_chain(result, result.D)  # [C, N, S', A, T]
-    varying = exact["varying"]
-    compared = {
-        "mean": (model.mcse_errors(D, exact["mean"], "mean", sd=np.sqrt(exact["var"])), varying),
-        "var": (model.mcse_errors(D, exact["var"], "var", sd=exact["squares_sd"]), varying),
-    }
+    compared = {}
+    for q in ("mean", "var"):
+        scale = dict(sd=exact[f"{q}_sd"], skewness=exact[f"{q}_skewness"])
+        compared[q] = (model.mcse_errors(D, exact[q], q, **scale), exact["varying"])
     if "mean_none" in exact:
         D_none = _by_chain(result, result.D_none)  # [C, N, J, S', T]
         varying = np.moveaxis(exact["varying_none"], 1, 0)
-        sd = {"mean": np.sqrt(exact["var_none"]), "var": exact["squares_sd_none"]}
         for q in ("mean", "var"):
-            errors = model.mcse_errors(D_none, exact[f"{q}_none"], q, sd=sd[q])
+            scale = dict(sd=exact[f"{q}_sd_none"], skewness=exact[f"{q}_skewness_none"])
+            errors = model.mcse_errors(D_none, exact[f"{q}_none"], q, **scale)
             compared[f"{q}_none"] = (np.moveaxis(errors, 1, 0), varying)
     return compared
 
@@ -498,34 +503,41 @@ def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
     MCSE units: the yardstick's own calibration, standard normal when it is right.
 
     Each replicate is `num_chains x num_samples` draws of `D` at every state of `problem`
-    (one mentor), measured as the NUTS draws are; the MCSE from the exact sd (`"exact"`) and
-    from the draws' sample sd (`"sample"`).
+    (one mentor), measured as the NUTS draws are, with three yardsticks: `"sample"` (the
+    MCSE from the draws' sample sd), `"exact"` (from the exact sd) and `"exact+skew"` (the
+    exact sd and skewness, the report's).
 
     Returns:
-      dict `(quantity, sd)` -> 1-D errors (`quantity` `"mean"` or `"var"`).
+      dict `(quantity, yardstick)` -> 1-D errors (`quantity` `"mean"` or `"var"`).
     """
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args, none_prior=problem.get("none_prior"))
     exact = closed_form(problem)
-    varying = exact["varying"]
-    sds = {"mean": np.sqrt(exact["var"]), "var": exact["squares_sd"]}
-    out = {(q, sd): [] for q in ("mean", "var") for sd in ("exact", "sample")}
+    scales = {
+        "sample": lambda q: {},
+        "exact": lambda q: dict(sd=exact[f"{q}_sd"]),
+        "exact+skew": lambda q: dict(sd=exact[f"{q}_sd"], skewness=exact[f"{q}_skewness"]),
+    }
+    out = {(q, y): [] for q in ("mean", "var") for y in YARDSTICKS}
     for key_r in jax.random.split(key, num_replicates):
         D = posterior.sample_dynamics(key_r, *args, weights, num_samples=num_chains * num_samples)
         D = np.asarray(D, np.float64).reshape((num_chains, num_samples) + D.shape[1:])
-        for q, sd in out:
-            scale = sds[q] if sd == "exact" else None
-            out[q, sd].append(model.mcse_errors(D, exact[q], q, sd=scale)[varying])
+        for q, y in out:
+            errors = model.mcse_errors(D, exact[q], q, **scales[y](q))
+            out[q, y].append(errors[exact["varying"]])
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
+YARDSTICKS = ("sample", "exact", "exact+skew")
+
+
 def tail_summary(errors, row_size):
-    """Per `(quantity, sd)`: the fractions of errors below `-c` and above `c` for `c` in
+    """Per `(quantity, yardstick)`: the fractions of errors below `-c` and above `c` for `c` in
     `TAIL_CUTS`, the normal's, and whether every count is within 4 standard errors of the
     normal's. Errors of one row of `D` are dependent (its entries sum to 1): the count's
     variance is at most `row_size` times the binomial one, the bound used."""
     out = {}
-    for (q, sd), z in errors.items():
+    for (q, yardstick), z in errors.items():
         n, tails = z.size, []
         normal_tails = True
         for c in TAIL_CUTS:
@@ -534,7 +546,7 @@ def tail_summary(errors, row_size):
             below, above = int(np.sum(z < -c)), int(np.sum(z > c))
             normal_tails &= max(abs(below - n * p), abs(above - n * p)) <= tolerance
             tails.append(dict(cut=c, below=below / n, above=above / n, normal=p))
-        out[f"{q}, {sd} sd"] = dict(
+        out[f"{q}, {yardstick}"] = dict(
             num_errors=n, tails=tails, normal_tails=bool(normal_tails), mean=float(z.mean())
         )
     return out
@@ -545,19 +557,19 @@ def plot_yardstick(errors, path):
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
     grid = np.linspace(0, 5, 101)
     for ax, q in zip(axes, ("mean", "var"), strict=True):
-        for n, sd in enumerate(("sample", "exact")):
-            z = np.sort(errors[q, sd])
+        for n, yardstick in enumerate(YARDSTICKS):
+            z = np.sort(errors[q, yardstick])
             below = np.searchsorted(z, -grid) / z.size
             above = 1 - np.searchsorted(z, grid, side="right") / z.size
-            ax.step(grid, below, where="post", color=f"C{n}", label=f"{sd} sd: P(z < −c)")
-            ax.step(grid, above, ":", where="post", color=f"C{n}", label=f"{sd} sd: P(z > c)")
+            ax.step(grid, below, where="post", color=f"C{n}", label=f"{yardstick}: P(z < −c)")
+            ax.step(grid, above, ":", where="post", color=f"C{n}", label=f"{yardstick}: P(z > c)")
         ax.plot(grid, norm.sf(grid), "k-", lw=0.8, label="normal")
         ax.set(yscale="log", xlabel="c", ylim=(0.5 / z.size, 1), title=f"{q} of D")
     axes[0].set_ylabel("tail frequency")
     axes[1].legend(fontsize=7)
     fig.suptitle(
-        f"The yardstick on exact independent draws ({errors['var', 'exact'].size} errors "
-        "per panel and line)",
+        f"The yardstick on exact independent draws ({errors['var', 'exact'].size} errors per "
+        "line): MCSE from the sample sd, the exact sd, the exact sd and skewness",
         fontsize=10,
     )
     fig.tight_layout()
