@@ -48,9 +48,7 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         # Bonferroni bound), diagnostics within the limits of tests/test_model.py.
         assert record["max_error"] < record["threshold"], record["errors"]
         diagnostics = record["diagnostics"]
-        draws = 2 * report["config"]["nuts"]["num_samples"]
-        assert diagnostics["max_rhat"] < 1.01
-        assert diagnostics["min_ess_bulk"] > 400 * draws / 2000
+        assert diagnostics["max_rhat"] < 1.01 and diagnostics["min_ess_bulk"] > 400
         assert diagnostics["num_divergences"] == 0
         assert record["within_threshold"] and record["diagnostics_within_limits"]
     assert report["all_within_threshold"] and report["all_diagnostics_within_limits"]

@@ -323,7 +323,7 @@ def nuts_record(kind, problem, result, errors, seconds):
         max_error=max(v["max_abs"] for v in signed.values()),
         threshold=threshold(sum(v["num_entries"] for v in signed.values())),
         diagnostics=d._asdict(),
-        diagnostics_within_limits=diagnostics_within_limits(d, result.D.shape[0]),
+        diagnostics_within_limits=diagnostics_within_limits(d),
         seconds=seconds,
     )
     record["within_threshold"] = record["max_error"] < record["threshold"]
@@ -338,17 +338,15 @@ def nuts_record(kind, problem, result, errors, seconds):
     return record
 
 
-# Diagnostic limits of every NUTS check, as `tests/test_model.py` (R-hat < 1.01, bulk ESS > 400
-# of 2,000 draws, no divergences): R-hat, bulk ESS per draw, divergences.
-MAX_RHAT, MIN_ESS_PER_DRAW, MAX_DIVERGENCES = 1.01, 0.2, 0
+# Diagnostic limits of every NUTS check, those of `tests/test_model.py`.
+MAX_RHAT, MIN_ESS_BULK, MAX_DIVERGENCES = 1.01, 400, 0
 
 
-def diagnostics_within_limits(diagnostics, num_draws):
-    """R-hat below `MAX_RHAT`, no divergences, bulk ESS at least `MIN_ESS_PER_DRAW` times the
-    number of draws (all chains)."""
+def diagnostics_within_limits(diagnostics):
+    """R-hat below `MAX_RHAT`, bulk ESS above `MIN_ESS_BULK`, at most `MAX_DIVERGENCES`."""
     return bool(
         diagnostics.max_rhat < MAX_RHAT
-        and diagnostics.min_ess_bulk >= MIN_ESS_PER_DRAW * num_draws
+        and diagnostics.min_ess_bulk > MIN_ESS_BULK
         and diagnostics.num_divergences <= MAX_DIVERGENCES
     )
 
