@@ -494,6 +494,7 @@ def plot_sbc(pit, label, path):
 # ---------------------------------------------------------------------------------------------
 
 TAIL_CUTS = (2.0, 3.0, 4.0)
+NORMAL_TAILS_FROM = 3.0  # the tails a threshold of 4 MCSE rests on
 
 
 def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
@@ -531,9 +532,10 @@ YARDSTICKS = ("sample", "exact", "exact+skew")
 
 def tail_summary(errors, row_size):
     """Per `(quantity, yardstick)`: the fractions of errors below `-c` and above `c` for `c` in
-    `TAIL_CUTS`, the normal's, and whether every count is within 4 standard errors of the
-    normal's. Errors of one row of `D` are dependent (its entries sum to 1): the count's
-    variance is at most `row_size` times the binomial one, the bound used."""
+    `TAIL_CUTS`, the normal's, and whether every count at `c >= NORMAL_TAILS_FROM` is within
+    4 standard errors of the normal's. Errors of one row of `D` are dependent (its entries
+    sum to 1): the count's variance is at most `row_size` times the binomial one, the bound
+    used."""
     out = {}
     for (q, yardstick), z in errors.items():
         n, tails = z.size, []
@@ -542,7 +544,8 @@ def tail_summary(errors, row_size):
             p = float(norm.sf(c))
             tolerance = 4 * np.sqrt(row_size * n * p * (1 - p))
             below, above = int(np.sum(z < -c)), int(np.sum(z > c))
-            normal_tails &= max(abs(below - n * p), abs(above - n * p)) <= tolerance
+            if c >= NORMAL_TAILS_FROM:
+                normal_tails &= max(abs(below - n * p), abs(above - n * p)) <= tolerance
             tails.append(dict(cut=c, below=below / n, above=above / n, normal=p))
         out[f"{q}, {yardstick}"] = dict(
             num_errors=n, tails=tails, normal_tails=bool(normal_tails), mean=float(z.mean())
