@@ -120,7 +120,13 @@ def _run(args: argparse.Namespace) -> None:
         for path in args.results:
             if not path.is_file():
                 raise ValueError(f"results: no file {str(path)!r}")
-            verdicts += findings.evaluate_all(xr.load_dataset(path, engine="h5netcdf"))
+            try:
+                ds = xr.load_dataset(path, engine="h5netcdf")
+            except OSError as error:
+                raise ValueError(f"results: cannot read {str(path)!r} ({error})") from None
+            if "experiment" not in ds.attrs or "reward" not in ds:
+                raise ValueError(f"results: {str(path)!r} is not a results.nc of reproduce")
+            verdicts += findings.evaluate_all(ds)
         if not verdicts:
             raise ValueError("results: no paper findings for these experiments")
         print(findings.format_table(verdicts))

@@ -172,3 +172,8 @@ def test_findings_command_errors(tmp_path, capsys):
     out = tmp_path / "findings.csv"
     assert cli.main(["findings", str(path), "--csv", str(out)]) == 2
     assert "no paper findings" in capsys.readouterr().err and not out.exists()
+    text = tmp_path / "notes.nc"
+    text.write_text("not netCDF")
+    assert cli.main(["findings", str(text), "--csv", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot read" in err[0] and not out.exists()
