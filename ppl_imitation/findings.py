@@ -9,12 +9,13 @@ the same run keys, so runs pair up), summarised as mean ± standard error over t
 * `"early"`: the total reward over the first quarter of the horizon;
 * `"final"`: the reward over the last window (`windowed` at the last step).
 
-Verdict of one comparison, `z = mean / SE`:
+Verdict of one comparison over `n` paired runs, `t = mean / SE`, `q` the 97.5% quantile of
+Student's t with `n - 1` degrees of freedom (2.01 for 50 runs, 3.18 for 4):
 
-* a claim `a > b` agrees when `z > 1.96`, differs when `z < -1.96`, and cannot tell
-  otherwise (a two-sided 5% test of the paired difference);
+* a claim `a > b` agrees when `t > q`, differs when `t < -q`, and cannot tell otherwise (a
+  two-sided 5% test of the paired difference);
 * a claim "`a` about as well as `b`" (`margin`, a non-inferiority test) agrees when the
-  95% interval `mean ± 1.96 SE` lies above `-margin x` the mean of `b`'s measure, differs when
+  95% interval `mean ± q SE` lies above `-margin x` the mean of `b`'s measure, differs when
   it lies below, and cannot tell when it straddles it.
 
 A finding with several comparisons agrees when all of them agree, differs when any
@@ -30,11 +31,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+import scipy.stats
 import xarray as xr
 
 AGREES, DIFFERS, CANNOT_TELL = "agrees", "differs", "cannot tell"
 MEASURES = ("total", "early", "final")
-Z = 1.959963984540054  # two-sided 5%
 ORACLE_MARGIN = 0.1  # "about as well as the Oracle": within 10% of its final reward
 
 
@@ -93,15 +94,16 @@ def compare(ds: xr.Dataset, comparison: Comparison) -> tuple[str, float, float, 
     n = d.size
     mean = float(d.mean())
     se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+    q = float(scipy.stats.t.ppf(0.975, n - 1)) if n > 1 else float("nan")  # two-sided 5%
     text = f"{comparison.a} − {comparison.b} {comparison.measure}: {mean:+.2f} ± {se:.2f} (SE, "
     text += f"{n} paired runs"
     if comparison.margin is None:
-        low, high = mean - Z * se, mean + Z * se  # NaN when n = 1: cannot tell
+        low, high = mean - q * se, mean + q * se  # NaN when n = 1: cannot tell
         verdict = AGREES if low > 0 else DIFFERS if high < 0 else CANNOT_TELL
         strength = mean / se if se > 0 else np.sign(mean) * np.inf if mean else 0.0
     else:
         bound = -comparison.margin * float(b.mean())
-        low, high = mean - Z * se, mean + Z * se
+        low, high = mean - q * se, mean + q * se
         verdict = AGREES if low > bound else DIFFERS if high < bound else CANNOT_TELL
         strength = (mean - bound) / se if se > 0 else np.inf if mean > bound else -np.inf
         text += f"; bound {bound:+.2f}"

@@ -105,10 +105,10 @@ def _paired(experiment, differences):
 @pytest.mark.parametrize(
     "differences, expected",
     [
-        ([1.0, 2.0, 3.0, 4.0], findings.AGREES),  # mean 2.5, SE 0.645: z 3.9
+        ([1.0, 2.0, 3.0, 4.0], findings.AGREES),  # mean 2.5, SE 0.645: t 3.87 > 3.18
         ([-1.0, -2.0, -3.0, -4.0], findings.DIFFERS),
-        ([1.0, -1.0, 3.0, 1.0], findings.CANNOT_TELL),  # mean 1, SE 0.816: z 1.22
-        ([2.0, 0.0, 4.0, 2.0], findings.AGREES),  # mean 2, SE 0.816: z 2.45
+        ([1.0, -1.0, 3.0, 1.0], findings.CANNOT_TELL),  # mean 1, SE 0.816: t 1.22
+        ([2.0, 0.0, 4.0, 2.0], findings.CANNOT_TELL),  # t 2.45: > 1.96, < t(3) 3.18
         ([1.5, 1.5, 1.5, 1.5], findings.AGREES),  # SE 0
     ],
 )
