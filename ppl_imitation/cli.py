@@ -1,5 +1,5 @@
 """The `ppl-imitation` command line: list, reproduce, tune, use-epsilons, merge, summarize,
-render.
+findings, render.
 
 Every failure a user can cause (bad names or values, paths that cannot be read or written,
 damaged result files, a run that will not fit in memory) prints one line
@@ -134,6 +134,12 @@ def _parser() -> argparse.ArgumentParser:
     summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     summ.add_argument("--csv", action="store_true", help="print CSV (as summary.csv) instead")
 
+    find = sub.add_parser(
+        "findings", help="the paper's findings against results.nc files: verdicts, CSV"
+    )
+    find.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
+    find.add_argument("--csv", type=Path, default=Path("results/findings.csv"), help="CSV to write")
+
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain")
     return parser
@@ -210,6 +216,15 @@ def _run(args: argparse.Namespace, progress) -> None:
     elif args.command == "use-epsilons":
         record = reproduce.install_tuned_epsilons(args.file)
         print(f"{experiments.TUNED_EPSILONS_PATH}: now uses {record['epsilons']}")
+    elif args.command == "findings":
+        from ppl_imitation import findings
+
+        verdicts = [v for path in args.results for v in findings.evaluate_all(results.load(path))]
+        if not verdicts:
+            raise ValueError("results: no paper findings for these experiments")
+        print(findings.format_table(verdicts))
+        findings.write_csv(verdicts, args.csv)
+        print(f"csv: {args.csv}")
     else:
         experiment = get_experiment(args.experiment)
         preset = experiment.testing if args.testing else experiment.default
