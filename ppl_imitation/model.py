@@ -1,7 +1,8 @@
-"""The exact joint model over `D` and `π_m` in NumPyro: the oracle of the closed form (SPEC 1.5).
+"""The exact joint model over `D` and `π_m` in NumPyro: the oracle of the closed form.
 
-The model is the joint posterior of SPEC 1.2-1.4 (Eq. 2 of Price & Boutilier 2003, with the
-"none of the above" action `⊥` of SPEC 1.3 and the `J` independent mentors of SPEC 1.4):
+The model (docs/model.md §1.5) is the joint posterior of docs/model.md §1.2-1.4 (Eq. 2 of Price &
+Boutilier 2003, with the "none of the above" action `⊥` of §1.3 and the `J` independent mentors
+of §1.4):
 
     D^{s,a}   ~ Dir(n^{s,a})        site "D",      plates states x actions, value [S, A, T]
     D_⊥^{j,s} ~ Dir(n_⊥^s)          site "D_none", plates mentors x states, value [J, S, 1, T]
@@ -14,9 +15,10 @@ The model is the joint posterior of SPEC 1.2-1.4 (Eq. 2 of Price & Boutilier 200
 `π_m` is summed out exactly by NumPyro's funsor enumeration: given `D` the mentors' actions are
 independent across mentors and states, so parallel enumeration inside the plates is exact.
 NUTS runs on `D` alone; `π_m` is recovered per posterior draw with `infer_discrete`
-(temperature 1). Mentors that pick the same observer action share its row of `D` (SPEC 1.4);
-a mentor picking `⊥` at `s` uses its own row `D_⊥^{j,s}` (each such mentor has its own unknown
-action, so `⊥` mentors do not pool, as in `posterior.joint_mentor_posterior`).
+(temperature 1). Mentors that pick the same observer action share its row of `D`
+(docs/model.md §1.4); a mentor picking `⊥` at `s` uses its own row `D_⊥^{j,s}` (each such
+mentor has its own unknown action, so `⊥` mentors do not pool, as in
+`posterior.joint_mentor_posterior`).
 
 Conventions: `S` states, `A` observer actions, `T` successor slots, `J` mentors. Data are
 counts (`observer_counts [S, A, T]`, `mentor_counts [J, S, T]`) or raw transition sequences
@@ -266,7 +268,7 @@ def imitation_model(
     observer_transitions=None,
     mentor_transitions=None,
 ):
-    """The joint model of `D` and `π_m` (SPEC 1.2-1.4), data as counts or as sequences.
+    """The joint model of `D` and `π_m` (docs/model.md §1.2-1.4), data as counts or as sequences.
 
     Shapes are checked here; values are checked by `run_nuts` and `log_density_enumerated`.
 
@@ -525,7 +527,7 @@ def log_density_enumerated(
     observer_transitions=None,
     mentor_transitions=None,
 ):
-    """`log p(D, D_⊥, H)` with `π_m` summed out by NumPyro's enumeration (SPEC 1.2-1.4).
+    """`log p(D, D_⊥, H)` with `π_m` summed out by NumPyro's enumeration (docs/model.md §1.2-1.4).
 
     `log p = Σ_{s,a} log Dir(D^{s,a}; n^{s,a}) + Σ c_o log D
            + Σ_{j,s} log Σ_a P(a) Π_t (D^{s,a}_t)^{c_m^{j,s,t}}` (+ `Σ log Dir(D_⊥; n_⊥)`),
@@ -641,7 +643,7 @@ def run_nuts(
     max_tree_depth=10,
     progress_bar=False,
 ) -> NutsResult:
-    """NUTS on `D` with `π_m` enumerated, then `π_m` per draw by `infer_discrete` (SPEC 1.5).
+    """NUTS on `D` with `π_m` enumerated, then `π_m` per draw by `infer_discrete` (§1.5).
 
     Args:
       key: PRNG key.

@@ -1,4 +1,4 @@
-"""The NumPyro oracle (`ppl_imitation.model`) against the closed form (SPEC 1.2-1.5).
+"""The NumPyro oracle (`ppl_imitation.model`) against the closed form (docs/model.md §1.2-1.5).
 
 1. The enumerated log density equals an independent NumPy mixture log density, and
    `log p(D, H) - log p(D | H)` (the coupled posterior from `posterior`) is the evidence, to
@@ -319,7 +319,7 @@ def test_log_density_matches_closed_form_float32():
 
 
 def test_log_density_without_mentor_data_reduces_to_dirichlet():
-    """No mentors, or mentors without counts: the observer-only posterior (SPEC 1.1)."""
+    """No mentors, or mentors without counts: the observer-only posterior (docs/model.md §1.1)."""
     problem = _sparse()
     D = _random_rows(np.random.default_rng(11), problem["prior"])
     log_c = np.where(problem["observer_counts"] > 0, np.log(np.where(D > 0, D, 1)), 0)

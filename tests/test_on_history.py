@@ -65,9 +65,9 @@ def test_quick_report_on_a_bebi_history(tmp_path):
     ]
     quantities = {
         "flagworld BEBI": {"mean", "var", "freq"},
-        # ⊥ (SPEC 1.3): the mentor's ⊥ rows are compared too.
+        # ⊥ (docs/model.md §1.3): the mentor's ⊥ rows are compared too.
         "flagworld-diagonal BEBI-none": {"mean", "var", "freq", "mean_none", "var_none"},
-        # Two mentors (SPEC 1.4): each mentor's marginal and the joint assignment.
+        # Two mentors (docs/model.md §1.4): each mentor's marginal and the joint assignment.
         "flagworld-two-mentors BEBI": {"mean", "var", "freq", "joint_freq"},
     }
     for record in report["oracle"]:

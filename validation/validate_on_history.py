@@ -1,14 +1,14 @@
-"""The NumPyro oracle on real histories: a BEBI run's posterior against NUTS (SPEC 1.5).
+"""The NumPyro oracle on real histories: a BEBI run's posterior against NUTS (docs/model.md §1.5).
 
     python -m validation.validate_on_history [--out results/on_history] [--quick] [--seed 0]
 
 One run of a BEBI agent of the experiment registry per `Case` gives the observer's and the
 mentors' histories: the paper's BEBI (Eq. 5 weights from 10 samples, the Oracle as mentor)
 on FlagWorld and No-South (issue 4), and, beyond the paper (issue 6), BEBI with "none of the
-above" watching the diagonal mentor (`flagworld-diagonal`, `BEBI-none`, SPEC 1.3) and BEBI
-watching two mentors at once with the exact joint assignment posterior
-(`flagworld-two-mentors`, SPEC 1.4). At a few steps `t` of the run, the counts of the first
-`t` transitions are the data of the joint model; NUTS on a subset of states
+above" watching the diagonal mentor (`flagworld-diagonal`, `BEBI-none`, docs/model.md §1.3)
+and BEBI watching two mentors at once with the exact joint assignment posterior
+(`flagworld-two-mentors`, docs/model.md §1.4). At a few steps `t` of the run, the counts of the
+first `t` transitions are the data of the joint model; NUTS on a subset of states
 (`model.run_nuts(states=...)`, exact there: the posterior factorises over states) is
 compared with the closed form (Eq. 3-4, with ⊥ or `J = 2`) on the same counts: means and
 variances of `D` (and of the mentors' ⊥ rows), `infer_discrete` frequencies of each

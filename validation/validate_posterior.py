@@ -1,4 +1,4 @@
-"""Posterior validation report: the closed form (SPEC 1.2-1.4) against the NumPyro oracle (1.5).
+"""Posterior validation report: the closed form against the NumPyro oracle (docs/model.md §1.2-1.5).
 
     python -m validation.validate_posterior [--out results/validation] [--quick] [--seed 0]
 
