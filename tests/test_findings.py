@@ -176,4 +176,4 @@ def test_findings_command_errors(tmp_path, capsys):
     text.write_text("not netCDF")
     assert cli.main(["findings", str(text), "--csv", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "cannot read" in err[0] and not out.exists()
+    assert len(err) == 1 and "not a readable netCDF file" in err[0] and not out.exists()

@@ -163,19 +163,19 @@ def test_bad_run_sizes_are_rejected(chain):
 
 
 def test_chunks_and_run_slices_leave_the_runs_unchanged():
-    # BEBI: the agent with the most state (sampled MDPs, weights, redraws every 200 steps).
-    flagworld = domains.make_domain("flagworld")
-    agent = agents.make_agent("BEBI", flagworld, resample_every=40)
+    # BEBI: the agent with the most state (sampled MDPs, weights, full redraws).
+    chain = domains.make_domain("chain")
+    agent = agents.make_agent("BEBI", chain, resample_every=40)
     key, num_runs, num_steps = jax.random.key(5), 4, 130
     whole = harness.run_many(
-        key, agent, flagworld, flagworld, num_runs=num_runs, num_steps=num_steps, chunk_steps=130
+        key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps, chunk_steps=130
     )
     done = []
     chunked = harness.run_many(
         key,
         agent,
-        flagworld,
-        flagworld,
+        chain,
+        chain,
         num_runs=num_runs,
         num_steps=num_steps,
         chunk_steps=50,  # 3 chunks, the last padded
@@ -184,10 +184,10 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
     assert done == [50, 100, 130]
     np.testing.assert_array_equal(chunked, whole)
     part = harness.run_many(
-        key, agent, flagworld, flagworld, num_runs=num_runs, num_steps=num_steps, runs=range(1, 3)
+        key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps, runs=range(1, 3)
     )
     np.testing.assert_array_equal(part, whole[1:3])
-    one = harness.run(harness.run_keys(key, num_runs)[3], agent, flagworld, flagworld, num_steps)
+    one = harness.run(harness.run_keys(key, num_runs)[3], agent, chain, chain, num_steps)
     np.testing.assert_array_equal(one, whole[3])
 
 
