@@ -50,6 +50,7 @@ nav:
       - results: api/results.md
       - plots: api/plots.md
       - testing: api/testing.md
+      - findings: api/findings.md
 
 exclude_docs: |
   *.py

@@ -396,17 +396,3 @@ def estimate_bytes(
         return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(tree))
 
     return 3 * size(carry) + size(inputs) + 4 * num_runs * num_steps
-
-
-def windowed(rewards: np.ndarray, window: int = 200) -> np.ndarray:
-    """Total reward over the last `window` steps at every step (fewer at the start).
-
-    Args:
-        rewards: [..., steps].
-    Returns:
-        float64 [..., steps]; entry `i` sums `rewards[..., max(0, i - window + 1) : i + 1]`.
-    """
-    cumulative = np.cumsum(np.asarray(rewards, np.float64), axis=-1)
-    lagged = np.zeros_like(cumulative)
-    lagged[..., window:] = cumulative[..., :-window]
-    return cumulative - lagged

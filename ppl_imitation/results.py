@@ -25,9 +25,20 @@ from typing import NamedTuple
 import numpy as np
 import xarray as xr
 
-from ppl_imitation.harness import windowed
-
 WINDOW = 200
+
+
+def windowed(rewards: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Total reward over the last `window` steps at every step (fewer at the start).
+
+    Args:
+        rewards: [..., steps].
+    Returns:
+        float64 [..., steps]; entry `i` sums `rewards[..., max(0, i - window + 1) : i + 1]`
+        (xarray's rolling sum over the step axis).
+    """
+    curve = xr.DataArray(np.asarray(rewards, np.float64))
+    return curve.rolling({curve.dims[-1]: window}, min_periods=1).sum().values
 Z95 = 1.959963984540054
 PACKAGES = ("ppl-imitation", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz")
 # netCDF encoding of every data variable: zlib with the shuffle filter.

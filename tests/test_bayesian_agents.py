@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ppl_imitation import agents, domains, harness, planning
+from ppl_imitation import agents, domains, harness, planning, results
 from ppl_imitation.agents.bayesian_exploration import BayesianExplorationState
 from tests import reference_agents
 
@@ -172,7 +172,7 @@ def test_bebi_imitating_an_oracle_beats_be_early_on_flagworld():
     flagworld = domains.make_domain("flagworld")
     key = jax.random.key(3)  # paired seeds: the same runs for both agents
     final = {
-        name: harness.windowed(
+        name: results.windowed(
             harness.run_many(
                 key,
                 agents.make_agent(name, flagworld),

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from ppl_imitation import agents, domains, harness, planning
+from ppl_imitation import agents, domains, harness, planning, results
 
 
 @pytest.fixture(scope="module")
@@ -104,12 +104,6 @@ def test_one_compiled_program_serves_every_epsilon_and_same_shaped_domain():
     assert harness._scan_many._cache_size() == before
 
 
-def test_windowed_sums_the_last_window_steps():
-    rewards = np.array([[1.0, 0.0, 2.0, 3.0, 0.0, 1.0]])
-    np.testing.assert_array_equal(harness.windowed(rewards, 3), [[1.0, 1.0, 3.0, 5.0, 5.0, 4.0]])
-    np.testing.assert_array_equal(harness.windowed(rewards, 10), np.cumsum(rewards, axis=1))
-
-
 def test_oracle_reaches_the_exact_long_run_reward_on_flagworld():
     flagworld = domains.make_domain("flagworld")
     agent = agents.make_agent("Oracle", flagworld)
@@ -118,7 +112,7 @@ def test_oracle_reaches_the_exact_long_run_reward_on_flagworld():
         jax.random.key(4), agent, flagworld, flagworld, num_runs=num_runs, num_steps=num_steps
     )
     # The Oracle's curve climbs from 0 over the first 200 steps.
-    curve = harness.windowed(rewards).mean(axis=0)
+    curve = results.windowed(rewards).mean(axis=0)
     assert curve[0] < 0.1 * curve[-1] and curve[199] > 0.8 * curve[-1]
     # Reward per 200 steps after the burn-in, one estimate per run; tolerance from their SE.
     per_run = rewards[:, burn_in:].sum(axis=1) * 200 / (num_steps - burn_in)
@@ -132,7 +126,7 @@ def test_oracle_reaches_the_exact_long_run_reward_on_flagworld():
 def test_egps_learns_chain_better_than_acting_at_random(chain):
     key = jax.random.key(9)
     final = {
-        epsilon: harness.windowed(
+        epsilon: results.windowed(
             harness.run_many(
                 key,
                 agents.make_agent("EGPS", chain, epsilon=epsilon),

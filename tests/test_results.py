@@ -225,3 +225,12 @@ def test_merge_messages_show_plain_values(tmp_path):
     with pytest.raises(ValueError) as error:
         results.merge(loaded)
     assert str(error.value) == "datasets: seed differs (0 vs 1)"
+
+
+def test_windowed_sums_the_last_window_steps():
+    rewards = np.array([[1.0, 0.0, 2.0, 3.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(results.windowed(rewards, 3), [[1.0, 1.0, 3.0, 5.0, 5.0, 4.0]])
+    np.testing.assert_array_equal(results.windowed(rewards, 10), np.cumsum(rewards, axis=1))
+    many = np.random.default_rng(0).integers(0, 3, (2, 3, 500)).astype(float)
+    expected = [[np.convolve(row, np.ones(200))[:500] for row in run] for run in many]
+    np.testing.assert_array_equal(results.windowed(many), expected)
