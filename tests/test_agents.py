@@ -1,4 +1,4 @@
-"""Agents: lockstep with the NumPy reference (issue 3, test 4), action choice, the registry."""
+"""Agents: lockstep with the NumPy reference, action choice, the registry."""
 
 import jax
 import jax.numpy as jnp

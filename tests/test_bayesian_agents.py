@@ -1,4 +1,4 @@
-"""BE, BEBI, EGBI, EGNBI (issue 4, tests 1-4), PSRL and PSBI (issue 6): lockstep with the NumPy
+"""BE, BEBI, EGBI, EGNBI, PSRL and PSBI: lockstep with the NumPy
 reference, VPI by hand, imitation of an Oracle beats BE early, BEBI without mentor observations
 is BE."""
 

@@ -1,4 +1,4 @@
-"""Beyond the paper (issue 6): posterior sampling (PSRL, PSBI), several mentors (docs/model.md
+"""Beyond the paper: posterior sampling (PSRL, PSBI), several mentors (docs/model.md
 §1.4), heterogeneous actions (docs/model.md §1.3)."""
 
 import jax

@@ -4,7 +4,7 @@
 
 One run of a BEBI agent of the experiment registry per `Case` gives the observer's and the
 mentors' histories: the paper's BEBI (Eq. 5 weights from 10 samples, the Oracle as mentor)
-on FlagWorld and No-South (issue 4), and, beyond the paper (issue 6), BEBI with "none of the
+on FlagWorld and No-South, and, beyond the paper, BEBI with "none of the
 above" watching the diagonal mentor (`flagworld-diagonal`, `BEBI-none`, docs/model.md §1.3)
 and BEBI watching two mentors at once with the exact joint assignment posterior
 (`flagworld-two-mentors`, docs/model.md §1.4). At a few steps `t` of the run, the counts of the
