@@ -80,11 +80,14 @@ def test_sigint_keeps_finished_agents_and_resume_completes_the_same_outputs(
 ):
     folder = tmp_path / "chain"
     before = _previous_outputs(folder)
+    # No compile cache, so that the agents after Oracle are still compiling when the signal
+    # comes (with a warm cache the whole testing preset can end before it).
     process = subprocess.Popen(
         _command("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env=dict(os.environ, PPL_IMITATION_CACHE=""),
     )
     part = folder / reproduce.PARTS / "Oracle.nc"
     deadline = time.monotonic() + 300
