@@ -430,33 +430,44 @@ def _log_dirichlet(key, concentration):
 def _log_gamma(key, alpha):
     """``log G``, ``G ~ Gamma(alpha, 1)`` elementwise (exact; Marsaglia & Tsang 2000).
 
-    Vectorised rejection: every round proposes for all elements and keeps the first accepted
-    proposal, until all are accepted (a few rounds at acceptance >= 0.95). On CPU this is
-    about 5x faster than ``jax.random.loggamma`` (whose rejection loop runs per element, with
-    a key split per element) for 5·10^4 to 3·10^5 draws, and as fast for a few hundred.
-    ``alpha < 1`` is boosted: ``log G(alpha) = log G(alpha + 1) + log(U) / alpha``. The
-    acceptance test is written in ``log v = 3 log1p(c x)``, which the log-space draw needs.
+    Vectorised rejection: a first round proposes for every element; each later round
+    proposes for (at most ``n // 16 + 64`` of) the elements not yet accepted, gathered into a
+    small buffer, until all are accepted. Acceptance is at least 0.95 per proposal, so the
+    later rounds cost a few percent of the first; about 5x faster on CPU than
+    ``jax.random.loggamma`` (a rejection loop per element, with a key split per element) for
+    10^4 to 10^6 draws. ``alpha < 1`` is boosted: ``log G(alpha) = log G(alpha + 1) +
+    log(U) / alpha``. The acceptance test is written in ``log v = 3 log1p(c x)``, which the
+    log-space draw needs. Round ``i`` draws its uniforms with ``fold_in(key, i)``.
     """
     shape, alpha = alpha.shape, alpha.reshape(-1)  # flat draws compile several times faster
+    num = alpha.shape[0]
     boost = alpha < 1
     d = jnp.where(boost, alpha + 1, alpha) - 1 / 3
     c = jax.lax.rsqrt(9 * d)
 
-    def round_(state):
-        i, done, log_g = state
-        # One draw per round: the normal proposal, the acceptance uniform and the boost
-        # uniform (independent of the acceptance, so it may come from the same round).
+    def propose(i, alpha, boost, d, c):
+        # The normal proposal, the acceptance uniform and the boost uniform (independent of
+        # the acceptance, so it may come from the same round).
         u = jax.random.uniform(jax.random.fold_in(key, i), (3,) + alpha.shape, alpha.dtype)
         x = ndtri(u[0])
         valid = c * x > -1
         log_v = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
         accept = valid & (jnp.log(u[1]) < 0.5 * x * x + d * (log_v - jnp.expm1(log_v)))
         log_boost = jnp.where(boost, jnp.log1p(-u[2]) / alpha, 0)
-        proposal = jnp.log(d) + log_v + log_boost
-        return i + 1, done | accept, jnp.where(accept & ~done, proposal, log_g)
+        return accept, jnp.log(d) + log_v + log_boost
 
-    start = (0, jnp.zeros(alpha.shape, bool), jnp.zeros_like(alpha))
-    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, start)
+    done, log_g = propose(0, alpha, boost, d, c)
+    capacity = min(num, num // 16 + 64)
+
+    def round_(state):
+        i, done, log_g = state
+        index = jnp.nonzero(~done, size=capacity, fill_value=num)[0]  # `num`: no element
+        params = (x.at[index].get(mode="fill", fill_value=1) for x in (alpha, boost, d, c))
+        accept, proposal = propose(i, *params)
+        log_g = log_g.at[index].set(jnp.where(accept, proposal, 0), mode="drop")
+        return i + 1, done.at[index].set(accept, mode="drop"), log_g
+
+    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, (1, done, log_g))
     return log_g.reshape(shape)
 
 
