@@ -459,15 +459,25 @@ def _log_gamma(key, alpha):
     done, log_g = propose(0, alpha, boost, d, c)
     capacity = min(num, num // 16 + 64)
 
-    def round_(state):
+    def retry(state):
+        # The elements not yet accepted (at most `capacity` of them; `num`: no element),
+        # gathered once, then proposed for in rounds on that small buffer alone.
         i, done, log_g = state
-        index = jnp.nonzero(~done, size=capacity, fill_value=num)[0]  # `num`: no element
-        params = (x.at[index].get(mode="fill", fill_value=1) for x in (alpha, boost, d, c))
-        accept, proposal = propose(i, *params)
-        log_g = log_g.at[index].set(jnp.where(accept, proposal, 0), mode="drop")
-        return i + 1, done.at[index].set(accept, mode="drop"), log_g
+        index = jnp.nonzero(~done, size=capacity, fill_value=num)[0]
+        params = tuple(x.at[index].get(mode="fill", fill_value=1) for x in (alpha, boost, d, c))
 
-    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), round_, (1, done, log_g))
+        def round_(sub):
+            i, sub_done, sub_log_g = sub
+            accept, proposal = propose(i, *params)
+            take = accept & ~sub_done
+            return i + 1, sub_done | accept, jnp.where(take, proposal, sub_log_g)
+
+        sub = (i, index == num, jnp.zeros(capacity, alpha.dtype))
+        i, sub_done, sub_log_g = jax.lax.while_loop(lambda sub: ~jnp.all(sub[1]), round_, sub)
+        done = done.at[index].set(sub_done, mode="drop")
+        return i, done, log_g.at[index].set(sub_log_g, mode="drop")
+
+    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), retry, (1, done, log_g))
     return log_g.reshape(shape)
 
 
