@@ -254,6 +254,11 @@ def _start_many(keys, agent, world, num_steps):
     return jax.vmap(lambda key: _start(key, agent, world, num_steps))(keys)
 
 
+@jax.jit
+def _internals(agent, carry):
+    return jax.vmap(agent.internals)(carry.agent_state)
+
+
 @functools.partial(jax.jit, donate_argnums=2)
 def _scan_many(agent, world, carry, inputs, steps):
     """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk].
@@ -303,7 +308,7 @@ def run_many(
     runs: range | None = None,
     shard: bool = True,
     chunk_steps: int | None = None,
-    on_chunk: Callable[[int], None] | None = None,
+    on_chunk: Callable[[int, Callable[[], dict]], None] | None = None,
 ) -> np.ndarray:
     """Rewards [len(runs), num_steps] of runs, run `i` keyed `run_keys(key, num_runs)[i]`.
 
@@ -316,8 +321,10 @@ def run_many(
         shard: split the runs over all local devices (`jax.local_devices()`: the GPUs, or the
             CPU's host devices, see `docs/protocol.md`); False: one device.
         chunk_steps: steps per compiled call (default `CHUNK_STEPS`); the scan returns to
-            Python between chunks, where `on_chunk(steps_done)` is called and a
-            KeyboardInterrupt stops the run.
+            Python between chunks, where `on_chunk(steps_done, internals)` is called and a
+            KeyboardInterrupt stops the run. `internals()` gives the agent's record of its
+            state (`agent.internals`) in every run after `steps_done` steps, NumPy arrays
+            [len(runs), ...]: the opt-in way to see inside the agents of a run.
 
     The compiled programs are cached per agent structure, domain shapes, number of runs and
     chunk length (not per ε or domain values).
@@ -343,24 +350,21 @@ def run_many(
         keys = jax.device_put(keys, sharding)
     world = make_world(learner, mentor)
     carry, inputs = _wait(_start_many(keys, agent, world, num_steps))
-    # The last chunk is padded with copies of the last step's inputs; its extra steps are
-    # computed and dropped (one chunk length, one compiled program).
-    num_chunks = -(-num_steps // chunk_steps)
-    extra = num_chunks * chunk_steps - num_steps
-    if extra:
-        inputs = jax.tree.map(
-            lambda x: jnp.concatenate([x, jnp.repeat(x[:, -1:], extra, axis=1)], axis=1), inputs
-        )
+
+    def internals() -> dict[str, np.ndarray]:
+        return {k: np.asarray(v)[: len(runs)] for k, v in _internals(agent, carry).items()}
+
     rewards = []
-    for c in range(num_chunks):
-        steps = slice(c * chunk_steps, (c + 1) * chunk_steps)
+    for start in range(0, num_steps, chunk_steps):
+        # Every chunk but a shorter last one has one length: one compiled program.
+        steps = slice(start, min(start + chunk_steps, num_steps))
         chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
         indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
         carry, r = _wait(_scan_many(agent, world, carry, chunk, indices))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
-            on_chunk(min((c + 1) * chunk_steps, num_steps))
-    return np.concatenate(rewards, axis=1)[: len(runs), :num_steps]
+            on_chunk(steps.stop, internals)
+    return np.concatenate(rewards, axis=1)[: len(runs)]
 
 
 def _wait(tree):

@@ -43,6 +43,15 @@ def bellman_sweep(probs, reward, succ, values, gamma) -> jax.Array:
     return jnp.max(q_values(probs, reward, succ, values, gamma), axis=-1)
 
 
+def bellman_sweeps(probs, reward, succ, values, gamma, num_sweeps: int) -> jax.Array:
+    """`values [S]` after `num_sweeps` (static) synchronous Bellman sweeps (`bellman_sweep`)."""
+
+    def body(_, values):
+        return bellman_sweep(probs, reward, succ, values, gamma)
+
+    return lax.fori_loop(0, num_sweeps, body, values)
+
+
 def value_iteration(
     probs, reward, succ, gamma, *, tol: float = 1e-6, max_iters: int = 100_000
 ) -> tuple[jax.Array, jax.Array]:

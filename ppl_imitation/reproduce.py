@@ -72,8 +72,9 @@ class Progress:
             raise KeyboardInterrupt
 
     @contextlib.contextmanager
-    def bar(self, label: str, steps: int) -> Iterator[Callable[[int], None]]:
-        """A bar over `steps` steps; yields the `on_chunk(steps_done)` callback."""
+    def bar(self, label: str, steps: int) -> Iterator[Callable[[int, Callable], None]]:
+        """A bar over `steps` steps; yields the `on_chunk(steps_done, internals)` callback
+        of `harness.run_many`."""
         with tqdm.tqdm(
             total=steps,
             desc=label,
@@ -83,7 +84,7 @@ class Progress:
             mininterval=0,  # chunks come about once a second
         ) as bar:
 
-            def on_chunk(done: int) -> None:
+            def on_chunk(done: int, internals: Callable | None = None) -> None:
                 bar.update(done - bar.n)
                 self.check()
 
@@ -512,10 +513,9 @@ def none_weight_map(
     if learner.grid is None:
         raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
     carry, _ = harness.rollout(run_key, agent, learner, mentor, steps)
-    posterior = carry.agent_state.posterior
-    visits = np.asarray(posterior.mentor_counts).sum(-1)
-    visits = visits if visits.ndim == 1 else visits.sum(0)
-    none_weight = np.asarray(posterior.weights)[:, -1]
+    internals = agent.internals(carry.agent_state)
+    visits = np.asarray(internals["mentor_counts"]).sum((0, -1))
+    none_weight = np.asarray(internals["weights"])[:, -1]
     values = plots.cell_map(learner, none_weight, visits)
     plots.plot_cell_map(
         learner,

@@ -26,6 +26,7 @@ from ppl_imitation.agents import (
     FullSweep,
     ImplicitImitation,
     Oracle,
+    PosteriorSampling,
     PrioritizedSweep,
 )
 from ppl_imitation.agents.base import TIE_RTOL
@@ -248,15 +249,18 @@ def myopic_vpi(q: np.ndarray) -> np.ndarray:
 
 
 class ReferenceBayesianExploration:
-    """BE (BEBI with imitation; PSRL, PSBI with one held sample): sampled MDPs, PS in each,
-    argmax E[Q] + VPI; keys as in JAX."""
+    """BE (BEBI with imitation): sampled MDPs, PS in each, argmax E[Q] + VPI; keys as in JAX.
+
+    With `num_mdps = 1` and `hold_sample` it is PSRL (PSBI with imitation): VPI is 0, so the
+    action is greedy in the one sample; the sample is held between redraws (no row redraws),
+    every draw is solved, and the update key splits in two."""
 
     def __init__(self, domain: Domain, key_init, posterior, num_mdps, resample_every,
                  redraw_sweeps, ps_backups, ps_threshold, hold_sample=False):  # fmt: skip
         self.domain, self.posterior, self.num_mdps = domain, posterior, num_mdps
         self.resample_every, self.redraw_sweeps = resample_every, redraw_sweeps
         self.ps_backups, self.ps_threshold = ps_backups, ps_threshold
-        self.hold_sample = hold_sample  # PSRL / PSBI: no row redraws; every draw solved
+        self.hold_sample = hold_sample
         self.models = posterior.sample_all(key_init, num_mdps)  # [M, S, A, T]
         self.values = np.zeros((num_mdps, domain.succ.shape[0]))
         self.priority = np.array([initial_priority(domain, model) for model in self.models])
@@ -287,12 +291,16 @@ class ReferenceBayesianExploration:
 
     def update(self, key, s, a, slot, observer_valid, mentors) -> None:
         d = self.domain
-        key_posterior, key_rows, key_redraw = jax.random.split(key, 3)
+        if self.hold_sample:
+            key_posterior, key_redraw = jax.random.split(key)
+        else:
+            key_posterior, key_rows, key_redraw = jax.random.split(key, 3)
         states, refresh = self.posterior.observe(key_posterior, s, a, slot, observer_valid, mentors)
-        row_keys = jax.random.split(key_rows, 2)  # the observer's state, then the mentor's
-        for c, (state, changed) in enumerate(zip(states, refresh, strict=True)):
-            if changed and not self.hold_sample:
-                self.models[:, state] = self.posterior.sample(row_keys[c], state, self.num_mdps)
+        if not self.hold_sample:
+            row_keys = jax.random.split(key_rows, 2)  # the observer's state, then the mentor's
+            for c, (state, changed) in enumerate(zip(states, refresh, strict=True)):
+                if changed:
+                    self.models[:, state] = self.posterior.sample(row_keys[c], state, self.num_mdps)
         for i, model in enumerate(self.models):
             backup = reference.greedy_backup(model, d.reward, d.succ, d.gamma)
             self.values[i], self.priority[i] = sweep_after_step(
@@ -406,17 +414,18 @@ def reference_agent(agent, learner: Domain, key_init):
             ps_threshold=float(agent.planner.threshold),
             posterior=_reference_posterior(agent.posterior, learner),
         )
-    if isinstance(agent, BayesianExploration):
+    if isinstance(agent, BayesianExploration | PosteriorSampling):
+        held = isinstance(agent, PosteriorSampling)
         return ReferenceBayesianExploration(
             learner,
             key_init,
             _reference_posterior(agent.posterior, learner),
-            num_mdps=agent.num_mdps,
+            num_mdps=1 if held else agent.num_mdps,
             resample_every=int(agent.resample_every),
             redraw_sweeps=agent.redraw_sweeps,
             ps_backups=agent.planner.num_backups,
             ps_threshold=float(agent.planner.threshold),
-            hold_sample=agent.hold_sample,
+            hold_sample=held,
         )
     if isinstance(agent, ImplicitImitation):
         return ReferenceImplicitImitation(

@@ -58,7 +58,8 @@ def test_agent_matches_numpy_reference_in_lockstep(agent_name, domain_name, sett
     np.testing.assert_array_equal(trajectory.obs.a, ref.a)
     np.testing.assert_array_equal(trajectory.r, ref.r)
     # float32 JAX against float64 NumPy, on the same float32 Dirichlet draws.
-    np.testing.assert_allclose(_values(carry.agent_state), ref.agent.values, rtol=1e-5, atol=1e-5)
+    values = _values(carry.agent_state).reshape(ref.agent.values.shape)  # PSRL, PSBI: [S]
+    np.testing.assert_allclose(values, ref.agent.values, rtol=1e-5, atol=1e-5)
     state = carry.agent_state
     np.testing.assert_array_equal(state.posterior.observer_counts, ref.agent.counts)
     if agent_name not in ("BE", "PSRL"):

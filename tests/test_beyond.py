@@ -76,10 +76,10 @@ def test_psrl_holds_its_sample_between_redraws():
     carry_30 = harness.rollout(jax.random.key(2), psrl, chain, None, 30)[0]
     init = psrl.init(jax.random.split(jax.random.split(jax.random.key(2), 3)[2], 3)[0],
                      agents.make_knowledge(chain))  # fmt: skip
-    np.testing.assert_array_equal(carry_29.agent_state.models, init.models)
-    assert np.abs(carry_30.agent_state.models - init.models).max() > 1e-3
+    np.testing.assert_array_equal(carry_29.agent_state.model, init.model)
+    assert np.abs(carry_30.agent_state.model - init.model).max() > 1e-3
     assert carry_29.agent_state.posterior.observer_counts.sum() == 29  # still counting
-    assert psrl.num_mdps == 1 and psrl.hold_sample
+    assert isinstance(psrl, agents.PosteriorSampling)
 
 
 def test_psbi_without_mentor_observations_is_psrl():
@@ -94,9 +94,9 @@ def test_psbi_without_mentor_observations_is_psrl():
     for mentor in (never_valid, None):
         carry, trajectory = harness.rollout(key, psbi, chain, mentor, steps)
         np.testing.assert_array_equal(trajectory.obs.a, psrl_trajectory.obs.a)
-        np.testing.assert_array_equal(carry.agent_state.models, psrl_carry.agent_state.models)
+        np.testing.assert_array_equal(carry.agent_state.model, psrl_carry.agent_state.model)
         np.testing.assert_array_equal(
-            carry.agent_state.sweeps.values, psrl_carry.agent_state.sweeps.values
+            carry.agent_state.sweep.values, psrl_carry.agent_state.sweep.values
         )
     assert len(set(np.asarray(psrl_trajectory.obs.a))) == 2  # both actions tried
 
@@ -110,7 +110,8 @@ def test_posterior_sampling_agents_in_the_registry():
         "ps_threshold": 1e-3,
     }
     psbi = agents.make_agent("PSBI", chain, mentor_likelihood="exact", resample_every=7)
-    assert (psbi.name, psbi.num_mdps, psbi.resample_every, psbi.hold_sample) == ("PSBI", 1, 7, True)
+    assert isinstance(psbi, agents.PosteriorSampling)
+    assert (psbi.name, psbi.resample_every) == ("PSBI", 7)
     assert psbi.posterior == agents.DynamicsPosterior(
         imitation=True, mentor_likelihood="exact", num_likelihood_samples=10, coupled=True
     )

@@ -164,7 +164,12 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
     whole = harness.run_many(
         key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps, chunk_steps=130
     )
-    done = []
+    done, internals = [], []
+
+    def on_chunk(steps_done, record):
+        done.append(steps_done)
+        internals.append(record())
+
     chunked = harness.run_many(
         key,
         agent,
@@ -172,11 +177,26 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
         chain,
         num_runs=num_runs,
         num_steps=num_steps,
-        chunk_steps=50,  # 3 chunks, the last padded
-        on_chunk=done.append,
+        chunk_steps=50,  # 3 chunks, the last shorter
+        on_chunk=on_chunk,
     )
     assert done == [50, 100, 130]
     np.testing.assert_array_equal(chunked, whole)
+    # The record after each chunk is the agent's state after that many steps: its observer
+    # counts are those of the run's own transitions, counted here from a rollout.
+    run_key = harness.run_keys(key, num_runs)[2]
+    for steps_done, record in zip(done, internals, strict=True):
+        carry, trajectory = harness.rollout(run_key, agent, chain, chain, steps_done)
+        obs = jax.tree.map(np.asarray, trajectory.obs)
+        counts = np.zeros(chain.prior.shape)
+        np.add.at(counts, (obs.s, obs.a, obs.slot), obs.observer_valid)
+        np.testing.assert_array_equal(record["observer_counts"][2], counts)
+        expected = agent.internals(carry.agent_state)
+        assert record.keys() == expected.keys() == {
+            "observer_counts", "mentor_counts", "weights", "values"
+        }
+        for name, value in expected.items():
+            np.testing.assert_array_equal(record[name][2], value, err_msg=name)
     part = harness.run_many(
         key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps, runs=range(1, 3)
     )

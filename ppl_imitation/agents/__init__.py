@@ -27,6 +27,12 @@ from ppl_imitation.agents.bayesian_exploration import (
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 from ppl_imitation.agents.implicit_imitation import ImplicitImitation, ImplicitImitationState
 from ppl_imitation.agents.oracle import Oracle, OracleState
+from ppl_imitation.agents.posterior_sampling import (
+    REDRAW_SWEEPS,
+    RESAMPLE_EVERY,
+    PosteriorSampling,
+    PosteriorSamplingState,
+)
 from ppl_imitation.agents.posterior_mean import EpsilonGreedy, EpsilonGreedyState
 from ppl_imitation.domains import Domain
 from ppl_imitation.posterior import METHODS
@@ -48,6 +54,8 @@ __all__ = [
     "Observation",
     "Oracle",
     "OracleState",
+    "PosteriorSampling",
+    "PosteriorSamplingState",
     "PosteriorState",
     "PrioritizedSweep",
     "agent_settings",
@@ -60,12 +68,6 @@ __all__ = [
 ]
 
 
-# Posterior sampling (beyond the paper): a fresh sample every 10 steps (**reconstructed**:
-# Strens 2000 redraws each episode or every fixed number of steps; on FlagWorld, 4 runs x
-# 2000 steps, holding a sample for 50 or 200 steps left PSRL near 0 reward, 10 steps did
-# about as well as BE), solved by 500 sweeps from the previous values (γ^500 < 0.007 at 0.99).
-PSRL_RESAMPLE_EVERY = 10
-PSRL_REDRAW_SWEEPS = 500
 
 
 def _check_epsilon(epsilon: float) -> float:
@@ -91,7 +93,7 @@ def _check_flag(name: str, value: bool) -> bool:
 EPSILON = {"epsilon": 0.1}
 PRIORITIZED_SWEEPING = {"ps_backups": 10, "ps_threshold": 1e-3}
 EXPLORATION = {"num_mdps": 5, "resample_every": 200, "redraw_sweeps": 1}
-POSTERIOR_SAMPLING = {"resample_every": PSRL_RESAMPLE_EVERY, "redraw_sweeps": PSRL_REDRAW_SWEEPS}
+POSTERIOR_SAMPLING = {"resample_every": RESAMPLE_EVERY, "redraw_sweeps": REDRAW_SWEEPS}
 IMITATION = {
     "mentor_likelihood": "sampled",
     "num_likelihood_samples": 10,
@@ -133,18 +135,28 @@ def _imitation_posterior(settings: dict) -> DynamicsPosterior:
     )
 
 
+def _sampled_mdps(settings: dict) -> dict:
+    """The settings that BE/BEBI and PSRL/PSBI share, checked."""
+    return {
+        "planner": _prioritized_sweep(settings),
+        "resample_every": _check_int("resample_every", settings["resample_every"], 1),
+        "redraw_sweeps": _check_int("redraw_sweeps", settings["redraw_sweeps"], 0),
+    }
+
+
 def _bayesian_exploration(
-    name: str, posterior: DynamicsPosterior, settings: dict, *, num_mdps=None, hold_sample=False
+    name: str, posterior: DynamicsPosterior, settings: dict
 ) -> BayesianExploration:
     return BayesianExploration(
         name=name,
         posterior=posterior,
-        planner=_prioritized_sweep(settings),
-        num_mdps=_check_int("num_mdps", settings["num_mdps"] if num_mdps is None else num_mdps, 1),
-        resample_every=_check_int("resample_every", settings["resample_every"], 1),
-        redraw_sweeps=_check_int("redraw_sweeps", settings["redraw_sweeps"], 0),
-        hold_sample=hold_sample,
+        num_mdps=_check_int("num_mdps", settings["num_mdps"], 1),
+        **_sampled_mdps(settings),
     )
+
+
+def _posterior_sampling(name: str, posterior: DynamicsPosterior, settings: dict):
+    return PosteriorSampling(name=name, posterior=posterior, **_sampled_mdps(settings))
 
 
 def _epsilon_greedy(name: str, planner, settings: dict, posterior=None) -> EpsilonGreedy:
@@ -217,16 +229,12 @@ AGENTS: dict[str, AgentSpec] = {
     "PSRL": AgentSpec(
         "One sampled MDP, held and solved between redraws, greedy (Strens 2000).",
         POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING,
-        lambda _, s: _bayesian_exploration(
-            "PSRL", DynamicsPosterior(), s, num_mdps=1, hold_sample=True
-        ),
+        lambda _, s: _posterior_sampling("PSRL", DynamicsPosterior(), s),
     ),
     "PSBI": AgentSpec(
         "PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
         POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | IMITATION,
-        lambda _, s: _bayesian_exploration(
-            "PSBI", _imitation_posterior(s), s, num_mdps=1, hold_sample=True
-        ),
+        lambda _, s: _posterior_sampling("PSBI", _imitation_posterior(s), s),
     ),
 }
 

@@ -8,6 +8,11 @@ It has three pure methods, each taking its key first:
     init(key, knowledge) -> state                  # a NamedTuple
     act(key, state, knowledge, s_t) -> a_t         # int32 scalar
     update(key, state, knowledge, obs) -> state    # after the step's transitions
+    internals(state) -> dict[str, array]           # the public record of the state
+
+`internals` is what an agent shows of itself (counts, weights, values): the harness hands it
+out on request (`harness.run_many`'s `on_chunk`), so that nothing outside an agent reads its
+state's fields.
 
 Planners are small pytrees too: `planner(sweep, probs, knowledge, s) -> sweep` plans in the
 model `probs [S, A, T]` from the state `s` just left (`FullSweep`, `PrioritizedSweep`); an
@@ -118,6 +123,8 @@ class Agent(Protocol):
     def update(
         self, key: jax.Array, state: NamedTuple, knowledge: Knowledge, obs: Observation
     ) -> NamedTuple: ...
+
+    def internals(self, state: NamedTuple) -> dict[str, jax.Array]: ...
 
 
 def static(default=dataclasses.MISSING):

@@ -1,5 +1,5 @@
 """BE and BEBI (docs/agents.md §3): Bayesian exploration by myopic VPI (Dearden, Friedman & Andre
-1999); PSRL and PSBI: posterior sampling (Strens 2000), the same agent with one held sample.
+1999).
 
 The agent's Q-value distribution at `s` is given by `M` MDPs (default 5) sampled from its
 posterior (`dynamics.DynamicsPosterior`: observer only for BE, the imitation posterior for
@@ -12,12 +12,6 @@ of `a` in sampled MDP `i`; `E[Q(s, a)]` is its mean over `i`.
   MDP's values repaired by prioritized sweeping from that state (`base.plan`). Every
   `resample_every` steps all rows of all MDPs are redrawn, followed by `redraw_sweeps`
   synchronous Bellman sweeps of each MDP's values.
-* Posterior sampling (`hold_sample`, PSRL on the observer posterior, PSBI on the imitation
-  posterior): `M = 1`, where myopic VPI is identically 0, so the action is greedy in the one
-  sampled MDP. The sample is held between full redraws (no row redraws after a step; the
-  posterior still counts every transition), and every draw, the first included, is solved by
-  `redraw_sweeps` Bellman sweeps started from the previous values; between redraws
-  prioritized sweeping keeps refining the values of the held sample.
 
 Keys: `init` draws the first MDPs with its key. `update` splits its key into
 `key_posterior, key_rows, key_redraw`; `key_rows` splits into one key per changed state
@@ -84,16 +78,13 @@ class BayesianExploration:
     """Myopic-VPI action choice on `num_mdps` MDPs sampled from `posterior`.
 
     Fields:
-        name: "BE", "BEBI", "PSRL" or "PSBI" (for display).
+        name: "BE" or "BEBI" (for display).
         posterior: observer only (BE) or with imitation (BEBI).
         planner: the prioritized sweeping of each sampled MDP.
         num_mdps: `M`, the sampled MDPs (Dearden et al.: 5).
         resample_every: steps between full redraws (**reconstructed**: 200).
         redraw_sweeps: Bellman sweeps of each MDP's values after a full redraw
-            (**reconstructed**: 1 for BE).
-        hold_sample: keep the sampled MDPs between full redraws and solve each draw, the
-            first included (posterior sampling); False (BE): redraw the rows of every
-            changed state after each step.
+            (**reconstructed**: 1).
     """
 
     name: str = static()
@@ -102,16 +93,12 @@ class BayesianExploration:
     num_mdps: int = static(5)
     resample_every: int = 200
     redraw_sweeps: int = static(1)
-    hold_sample: bool = static(False)
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> BayesianExplorationState:
-        """MDPs drawn from the prior with `key`; values 0 (`base.initial_sweep`), then
-        swept `redraw_sweeps` times with `hold_sample`."""
+        """MDPs drawn from the prior with `key`; values 0 (`base.initial_sweep`)."""
         posterior = self.posterior.init(knowledge)
         models = self.posterior.sample_all(key, posterior, knowledge, self.num_mdps)
         sweeps = jax.vmap(initial_sweep, in_axes=(None, 0))(knowledge, models)
-        if self.hold_sample:
-            sweeps = sweeps._replace(values=self._sweep(sweeps.values, models, knowledge))
         return BayesianExplorationState(posterior=posterior, models=models, sweeps=sweeps)
 
     def q_samples(
@@ -139,12 +126,10 @@ class BayesianExploration:
         posterior, states, refresh = self.posterior.observe(
             key_posterior, state.posterior, knowledge, obs
         )
-        models = state.models
-        if not self.hold_sample:
-            num_keys = max(MIN_ROW_KEYS, states.shape[0])
-            keys = jax.random.split(key_rows, num_keys)[: states.shape[0]]
-            rows = self.posterior.sample(keys, posterior, knowledge, states, self.num_mdps)
-            models = jax.vmap(set_rows, in_axes=(0, None, None, 1))(models, states, refresh, rows)
+        num_keys = max(MIN_ROW_KEYS, states.shape[0])
+        keys = jax.random.split(key_rows, num_keys)[: states.shape[0]]
+        rows = self.posterior.sample(keys, posterior, knowledge, states, self.num_mdps)
+        models = jax.vmap(set_rows, in_axes=(0, None, None, 1))(state.models, states, refresh, rows)
         sweeps = jax.vmap(plan, in_axes=(None, 0, 0, None, None, None))(
             self.planner, state.sweeps, models, knowledge, states, refresh
         )
@@ -158,23 +143,19 @@ class BayesianExploration:
             state,
         )
 
+    def internals(self, state: BayesianExplorationState) -> dict[str, jax.Array]:
+        """The posterior's (`DynamicsPosterior.internals`) and `values [M, S]`."""
+        return self.posterior.internals(state.posterior) | {"values": state.sweeps.values}
+
     def _redraw(
         self, key: jax.Array, state: BayesianExplorationState, knowledge: Knowledge
     ) -> BayesianExplorationState:
         """Every row of every MDP redrawn; each MDP's values swept `redraw_sweeps` times."""
         models = self.posterior.sample_all(key, state.posterior, knowledge, self.num_mdps)
-        values = self._sweep(state.sweeps.values, models, knowledge)
+        def sweeps(model, values):
+            return planning.bellman_sweeps(
+                model, knowledge.reward, knowledge.succ, values, knowledge.gamma, self.redraw_sweeps
+            )
+
+        values = jax.vmap(sweeps)(models, state.sweeps.values)
         return state._replace(models=models, sweeps=state.sweeps._replace(values=values))
-
-    def _sweep(self, values: jax.Array, models: jax.Array, knowledge: Knowledge) -> jax.Array:
-        """`values [M, S]` after `redraw_sweeps` Bellman sweeps in each of `models`."""
-
-        def sweep(values, model):
-            def body(_, values):
-                return planning.bellman_sweep(
-                    model, knowledge.reward, knowledge.succ, values, knowledge.gamma
-                )
-
-            return jax.lax.fori_loop(0, self.redraw_sweeps, body, values)
-
-        return jax.vmap(sweep)(values, models)

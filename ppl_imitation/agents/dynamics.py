@@ -135,6 +135,18 @@ class DynamicsPosterior:
         state = PosteriorState(observer_counts, mentor_counts, weights)
         return state, states, jnp.concatenate([jnp.ones(1, bool), m_valid])
 
+    def internals(self, state: PosteriorState) -> dict[str, jax.Array]:
+        """`observer_counts [S, A, T]`; with imitation also `mentor_counts [J, S, T]` and
+        `weights` (`[S, A']`, the joint `[S, A', ..., A']` for `J >= 2`)."""
+        if not self.imitation:
+            return {"observer_counts": state.observer_counts}
+        mentor_counts = state.mentor_counts
+        return {
+            "observer_counts": state.observer_counts,
+            "mentor_counts": mentor_counts[None] if mentor_counts.ndim == 2 else mentor_counts,
+            "weights": state.weights,
+        }
+
     def mean(self, state: PosteriorState, knowledge: Knowledge, states: jax.Array) -> jax.Array:
         """The posterior mean rows [C, A, T] of `states [C]` (Eq. 3's mixture mean)."""
         if not self.imitation:

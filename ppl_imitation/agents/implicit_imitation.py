@@ -145,3 +145,11 @@ class ImplicitImitation:
         backup = self.backup(state, knowledge)
         sweep = plan(self.planner, state.sweep, model, knowledge, states, refresh, backup)
         return state._replace(sweep=sweep)
+
+    def internals(self, state: ImplicitImitationState) -> dict[str, jax.Array]:
+        """`observer_counts [S, A, T]`, `mentor_counts [1, S, T]` and `values [S]`."""
+        return {
+            "observer_counts": state.posterior.observer_counts,
+            "mentor_counts": state.mentor_counts[None],
+            "values": state.sweep.values,
+        }

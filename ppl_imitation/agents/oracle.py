@@ -48,3 +48,7 @@ class Oracle:
         self, key: jax.Array, state: OracleState, knowledge: Knowledge, obs: Observation
     ) -> OracleState:
         return state
+
+    def internals(self, state: OracleState) -> dict[str, jax.Array]:
+        """`values [S]`."""
+        return {"values": state.values}

@@ -80,3 +80,7 @@ class EpsilonGreedy:
         model = set_rows(state.model, states, refresh, rows)
         sweep = plan(self.planner, state.sweep, model, knowledge, states, refresh)
         return EpsilonGreedyState(posterior=posterior, model=model, sweep=sweep)
+
+    def internals(self, state: EpsilonGreedyState) -> dict[str, jax.Array]:
+        """The posterior's (`DynamicsPosterior.internals`) and `values [S]`."""
+        return self.posterior.internals(state.posterior) | {"values": state.sweep.values}
