@@ -51,6 +51,7 @@ __all__ = [
     "posterior_moments",
     "raising",
     "sample_dynamics",
+    "sample_log_dirichlet",
     "state_prior",
 ]
 
@@ -362,7 +363,7 @@ def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled
     carries = table[assignment] == jnp.arange(num_actions)[:, None]  # [N, ..., A, J]
     loads = carries.astype(alpha.dtype) @ jnp.moveaxis(mentor_counts, 0, -2)
     concentration = jnp.where(alpha > 0, alpha + loads, 0)
-    return jnp.exp(_log_dirichlet(key_rows, concentration))
+    return jnp.exp(sample_log_dirichlet(key_rows, concentration))
 
 
 def _assignments(num_choices, num_mentors):
@@ -414,14 +415,18 @@ def _log_likelihood_sampled(key, alpha, mentor_counts, num_samples):
 
     ``alpha [..., A', T]``, ``mentor_counts [..., T]``; returns ``[..., A']``.
     """
-    log_theta = _log_dirichlet(key, jnp.broadcast_to(alpha, (num_samples,) + alpha.shape))
+    log_theta = sample_log_dirichlet(key, jnp.broadcast_to(alpha, (num_samples,) + alpha.shape))
     c = mentor_counts[..., None, :]
     log_terms = jnp.sum(jnp.where(c > 0, c * log_theta, 0), -1)  # [K, ..., A']
     return logsumexp(log_terms, 0) - jnp.log(num_samples)
 
 
-def _log_dirichlet(key, concentration):
-    """``log θ`` for ``θ ~ Dir(concentration)`` along the last axis; ``-inf`` where it is 0."""
+def sample_log_dirichlet(key, concentration):
+    """``log θ`` for ``θ ~ Dir(concentration)`` along the last axis; ``-inf`` where it is 0.
+
+    The project's Dirichlet (and Gamma) sampler, ``_log_gamma`` below; also
+    ``sparse_dirichlet.SparseDirichlet.sample``'s. ``concentration [..., T]`` gives ``[..., T]``.
+    """
     support = concentration > 0
     log_g = _log_gamma(key, jnp.where(support, concentration, 1))
     return jax.nn.log_softmax(jnp.where(support, log_g, -jnp.inf), -1)

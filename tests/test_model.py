@@ -19,10 +19,8 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
-import numpyro.distributions as dist
 import pytest
 import scipy.stats
-from numpyro.distributions.transforms import StickBreakingTransform
 from scipy.special import logsumexp
 from scipy.stats import dirichlet
 
@@ -337,73 +335,6 @@ def test_log_density_is_jittable():
     value = model.log_density_enumerated(D, **problem)
     jitted = jax.jit(lambda D: model.log_density_enumerated(D, **problem))(jnp.asarray(D))
     np.testing.assert_allclose(jitted, value, rtol=1e-6)
-
-
-# ---------------------------------------------------------------------------------------------
-# The sparse Dirichlet
-# ---------------------------------------------------------------------------------------------
-
-MASK = np.array([[1, 1, 1, 1, 1], [1, 0, 1, 0, 1], [0, 0, 1, 0, 0], [0, 1, 1, 0, 0]], bool)
-
-
-def test_sparse_stick_breaking_reduces_to_stick_breaking():
-    x = jax.random.normal(jax.random.key(0), (4,))
-    transform = model.SparseStickBreakingTransform(jnp.ones(5, bool))
-    dense = StickBreakingTransform()
-    np.testing.assert_allclose(transform(x), dense(x), rtol=1e-6)
-    np.testing.assert_allclose(
-        transform.log_abs_det_jacobian(x, None), dense.log_abs_det_jacobian(x, dense(x)), rtol=1e-5
-    )
-
-
-def test_sparse_stick_breaking_is_a_bijection_on_the_support():
-    x = jax.random.normal(jax.random.key(1), (4, 4))
-    transform = model.SparseStickBreakingTransform(jnp.asarray(MASK))
-    y = transform(x)
-    np.testing.assert_allclose(y.sum(-1), 1.0, rtol=1e-6)
-    assert np.all(np.asarray(y)[~MASK] == 0)
-    assert np.all(transform.codomain(y))
-    # The first k - 1 coordinates come back; the auxiliary ones come back as 0.
-    size = MASK.sum(-1, keepdims=True)
-    active = np.arange(4) < size - 1
-    np.testing.assert_allclose(transform.inv(y), np.where(active, x, 0.0), atol=1e-5)
-
-
-@pytest.mark.parametrize("row", [0, 1, 3])
-def test_sparse_stick_breaking_log_det(row):
-    x = jax.random.normal(jax.random.key(2), (4, 4))
-    transform = model.SparseStickBreakingTransform(jnp.asarray(MASK))
-    k = int(MASK[row].sum())
-    slots = np.flatnonzero(MASK[row])[: k - 1]
-
-    def supported(u):
-        return transform(x.at[row, : k - 1].set(u))[row][slots]
-
-    jacobian = jax.jacobian(supported)(x[row, : k - 1])
-    auxiliary = jnp.sum(jax.scipy.stats.norm.logpdf(x[row, k - 1 :]))
-    log_det = transform.log_abs_det_jacobian(x, None)[row] - auxiliary
-    np.testing.assert_allclose(log_det, jnp.linalg.slogdet(jacobian)[1], rtol=1e-4)
-
-
-def test_sparse_dirichlet_log_prob():
-    rng = np.random.default_rng(3)
-    concentration = np.where(MASK, rng.uniform(0.5, 3.0, MASK.shape), 0.0)
-    value = _random_rows(rng, concentration)
-    log_prob = model.SparseDirichlet(jnp.asarray(concentration)).log_prob(jnp.asarray(value))
-    for r in range(len(MASK)):
-        expected = _log_dirichlet(value[r], concentration[r])
-        np.testing.assert_allclose(log_prob[r], expected, rtol=1e-5)
-    dense = dist.Dirichlet(jnp.asarray(concentration[0])).log_prob(jnp.asarray(value[0]))
-    np.testing.assert_allclose(log_prob[0], dense, rtol=1e-5)
-
-
-def test_sparse_dirichlet_sample_moments():
-    concentration = jnp.asarray(np.where(MASK, 1.5, 0.0))
-    d = model.SparseDirichlet(concentration)
-    draws = d.sample(jax.random.key(4), (20_000,))
-    assert np.all(np.asarray(draws)[:, ~MASK] == 0)
-    sd = np.sqrt(np.asarray(d.variance) / 20_000)
-    assert np.all(np.abs(draws.mean(0) - d.mean) <= MAX_MCSE * sd + 1e-7)
 
 
 # ---------------------------------------------------------------------------------------------
