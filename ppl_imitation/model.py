@@ -35,7 +35,6 @@ The posterior factorises over states, so `run_nuts(states=...)` may run NUTS on 
 states of a large history (e.g. FlagWorld, S = 264) and gives the exact posterior there.
 """
 
-import math
 from typing import NamedTuple
 
 import arviz as az
@@ -48,17 +47,13 @@ from numpyro.contrib.funsor import config_enumerate, enum, infer_discrete
 from numpyro.contrib.funsor import log_density as enum_log_density
 from numpyro.infer import MCMC, NUTS
 
-from ppl_imitation import posterior
 from ppl_imitation.sparse_dirichlet import SparseDirichlet
 
 __all__ = [
     "Diagnostics",
-    "ExactMoments",
     "NutsResult",
-    "exact_moments",
     "imitation_model",
     "log_density_enumerated",
-    "mcse_errors",
     "run_nuts",
 ]
 
@@ -423,14 +418,13 @@ class Diagnostics(NamedTuple):
 
 
 class NutsResult(NamedTuple):
-    """NUTS draws of the joint posterior; draws are chain-major (`draws = chains * samples`).
+    """NUTS draws of the joint posterior, chain-major: `[chains, draws, ...]`.
 
     Fields:
-      D: `[draws, S', A, T]` transition rows at the states run.
-      D_none: `[draws, J, S', T]` the mentors' `⊥` rows, or None without `⊥`.
-      mentor_action: int `[draws, J, S']` from `infer_discrete` (value `A` is `⊥`).
+      D: `[C, N, S', A, T]` transition rows at the states run.
+      D_none: `[C, N, J, S', T]` the mentors' `⊥` rows, or None without `⊥`.
+      mentor_action: int `[C, N, J, S']` from `infer_discrete` (value `A` is `⊥`).
       states: int `[S']` the state indices run (`S' = S` unless `states=` was given).
-      num_chains: the number of chains.
       idata: ArviZ `DataTree`: posterior (`D`, `D_none`, `mentor_action`; dims chain, draw,
         mentor, state, action, slot) and sample_stats (`diverging`).
       diagnostics: `Diagnostics`.
@@ -440,7 +434,6 @@ class NutsResult(NamedTuple):
     D_none: np.ndarray | None
     mentor_action: np.ndarray
     states: np.ndarray
-    num_chains: int
     idata: object
     diagnostics: Diagnostics
 
@@ -538,19 +531,7 @@ def run_nuts(
     diverging = np.asarray(mcmc.get_extra_fields()["diverging"]).reshape(chains)
     idata = _to_datatree(D, D_none, mentor_action, diverging, states)
     diagnostics = _diagnostics(D, D_none, prior[states], kwargs["none_prior"], diverging)
-
-    def flat(x):
-        return None if x is None else x.reshape((num_chains * num_samples,) + x.shape[2:])
-
-    return NutsResult(
-        D=flat(D),
-        D_none=flat(D_none),
-        mentor_action=flat(mentor_action),
-        states=states,
-        num_chains=num_chains,
-        idata=idata,
-        diagnostics=diagnostics,
-    )
+    return NutsResult(D, D_none, mentor_action, states, idata, diagnostics)
 
 
 def _infer_mentor_actions(key, draws, kwargs):
@@ -616,101 +597,3 @@ def _diagnostics(D, D_none, prior, none_prior, diverging) -> Diagnostics:
 # ---------------------------------------------------------------------------------------------
 
 
-def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None):
-    """Signed errors in MCSE units per entry: `t = (estimate - expected) / MCSE`,
-    `MCSE = sd / sqrt(ESS)`, normalised for the estimate's skewness when it is known.
-
-    * `"mean"`: the draws' mean; `sd` of the draws, ESS of the draws (`arviz.ess`, "mean").
-    * `"var"`: the mean of the squared deviations `(x - mean)^2`; `sd` of those squares, ESS
-      of the squares.
-    * `"freq"`: draws are 0/1 indicators, `expected` a probability `p`; `sd` is
-      `sqrt(p (1 - p))`.
-    Where an ESS is undefined (constant draws) it is the number of draws. A zero difference
-    counts as 0 units (an entry that is exactly right, e.g. a constant).
-
-    A mean of `ESS` skewed summands (skewness `γ`) is skewed too, `g = γ / sqrt(ESS)`; with
-    `skewness` given, `t` is mapped to the normal scale by inverting the first Cornish-Fisher
-    term `t = z + g (z^2 - 1) / 6` on its increasing branch,
-    `z = (3 / g) (sqrt(1 + (2 g / 3) (t + g / 6)) - 1)` (`z = -3 / g` below its domain).
-
-    Args:
-      draws: `[chains, samples, ...]`.
-      expected: `[...]` exact values.
-      statistic: `"mean"`, `"var"` or `"freq"`.
-      sd: `[...]` the exact standard deviation of the summand (`ExactMoments`; ignored for
-        `"freq"`). None: the draws' sample standard deviation, whose ratio to the exact one
-        has a heavy left tail when the summand is skewed (the squares of a small Dirichlet
-        entry), so the errors' tails are too heavy.
-      skewness: `[...]` the exact skewness of the summand (`ExactMoments`), or None (no
-        normalisation).
-
-    Returns:
-      `[...]` signed errors in MCSE units (positive: the draws' estimate is too large).
-    """
-    draws = np.asarray(draws, np.float64)
-    expected = np.asarray(expected, np.float64)
-    if statistic == "mean":
-        summand = draws
-    elif statistic == "var":
-        summand = (draws - draws.mean((0, 1))) ** 2
-    elif statistic == "freq":
-        summand, sd = draws, np.sqrt(expected * (1 - expected))
-    else:
-        raise ValueError(f"statistic: expected 'mean', 'var' or 'freq', got {statistic!r}")
-    if sd is None:
-        sd = summand.reshape((-1,) + summand.shape[2:]).std(0, ddof=1)
-    ess = np.asarray(az.ess(summand, method="mean"))
-    ess = np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
-    error = summand.mean((0, 1)) - expected
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
-        if skewness is None:
-            return t
-        g = np.asarray(skewness, np.float64) / np.sqrt(ess)
-        g = np.where(np.abs(g) < 1e-12, 1e-12, g)  # g -> 0: z -> t
-        root = np.sqrt(np.maximum(1 + (2 * g / 3) * (t + g / 6), 0.0))
-        return np.where(error == 0, 0.0, (3 / g) * (root - 1))
-
-
-class ExactMoments(NamedTuple):
-    """The exact scale and shape of the summands of `mcse_errors`, per entry `[..., A, T]`.
-
-    Fields:
-      mean_sd, mean_skewness: standard deviation and skewness of `D` (for `"mean"`).
-      var_sd, var_skewness: of the squared deviation `(D - E D)^2` (for `"var"`).
-    """
-
-    mean_sd: np.ndarray
-    mean_skewness: np.ndarray
-    var_sd: np.ndarray
-    var_skewness: np.ndarray
-
-
-def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoments:
-    """`ExactMoments` of every entry of `D` under the Eq. 3 mixture (arguments as
-    `posterior.posterior_moments`), in float64.
-
-    From the central moments `c_m = E (D - E D)^m`: the mixture over the joint assignments
-    `k` (probability `p_k`, entry `Beta(a, b)`) of the raw moments
-    `E_k D^m = Π_{i<m} (a + i) / (a + b + i)`, centred by the binomial expansion; then
-    `sd(D) = sqrt(c2)`, `skew(D) = c3 / c2^1.5`, `sd(Y) = sqrt(c4 - c2^2)` and
-    `skew(Y) = (c6 - 3 c2 c4 + 2 c2^3) / sd(Y)^3` for `Y = (D - E D)^2`. All 0 on
-    unsupported slots and on rows with one supported slot.
-    """
-    inputs = posterior._inputs(prior, observer_counts, mentor_counts, weights=weights)
-    p, concentration = posterior._mixture(inputs.alpha, inputs.mentor_counts, inputs.weights)
-    p, a = np.asarray(p, np.float64), np.asarray(concentration, np.float64)
-    n = a.sum(-1, keepdims=True)
-    raw_k = np.cumprod([(a + i) / (n + i) for i in range(6)], axis=0)  # [6, ..., K, A, T]
-    raw = (np.concatenate([np.ones_like(raw_k[:1]), raw_k]) * p).sum(-3)  # [7, ..., A, T]
-    mu = raw[1]
-    central = [
-        sum(math.comb(m, j) * raw[j] * (-mu) ** (m - j) for j in range(m + 1)) for m in range(7)
-    ]
-    c2 = np.maximum(central[2], 0.0)
-    c3, c4, c6 = central[3], np.maximum(central[4], 0.0), np.maximum(central[6], 0.0)
-    var_sd = np.sqrt(np.maximum(c4 - c2**2, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mean_skewness = np.where(c2 > 0, c3 / c2**1.5, 0.0)
-        var_skewness = np.where(var_sd > 0, (c6 - 3 * c2 * c4 + 2 * c2**3) / var_sd**3, 0.0)
-    return ExactMoments(np.sqrt(c2), mean_skewness, var_sd, var_skewness)

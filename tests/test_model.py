@@ -25,6 +25,7 @@ from scipy.special import logsumexp
 from scipy.stats import dirichlet
 
 from ppl_imitation import model, posterior
+from ppl_imitation import validation_metrics as metrics
 
 MAX_MCSE = 4.0  # statistical tolerance of every NUTS check, in Monte Carlo standard errors
 NUTS_SETTINGS = dict(num_warmup=500, num_samples=1000, num_chains=2)
@@ -351,27 +352,23 @@ def _nuts(name):
     return problem, model.run_nuts(key, **problem, states=states, **NUTS_SETTINGS)
 
 
-def _by_chain(result, x):
-    return x.reshape((result.num_chains, -1) + x.shape[1:])
-
-
 def _errors(result, args, weights, marginals, states):
     """Max |errors| in MCSE units of the mean, variance and `π_m` frequencies (non-constant
-    entries), each from the exact moments (`model.exact_moments`).
+    entries), each from the exact moments (`validation_metrics.exact_moments`).
 
     `args`: `(prior, observer_counts, mentor_counts)`; `weights`: as `posterior_moments`
     takes them; `marginals`: `[J, S, A']`.
     """
     mean, var = (np.asarray(x)[states] for x in posterior.posterior_moments(*args, weights))
-    m = model.ExactMoments(*(x[states] for x in model.exact_moments(*args, weights)))
-    D = _by_chain(result, result.D)
+    m = metrics.ExactMoments(*(x[states] for x in metrics.exact_moments(*args, weights)))
+    D = result.D
     varying = var > 0
-    z_mean = model.mcse_errors(D, mean, "mean", sd=m.mean_sd, skewness=m.mean_skewness)
-    z_var = model.mcse_errors(D, var, "var", sd=m.var_sd, skewness=m.var_skewness)
-    actions = _by_chain(result, result.mentor_action)  # [C, N, J, S']
+    z_mean = metrics.mcse_errors(D, mean, "mean", sd=m.mean_sd, skewness=m.mean_skewness)
+    z_var = metrics.mcse_errors(D, var, "var", sd=m.var_sd, skewness=m.var_skewness)
+    actions = result.mentor_action  # [C, N, J, S']
     num_choices = np.shape(marginals)[-1]
     indicators = actions[..., None] == np.arange(num_choices)  # [C, N, J, S', A']
-    z_freq = model.mcse_errors(indicators, np.asarray(marginals)[:, states], "freq")
+    z_freq = metrics.mcse_errors(indicators, np.asarray(marginals)[:, states], "freq")
     errors = dict(mean=z_mean[varying], var=z_var[varying], freq=z_freq)
     return {q: np.abs(z).max() for q, z in errors.items()}
 
@@ -404,10 +401,10 @@ def _check_coupled_joint(problem, result):
     coupled = sum(w * g[0, 0] * g[1, 0] for w, g in zip(weights[0], given, strict=True))
     coupled -= mean[0, 0] * mean[1, 0]
     assert coupled < -0.01
-    x = _by_chain(result, result.D[:, 0, :, 0])  # [C, N, A]
+    x = result.D[:, :, 0, :, 0]  # [C, N, A]
     product = (x[..., 0] - x[..., 0].mean()) * (x[..., 1] - x[..., 1].mean())
-    assert abs(model.mcse_errors(product, coupled, "mean")) < MAX_MCSE
-    assert abs(model.mcse_errors(product, 0.0, "mean")) > 2 * MAX_MCSE  # not the factored joint
+    assert abs(metrics.mcse_errors(product, coupled, "mean")) < MAX_MCSE
+    assert abs(metrics.mcse_errors(product, 0.0, "mean")) > 2 * MAX_MCSE  # not the factored joint
     # The closed-form samplers: coupled has this covariance, factored has none.
     num_samples = 20_000
     for coupled_sampling, expected in [(True, coupled), (False, 0.0)]:
@@ -438,11 +435,13 @@ def test_nuts_with_none():
         problem["mentor_counts"][0],
         np.stack([w_none, 1 - w_none], -1),
     )
-    D_none = _by_chain(result, result.D_none[:, 0])  # [C, N, S, T]
+    D_none = result.D_none[:, :, 0]  # [C, N, S, T]
     errors["mean_none"] = np.abs(
-        model.mcse_errors(D_none, np.asarray(mean_none)[:, 0], "mean")
+        metrics.mcse_errors(D_none, np.asarray(mean_none)[:, 0], "mean")
     ).max()
-    errors["var_none"] = np.abs(model.mcse_errors(D_none, np.asarray(var_none)[:, 0], "var")).max()
+    errors["var_none"] = np.abs(
+        metrics.mcse_errors(D_none, np.asarray(var_none)[:, 0], "var")
+    ).max()
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
 
@@ -454,20 +453,20 @@ def test_nuts_two_mentors():
     marginals = posterior.marginal_mentor_posteriors(joint, 2)  # [J, S, A]
     errors = _errors(result, args, joint, marginals, np.arange(2))
     # The joint assignment frequencies too (the mentors share D, so they are dependent).
-    actions = _by_chain(result, result.mentor_action)
+    actions = result.mentor_action
     pairs = actions[:, :, 0, :, None, None] == np.arange(2)[:, None]
     pairs = pairs & (actions[:, :, 1, :, None, None] == np.arange(2))  # [C, N, S, A, A]
-    errors["joint"] = np.abs(model.mcse_errors(pairs, joint, "freq")).max()
+    errors["joint"] = np.abs(metrics.mcse_errors(pairs, joint, "freq")).max()
     assert max(errors.values()) < MAX_MCSE, errors
     _check_diagnostics(result)
     _check_layout(result)
 
 
 def _check_layout(result):
-    draws = NUTS_SETTINGS["num_chains"] * NUTS_SETTINGS["num_samples"]
-    assert result.D.shape == (draws, 2, 2, 3)
+    draws = (NUTS_SETTINGS["num_chains"], NUTS_SETTINGS["num_samples"])  # chain-major
+    assert result.D.shape == (*draws, 2, 2, 3)
     assert result.D_none is None
-    assert result.mentor_action.shape == (draws, 2, 2)
+    assert result.mentor_action.shape == (*draws, 2, 2)
     assert np.issubdtype(result.mentor_action.dtype, np.integer)
     posterior_group = result.idata["posterior"]
     assert set(posterior_group.data_vars) == {"D", "mentor_action"}
@@ -510,8 +509,8 @@ def test_nuts_on_a_flagworld_history():
     against the closed form at the Bonferroni bound of its number of entries."""
     problem = _flagworld_history(np.random.default_rng(7))
     full = model.run_nuts(jax.random.key(8), **problem, num_warmup=200, num_samples=200)
-    assert full.D.shape == (400, 264, 4, 9) and np.all(np.isfinite(full.D))
-    assert full.mentor_action.shape == (400, 1, 264)
+    assert full.D.shape == (2, 200, 264, 4, 9) and np.all(np.isfinite(full.D))
+    assert full.mentor_action.shape == (2, 200, 1, 264)
     states = np.random.default_rng(9).choice(264, 24, replace=False)
     result = model.run_nuts(jax.random.key(10), **problem, states=states, **NUTS_SETTINGS)
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
@@ -521,86 +520,6 @@ def test_nuts_on_a_flagworld_history():
     num_entries = 2 * np.sum(np.asarray(var)[states] > 0) + weights[states].size
     bound = max(MAX_MCSE, scipy.stats.norm.isf(0.05 / (2 * num_entries)))
     assert max(errors.values()) < bound, errors
-
-
-def test_mcse_errors_on_independent_draws():
-    """On i.i.d. normal draws the errors in MCSE units are N(0, 1) (max |z| of 200 < 4), signed."""
-    draws = np.random.default_rng(6).normal(size=(2, 1000, 200))
-    assert np.abs(model.mcse_errors(draws, np.zeros(200), "mean")).max() < MAX_MCSE
-    for sd in (None, np.sqrt(2.0)):  # the sd of the squares of N(0, 1): sqrt(3 - 1)
-        assert np.abs(model.mcse_errors(draws, np.ones(200), "var", sd=sd)).max() < MAX_MCSE
-    indicators = draws > 0
-    assert np.abs(model.mcse_errors(indicators, np.full(200, 0.5), "freq")).max() < MAX_MCSE
-    assert model.mcse_errors(draws, np.full(200, 0.5), "mean").max() < -10  # too small: < 0
-    assert model.mcse_errors(draws, np.full(200, 0.5), "var").min() > 10  # too large: > 0
-
-
-def test_variance_errors_have_normal_tails_with_the_exact_moments():
-    """4,000 i.i.d. Beta(1, 8) draws (2 chains) in 20,000 replicates: the variance's error in
-    MCSE units, MCSE from the sample sd of the squares, has a heavy left tail; from the exact
-    sd and skewness of the squares (`exact_moments` of the one-row problem) its tails are
-    normal. Tolerance: 4 binomial standard errors of the tail frequency `P(z < -3)` of a
-    normal."""
-    prior = np.array([[[1.0, 8.0]]])  # one state, one action, slot 0 ~ Beta(1, 8)
-    zeros, weights = np.zeros((1, 1, 2)), np.ones((1, 1))
-    moments = model.exact_moments(prior, zeros, zeros[0], weights)
-    sd, skewness = moments.var_sd[0, 0, 0], moments.var_skewness[0, 0, 0]
-    var = 8 / (81 * 10)
-    rng = np.random.default_rng(12)
-    z = {"sample": [], "exact": []}
-    for _ in range(10):
-        draws = rng.beta(1.0, 8.0, size=(2, 2000, 2000))
-        expected = np.full(2000, var)
-        z["sample"].append(model.mcse_errors(draws, expected, "var"))
-        z["exact"].append(model.mcse_errors(draws, expected, "var", sd=sd, skewness=skewness))
-    z = {k: np.concatenate(v) for k, v in z.items()}
-    p = scipy.stats.norm.cdf(-3.0)
-    tolerance = 4 * np.sqrt(p * (1 - p) / z["exact"].size)
-    assert abs(np.mean(z["exact"] < -3) - p) < tolerance
-    assert abs(np.mean(z["exact"] > 3) - p) < tolerance
-    assert np.mean(z["sample"] < -3) > p + tolerance  # the yardstick this replaces
-
-
-def test_exact_moments_match_beta_moments():
-    """Against an independent sum over the mentor's action (⊥ included) of the mixture's
-    raw moments from scipy's Beta: sd and skewness of `D` and of `(D - E D)^2`."""
-    problem = _with_none()
-    prior, observer, mentor = problem["prior"], problem["observer_counts"], problem["mentor_counts"]
-    weights = np.asarray(
-        posterior.mentor_action_posterior(
-            prior,
-            observer,
-            mentor[0],
-            none_prior=np.ones((2, 3)),
-            action_prior=problem["action_prior"],
-        ),
-        np.float64,
-    )  # [S, A + 1]
-    S, A, T = prior.shape
-    expected = np.zeros((4, S, A, T))
-    for s, a, t in np.ndindex(S, A, T):
-        raw = np.zeros(7)
-        for m in range(A + 1):  # the mentor's action; row a carries its counts iff m == a
-            alpha = prior[s, a] + observer[s, a] + (m == a) * mentor[0, s]
-            beta = scipy.stats.beta(alpha[t], alpha.sum() - alpha[t])
-            raw += weights[s, m] * np.array([beta.moment(n) for n in range(7)])
-        c = [
-            sum(scipy.special.comb(k, j) * raw[j] * (-raw[1]) ** (k - j) for j in range(k + 1))
-            for k in range(7)
-        ]
-        sd_y = np.sqrt(c[4] - c[2] ** 2)
-        expected[:, s, a, t] = [
-            np.sqrt(c[2]),
-            c[3] / c[2] ** 1.5,
-            sd_y,
-            (c[6] - 3 * c[2] * c[4] + 2 * c[2] ** 3) / sd_y**3,
-        ]
-    actual = np.stack(model.exact_moments(prior, observer, mentor[0], weights))
-    np.testing.assert_allclose(actual, expected, rtol=1e-5)  # float32 weights inside
-    # Beta(1, 8) in closed form: skewness 2 (b - a) sqrt(a + b + 1) / ((a + b + 2) sqrt(ab)).
-    one = model.exact_moments(np.array([[[1.0, 8.0]]]), np.zeros((1, 1, 2)), np.zeros((1, 2)),
-                              np.ones((1, 1)))  # fmt: skip
-    assert one.mean_skewness[0, 0, 0] == pytest.approx(14 * np.sqrt(10) / (11 * np.sqrt(8)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -717,7 +636,7 @@ def test_nuts_on_a_single_state_with_one_mentor():
     result = model.run_nuts(
         jax.random.key(11), prior, observer_counts, mentor_counts, **NUTS_SETTINGS
     )
-    assert result.mentor_action.shape[1:] == (1, 1)
+    assert result.mentor_action.shape[2:] == (1, 1)
     weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts[0])
     assert np.all((np.asarray(weights) > 0.05) & (np.asarray(weights) < 0.95))  # mixed
     args = (prior, observer_counts, mentor_counts[0])

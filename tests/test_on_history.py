@@ -4,44 +4,21 @@ BEBI runs on FlagWorld (120 steps): the paper's agent (NUTS at steps 60 and 120)
 watching the diagonal mentor, and BEBI watching two mentors (step 120). NUTS on 6 states of
 each history must match the closed form within the threshold of each run: 4 MCSE, or the Bonferroni
 bound of a 5% family-wise test over the run's entries when larger
-(`validate_posterior.threshold`), with the diagnostic limits of `tests/test_model.py`
+(`validation_metrics.threshold`), with the diagnostic limits of `tests/test_model.py`
 (R-hat < 1.01, bulk ESS > 400 of 2,000 draws, no divergences). The report's history checks
 (counts, replay) raise inside the script, so a zero exit status means they passed.
 """
 
-import json
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+from tests.reports import run_quick_report
+
 MAX_MCSE = 4.0
 
 
 def test_quick_report_on_a_bebi_history(tmp_path):
-    out = tmp_path / "on_history"
-    run = subprocess.run(
-        # -W error: the report must run without warnings, as the tests do.
-        [sys.executable, "-W", "error", "-m", "validation.validate_on_history", "--quick"]
-        + ["--out", str(out), "--seed", "0"],
-        cwd=ROOT,
-        env={**os.environ, "JAX_PLATFORMS": "cpu"},
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert run.returncode == 0, run.stderr[-4000:]
-    assert "report in" in run.stdout  # progress is printed
-
-    report = json.loads((out / "report.json").read_text())  # strict JSON: no NaN
+    report = run_quick_report("validation.validate_on_history", tmp_path / "on_history", seed=0)
     assert set(report["figures"]) == {"oracle_errors.png", "agent_weights.png"}
-    for name in report["figures"]:
-        data = (out / name).read_bytes()
-        assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000, name
-    assert report["config"]["quick"] is True and report["config"]["seed"] == 0
 
     histories = report["histories"]
     assert list(histories) == [
@@ -49,8 +26,6 @@ def test_quick_report_on_a_bebi_history(tmp_path):
         "flagworld-diagonal BEBI-none",
         "flagworld-two-mentors BEBI",
     ]
-    for history in histories.values():
-        assert history["counts_match_agent"] and history["replay_matches_agent"]
     history = histories["flagworld BEBI"]
     assert history["steps"] == [60, 120] and history["num_mentors"] == 1
     assert history["observer_transitions"][0] < history["observer_transitions"][1] <= 120

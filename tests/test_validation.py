@@ -1,34 +1,10 @@
 """The posterior validation report (`validation/validate_posterior.py`) end to end, `--quick`."""
 
-import json
-import os
-import subprocess
-import sys
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[1]
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+from tests.reports import run_quick_report
 
 
 def test_quick_report_is_written_and_well_formed(tmp_path):
-    out = tmp_path / "validation"
-    run = subprocess.run(
-        # -W error: the report must run without warnings, as the tests do.
-        [sys.executable, "-W", "error", "-m", "validation.validate_posterior", "--quick"]
-        + ["--out", str(out), "--seed", "1"],
-        cwd=ROOT,
-        env={**os.environ, "JAX_PLATFORMS": "cpu"},
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert run.returncode == 0, run.stderr[-4000:]
-    assert "report in" in run.stdout  # progress is printed
-
-    report = json.loads((out / "report.json").read_text())  # strict JSON: no NaN
-    for name in report["figures"]:
-        data = (out / name).read_bytes()
-        assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000, name
+    report = run_quick_report("validation.validate_posterior", tmp_path / "validation", seed=1)
     assert set(report["figures"]) == {
         "oracle_errors.png",
         "sbc_closed_form.png",
@@ -37,7 +13,6 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         "yardstick.png",
     }
 
-    assert report["config"]["quick"] is True and report["config"]["seed"] == 1
     assert len(report["oracle"]) >= 1
     for record in report["oracle"]:
         assert {"mean", "var", "freq"} <= set(record["errors"])

@@ -46,11 +46,11 @@ candidates' share of the variance, `p_min (var_min + Δ^2)`, grows with the ment
 4.5e-4). Their `π_m` frequencies are compared with the exact weights (the minority's
 entries are rare events there, counted but not compared).
 
-Errors are signed (`model.mcse_errors`, MCSE from the exact moments); the
+Errors are signed (`validation_metrics.mcse_errors`, MCSE from the exact moments); the
 threshold, per NUTS run, is on the largest |error|: 4 MCSE or the Bonferroni bound of a 5%
 family-wise test over the run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is
-larger (`validate_posterior.threshold`). Diagnostic limits: `validate_posterior`'s
-(`diagnostics_within_limits`).
+larger (`validation_metrics.threshold`). Diagnostic limits: `validation_metrics`'
+(`diagnostics_within_limits`), those of `validate_posterior` too.
 
 Writes to `--out`: `report.json` (per domain and step: the states and their categories, the
 errors, the NUTS diagnostics, the agent's weight errors), `oracle_errors.png` (the error
@@ -58,11 +58,8 @@ table in MCSE units, one row per domain and step) and `agent_weights.png` (the a
 sampled weights and the NUTS frequencies against the exact weights).
 """
 
-import argparse
 import dataclasses
-import json
 import time
-from pathlib import Path
 from typing import NamedTuple
 
 import arviz as az
@@ -72,18 +69,10 @@ import matplotlib
 import numpy as np
 
 from ppl_imitation import harness, model, posterior, results
+from ppl_imitation import validation_metrics as metrics
 from ppl_imitation.agents import make_knowledge
 from ppl_imitation.experiments import EXPERIMENTS, agent_settings
 from ppl_imitation.reproduce import build
-from validation.validate_posterior import (
-    MAX_MCSE,
-    MOMENTS,
-    closed_form,
-    entry_errors,
-    finite,
-    nuts_record,
-    plot_errors,
-)
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -217,7 +206,8 @@ def _replay(key, dynamics, knowledge, obs, steps):
 
     init = dynamics.init(knowledge)
     snapshots = jax.tree.map(lambda x: jnp.zeros(steps.shape + x.shape, x.dtype), init)
-    xs = (jnp.arange(num_steps), jax.random.split(key_update, num_steps), obs)
+    # One key per step, split from key_update as the harness splits it (run_keys' split).
+    xs = (jnp.arange(num_steps), harness.run_keys(key_update, num_steps), obs)
     (final, snapshots), _ = jax.lax.scan(step, (init, snapshots), xs)
     return final, snapshots
 
@@ -386,9 +376,10 @@ def mean_shift(prior, observer_counts, mentor_counts, agent_weights, exact):
 
 def assignment_frequencies(mentor_action, num_choices):
     """NUTS frequencies `[S', K]` of each state's assignment (one candidate per mentor, `K =
-    num_choices ** J`, the agent's joint layout flattened) from draws `[N, J, S']`."""
-    num_mentors = mentor_action.shape[1]
-    flat = np.ravel_multi_index(tuple(mentor_action[:, j] for j in range(num_mentors)),
+    num_choices ** J`, the agent's joint layout flattened) from draws `[C, N, J, S']`."""
+    draws = mentor_action.reshape((-1,) + mentor_action.shape[2:])  # both chains
+    num_mentors = draws.shape[1]
+    flat = np.ravel_multi_index(tuple(draws[:, j] for j in range(num_mentors)),
                                 (num_choices,) * num_mentors)  # fmt: skip
     return np.mean(flat[..., None] == np.arange(num_choices**num_mentors), 0)
 
@@ -397,7 +388,7 @@ def state_errors(result, exact):
     """Signed errors (MCSE units, exact moments) of a `NutsResult` against the closed form.
 
     Means and variances over the entries of `D` (and of the mentors' ⊥ rows) that are not
-    constant (`validate_posterior.entry_errors`); frequencies of each mentor's candidate
+    constant (`validation_metrics.entry_errors`); frequencies of each mentor's candidate
     (`freq`) and, for two mentors, of the joint assignment (`joint_freq`) over the entries
     whose expected count `N min(w, 1 - w)` in the `N` draws is at least `MIN_EXPECTED_COUNT`
     (the others are rare events: one draw of an action with `w = 1e-5` is 7 "MCSE" from it,
@@ -414,20 +405,18 @@ def state_errors(result, exact):
       without entries) and -> 1-D signed errors of the compared entries; `rare`: the rare
       entries' number, draws of them and expected draws (over `freq` and `joint_freq`).
     """
-    compared = entry_errors(result, exact)  # quantity -> (errors, compared), state axis first
-    actions = result.mentor_action.reshape((result.num_chains, -1) + result.mentor_action.shape[1:])
-    choices = np.arange(exact["weights"].shape[-1])
-    probabilities = {"freq": (actions[..., None] == choices, exact["weights"], 1)}
+    compared = metrics.entry_errors(result, exact)  # quantity -> (errors, compared), states first
+    indicators, pairs = metrics.frequency_indicators(
+        result.mentor_action, exact["weights"].shape[-1]
+    )
+    probabilities = {"freq": (indicators, exact["weights"], 1)}
     if "joint" in exact:
-        pairs = (actions[:, :, 0, :, None, None] == choices[:, None]) & (
-            actions[:, :, 1, :, None, None] == choices
-        )
         probabilities["joint_freq"] = (pairs, exact["joint"], 0)
-    num_draws = result.mentor_action.shape[0]
+    num_draws = result.mentor_action.shape[0] * result.mentor_action.shape[1]
     rare_summary = dict(num_entries=0, draws=0, expected_draws=0.0)
     for q, (indicators, p, state_axis) in probabilities.items():
         rare = num_draws * np.minimum(p, 1 - p) < MIN_EXPECTED_COUNT
-        errors = model.mcse_errors(indicators, p, "freq")
+        errors = metrics.mcse_errors(indicators, p, "freq")
         compared[q] = (np.moveaxis(errors, state_axis, 0), np.moveaxis(~rare, state_axis, 0))
         hits = indicators.sum((0, 1))
         rare_summary["num_entries"] += int(rare.sum())
@@ -444,9 +433,8 @@ def state_errors(result, exact):
 
 def state_rhat(result, prior):
     """The largest R-hat per state over its entries of `D` that are not constant: `[S']`."""
-    D = result.D.reshape((result.num_chains, -1) + result.D.shape[1:])
-    support = prior > 0
-    varying = support & (support.sum(-1, keepdims=True) > 1)
+    D = result.D  # [C, N, S', A, T]
+    varying = metrics.varying(prior)
     rhat = np.zeros(D.shape[2])
     for i in range(D.shape[2]):
         if varying[i].any():
@@ -465,7 +453,7 @@ def compare_step(key, history, p, settings):
     )
     if history.none_prior is not None:
         problem["none_prior"] = history.none_prior
-    exact = closed_form(problem)  # all states: weights [J, S, A'], mean, var [S, A, T], ...
+    exact = metrics.closed_form(problem)  # all states: weights [J, S, A'], mean, var [S, A, T], ...
     weights = exact["weights"]
     num_mentors, num_states = weights.shape[:2]
     states, category = choose_states(
@@ -487,8 +475,8 @@ def compare_step(key, history, p, settings):
     seconds = time.perf_counter() - start
     # Decided states: the moments given the top assignment, the mode NUTS stays in (the
     # minority's share of the variance grows with the mentor's counts); weights stay exact.
-    given_top = closed_form(problem, given_top=category == "decided")
-    per_entry = ("mean", "var", *MOMENTS, "varying")
+    given_top = metrics.closed_form(problem, given_top=category == "decided")
+    per_entry = ("mean", "var", *metrics.MOMENTS, "varying")
     at_states = {q: given_top[q][states] for q in per_entry}
     at_states["weights"] = weights[:, states]
     if "joint" in exact:
@@ -498,7 +486,7 @@ def compare_step(key, history, p, settings):
             at_states[f"{q}_none"] = given_top[f"{q}_none"][:, states]
     errors, signed, rare = state_errors(result, at_states)
     rhat = state_rhat(result, domain.prior[states])
-    record = nuts_record(f"{case.label} t={t}", problem, result, signed, seconds)
+    record = metrics.nuts_record(f"{case.label} t={t}", problem, result, signed, seconds)
     record["rare_frequencies"] = rare
     worst = int(np.argmax(np.max(np.stack(list(errors.values())), 0)))
     print(
@@ -616,13 +604,10 @@ def plot_weights(scatters, path):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/on_history"))
-    parser.add_argument("--quick", action="store_true", help="the small version (tests)")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    args = metrics.report_arguments(
+        __doc__, "results/on_history", "the small version (tests)", argv
+    )
     settings = QUICK if args.quick else DEFAULT
-    args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     key_runs, key_nuts = jax.random.split(jax.random.key(args.seed))
 
@@ -641,8 +626,6 @@ def main(argv=None):
             total_reward=history.total_reward,
             observer_transitions=[int(c.sum()) for c in history.observer_counts],
             mentor_transitions=[int(c.sum()) for c in history.mentor_counts],
-            counts_match_agent=True,  # make_history raises otherwise
-            replay_matches_agent=True,
             seconds=time.perf_counter() - run_start,
         )
         for p, t in enumerate(steps):
@@ -651,7 +634,7 @@ def main(argv=None):
             records.append(record)
             scatters[(case.label, t)] = scatter
 
-    plot_errors(records, args.out / "oracle_errors.png")
+    metrics.plot_errors(records, args.out / "oracle_errors.png")
     plot_weights(scatters, args.out / "agent_weights.png")
     seconds = time.perf_counter() - start
     report = dict(
@@ -672,7 +655,7 @@ def main(argv=None):
             nuts=settings.nuts,
             decided_mass=DECIDED_MASS,
             overlap_counts=OVERLAP_COUNTS,
-            threshold_mcse=MAX_MCSE,
+            threshold_mcse=metrics.MAX_MCSE,
             float64=bool(jnp.result_type(float) == jnp.float64),
             versions=results.package_versions(),
         ),
@@ -684,7 +667,7 @@ def main(argv=None):
         figures=["oracle_errors.png", "agent_weights.png"],
         seconds=seconds,
     )
-    (args.out / "report.json").write_text(json.dumps(finite(report), indent=2, allow_nan=False))
+    metrics.write_report(args.out, report)
     print(
         f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} NUTS runs "
         f"(all within threshold: {report['all_within_threshold']}); the agent's weights up "

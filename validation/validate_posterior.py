@@ -21,12 +21,12 @@ Writes to `--out`:
   units against a normal's: the MCSE from the draws' sample sd, from the exact sd, and from
   the exact sd and skewness.
 
-Errors in MCSE units (`model.mcse_errors`) use the exact standard deviations of the closed
-form (`model.exact_moments`): `sqrt(var)` for a mean, the sd of the squared deviations
-(from the fourth central moments) for a variance, `sqrt(p (1 - p))` for a frequency; the
-ESS is the draws'; and the exact skewness of the summand (third and sixth central moments)
-maps the error to the normal scale (`model.mcse_errors`). The draws' own sd of the squares
-would do for large samples, but its ratio to the exact one has a heavy left tail for the
+Errors in MCSE units (`validation_metrics.mcse_errors`) use the exact standard deviations of
+the closed form (`validation_metrics.exact_moments`): `sqrt(var)` for a mean, the sd of the
+squared deviations (from the fourth central moments) for a variance, `sqrt(p (1 - p))` for a
+frequency; the ESS is the draws'; and the exact skewness of the summand (third and sixth
+central moments) maps the error to the normal scale. The draws' own sd of the squares would
+do for large samples, but its ratio to the exact one has a heavy left tail for the
 skewed squares of small Dirichlet entries, which makes the variances' errors heavy-tailed on
 the negative side; with the exact sd alone, the skewness of a mean of skewed squares leaves
 the positive tail heavy (the yardstick section shows both on exact draws).
@@ -35,10 +35,7 @@ SBC with NUTS is vectorised over datasets: the posterior factorises over states,
 single-state datasets are one `N`-state problem and one NUTS run.
 """
 
-import argparse
-import json
 import time
-from pathlib import Path
 from typing import NamedTuple
 
 import arviz_plots as azp
@@ -50,7 +47,8 @@ import xarray as xr
 from scipy.special import logsumexp
 from scipy.stats import norm
 
-from ppl_imitation import model, posterior
+from ppl_imitation import model, posterior, results
+from ppl_imitation import validation_metrics as metrics
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -58,7 +56,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 KINDS = ("homogeneous", "none", "two_mentors", "two_mentors_none", "sparse")
 SAMPLE_SIZES = (1, 3, 10, 30, 100, 1000, 10_000)  # K in Eq. 5
 COUNT_LEVELS = (1, 10, 100, 1000)  # mentor transitions at the state
-MAX_MCSE = 4.0
 
 
 class Settings(NamedTuple):
@@ -158,124 +155,6 @@ def _dirichlet(rng, concentration):
 # ---------------------------------------------------------------------------------------------
 
 
-def closed_form(problem, given_top=None):
-    """The closed-form answers for `problem`: weights, moments, `⊥`-row moments.
-
-    Args:
-      problem: `run_nuts` keyword arguments.
-      given_top: optional bool `[S]`: at these states the moments (not the weights) are those
-        given the most probable assignment of the mentors' actions (the joint's top entry
-        for two mentors), the mode a local sampler stays in when the rest is negligible.
-
-    Returns:
-      dict: `mean`, `var`, the `model.ExactMoments` fields (`mean_sd`, `mean_skewness`,
-      `var_sd`, `var_skewness`: the MCSE scale and shape) and `varying` (the entry is not
-      constant, by the prior's support), each `[S, A, T]`; `weights` `[J, S, A']` (marginal
-      per mentor); `joint` `[S, A', A']` (two mentors only); the same quantities of the ⊥
-      rows with a `_none` suffix, `[J, S, T]` (with `⊥`).
-    """
-    prior, observer, mentor = (problem[k] for k in ("prior", "observer_counts", "mentor_counts"))
-    none_prior, action_prior = problem.get("none_prior"), problem.get("action_prior")
-    num_mentors = mentor.shape[0]
-    out = {}
-    if num_mentors == 1:
-        mixture = np.asarray(
-            posterior.mentor_action_posterior(
-                prior, observer, mentor[0], action_prior=action_prior, none_prior=none_prior
-            )
-        )
-        out["weights"] = mixture[None]
-        args = (prior, observer, mentor[0])
-    else:
-        mixture = np.asarray(
-            posterior.joint_mentor_posterior(
-                prior, observer, mentor, action_prior=action_prior, none_prior=none_prior
-            )
-        )
-        out["weights"] = np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
-        out["joint"] = mixture
-        args = (prior, observer, mentor)
-    if given_top is not None:
-        flat = mixture.reshape(len(mixture), -1)
-        top = np.eye(flat.shape[1])[flat.argmax(-1)].reshape(mixture.shape)
-        mixture = np.where(np.reshape(given_top, (-1,) + (1,) * (mixture.ndim - 1)), top, mixture)
-    out["mean"], out["var"] = posterior.posterior_moments(*args, mixture)
-    out.update(zip(MOMENTS, model.exact_moments(*args, mixture), strict=True))
-    out["varying"] = _varying(prior)
-    if none_prior is not None:
-        marginals = (
-            mixture[None]
-            if num_mentors == 1
-            else np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
-        )
-        # Mentor j's ⊥ row: Dir(n_⊥ + c_j) with probability w_j(⊥), else Dir(n_⊥) (a
-        # one-action Eq. 3 mixture).
-        moments = []
-        for j in range(num_mentors):
-            w_none = marginals[j, :, -1]
-            none_args = (none_prior[:, None, :], np.zeros_like(none_prior[:, None, :]), mentor[j])
-            none_weights = np.stack([w_none, 1 - w_none], -1)
-            m, v = posterior.posterior_moments(*none_args, none_weights)
-            moments.append([m, v, *model.exact_moments(*none_args, none_weights)])
-        for k, name in enumerate(("mean", "var", *MOMENTS)):
-            out[f"{name}_none"] = np.stack([np.asarray(m[k])[:, 0] for m in moments])
-        out["varying_none"] = np.broadcast_to(_varying(none_prior), out["mean_none"].shape)
-    return {
-        k: np.asarray(v, bool if k.startswith("varying") else np.float64) for k, v in out.items()
-    }
-
-
-MOMENTS = model.ExactMoments._fields  # mean_sd, mean_skewness, var_sd, var_skewness
-
-
-def _varying(prior):
-    """The entries that are not constant: supported slots of rows with two or more."""
-    support = np.asarray(prior) > 0
-    return support & (support.sum(-1, keepdims=True) > 1)
-
-
-def entry_errors(result, exact):
-    """Signed errors (MCSE units, exact standard deviations) of a `NutsResult` against
-    `closed_form` at the states run, for the entries of `D` and `D_⊥` that are not constant.
-
-    Returns:
-      dict quantity (`mean`, `var`, `mean_none`, `var_none`) -> `(errors, compared)`, both
-      `[S', ...]` (the state axis first; `compared`: the entry is not constant).
-    """
-    D = _by_chain(result, result.D)  # [C, N, S', A, T]
-    compared = {}
-    for q in ("mean", "var"):
-        scale = dict(sd=exact[f"{q}_sd"], skewness=exact[f"{q}_skewness"])
-        compared[q] = (model.mcse_errors(D, exact[q], q, **scale), exact["varying"])
-    if "mean_none" in exact:
-        D_none = _by_chain(result, result.D_none)  # [C, N, J, S', T]
-        varying = np.moveaxis(exact["varying_none"], 1, 0)
-        for q in ("mean", "var"):
-            scale = dict(sd=exact[f"{q}_sd_none"], skewness=exact[f"{q}_skewness_none"])
-            errors = model.mcse_errors(D_none, exact[f"{q}_none"], q, **scale)
-            compared[f"{q}_none"] = (np.moveaxis(errors, 1, 0), varying)
-    return compared
-
-
-def _by_chain(result, x):
-    return x.reshape((result.num_chains, -1) + x.shape[1:])
-
-
-def signed_summary(errors):
-    """Per quantity: the largest |error|, the most negative and most positive errors, the
-    mean error and the number of entries (`errors`: quantity -> 1-D signed errors)."""
-    return {
-        q: dict(
-            max_abs=float(np.max(np.abs(e))),
-            min=float(np.min(e)),
-            max=float(np.max(e)),
-            mean=float(np.mean(e)),
-            num_entries=int(e.size),
-        )
-        for q, e in errors.items()
-    }
-
-
 def oracle_errors(result, exact):
     """Signed errors (MCSE units) of a `NutsResult` against `closed_form`, per quantity.
 
@@ -283,72 +162,20 @@ def oracle_errors(result, exact):
       dict quantity -> 1-D signed errors over the compared entries (constant entries, e.g.
       point-mass rows, are left out).
     """
-    errors = {q: e[mask] for q, (e, mask) in entry_errors(result, exact).items()}
-    actions = _by_chain(result, result.mentor_action)  # [C, N, J, S]
-    choices = np.arange(exact["weights"].shape[-1])
-    freq = model.mcse_errors(actions[..., None] == choices, exact["weights"], "freq")
-    errors["freq"] = freq.ravel()
+    errors = {q: e[mask] for q, (e, mask) in metrics.entry_errors(result, exact).items()}
+    indicators, pairs = metrics.frequency_indicators(
+        result.mentor_action, exact["weights"].shape[-1]
+    )
+    errors["freq"] = metrics.mcse_errors(indicators, exact["weights"], "freq").ravel()
     if "joint" in exact:
-        pairs = (actions[:, :, 0, :, None, None] == choices[:, None]) & (
-            actions[:, :, 1, :, None, None] == choices
-        )
-        errors["joint_freq"] = model.mcse_errors(pairs, exact["joint"], "freq").ravel()
-    return dict(sorted(errors.items(), key=lambda item: _quantity_order(item[0])))
-
-
-def threshold(num_entries):
-    """The error threshold for a problem: 4 MCSE, or the Bonferroni bound of a 5% family-wise
-    test over `num_entries` errors when that is larger (the max of many |N(0, 1)| grows)."""
-    return max(MAX_MCSE, float(norm.isf(0.05 / (2 * num_entries))))
+        errors["joint_freq"] = metrics.mcse_errors(pairs, exact["joint"], "freq").ravel()
+    return dict(sorted(errors.items(), key=lambda item: metrics.quantity_order(item[0])))
 
 
 def oracle_record(kind, problem, result, seconds):
     """The report's entry for one NUTS run, printed as a progress line."""
-    return nuts_record(kind, problem, result, oracle_errors(result, closed_form(problem)), seconds)
-
-
-def nuts_record(kind, problem, result, errors, seconds):
-    """The report's entry for one NUTS run (`errors`: quantity -> 1-D signed errors)."""
-    signed = signed_summary(errors)
-    S = len(result.states)
-    _, A, T = problem["prior"].shape
-    J = problem["mentor_counts"].shape[0]
-    d = result.diagnostics
-    record = dict(
-        kind=kind,
-        sizes=dict(S=S, A=A, T=T, J=J),
-        errors={q: v["max_abs"] for q, v in signed.items()},
-        signed_errors=signed,
-        num_entries={q: v["num_entries"] for q, v in signed.items()},
-        max_error=max(v["max_abs"] for v in signed.values()),
-        threshold=threshold(sum(v["num_entries"] for v in signed.values())),
-        diagnostics=d._asdict(),
-        diagnostics_within_limits=diagnostics_within_limits(d),
-        seconds=seconds,
-    )
-    record["within_threshold"] = record["max_error"] < record["threshold"]
-    print(
-        f"  {kind} S={S} A={A} T={T} J={J}: max |error| {record['max_error']:.2f} MCSE "
-        f"(threshold {record['threshold']:.2f}; "
-        + ", ".join(f"{q} {v['min']:+.2f}..{v['max']:+.2f}" for q, v in signed.items())
-        + f"); R-hat {d.max_rhat:.3f}, bulk ESS {d.min_ess_bulk:.0f}, "
-        f"{d.num_divergences} divergences; {seconds:.1f} s",
-        flush=True,
-    )
-    return record
-
-
-# Diagnostic limits of every NUTS check, those of `tests/test_model.py`.
-MAX_RHAT, MIN_ESS_BULK, MAX_DIVERGENCES = 1.01, 400, 0
-
-
-def diagnostics_within_limits(diagnostics):
-    """R-hat below `MAX_RHAT`, bulk ESS above `MIN_ESS_BULK`, at most `MAX_DIVERGENCES`."""
-    return bool(
-        diagnostics.max_rhat < MAX_RHAT
-        and diagnostics.min_ess_bulk > MIN_ESS_BULK
-        and diagnostics.num_divergences <= MAX_DIVERGENCES
-    )
+    errors = oracle_errors(result, metrics.closed_form(problem))
+    return metrics.nuts_record(kind, problem, result, errors, seconds)
 
 
 def run_oracle(key, rng, settings):
@@ -442,9 +269,10 @@ def sbc_nuts(key, rng, num_datasets, num_draws, nuts_settings):
     start = time.perf_counter()
     result = model.run_nuts(key, **problem, num_chains=2, **nuts_settings)
     record = oracle_record("sbc datasets", problem, result, time.perf_counter() - start)
-    total = result.D.shape[0]
-    thin = np.linspace(0, total - 1, num_draws).round().astype(int)  # across both chains
-    draws = _quantities(result.D[thin], result.mentor_action[thin, 0])
+    D = result.D.reshape((-1,) + result.D.shape[2:])  # both chains, one after the other
+    mentor_action = result.mentor_action.reshape((-1,) + result.mentor_action.shape[2:])
+    thin = np.linspace(0, len(D) - 1, num_draws).round().astype(int)  # across both chains
+    draws = _quantities(D[thin], mentor_action[thin, 0])
     truth_q = _quantities(truth["D"], truth["mentor_action"])
     return randomised_pit(rng, draws, truth_q), record
 
@@ -511,7 +339,7 @@ def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
     """
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args, none_prior=problem.get("none_prior"))
-    exact = closed_form(problem)
+    exact = metrics.closed_form(problem)
     scales = {
         "sample": lambda q: {},
         "exact": lambda q: dict(sd=exact[f"{q}_sd"]),
@@ -522,7 +350,7 @@ def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
         D = posterior.sample_dynamics(key_r, *args, weights, num_samples=num_chains * num_samples)
         D = np.asarray(D, np.float64).reshape((num_chains, num_samples) + D.shape[1:])
         for q, y in out:
-            errors = model.mcse_errors(D, exact[q], q, **scales[y](q))
+            errors = metrics.mcse_errors(D, exact[q], q, **scales[y](q))
             out[q, y].append(errors[exact["varying"]])
     return {k: np.concatenate(v) for k, v in out.items()}
 
@@ -665,41 +493,6 @@ def weight_errors(key, rng, replicates, sample_sizes):
 # ---------------------------------------------------------------------------------------------
 
 
-def plot_errors(records, path):
-    """The error table: problems x quantities, in MCSE units (red: over the threshold)."""
-    quantities = sorted({q for r in records for q in r["errors"]}, key=_quantity_order)
-    table = np.array([[r["errors"].get(q, np.nan) for q in quantities] for r in records])
-    labels = [
-        f"{r['kind']} S={r['sizes']['S']} A={r['sizes']['A']} T={r['sizes']['T']} "
-        f"J={r['sizes']['J']} (R-hat {r['diagnostics']['max_rhat']:.3f}, "
-        f"ESS {r['diagnostics']['min_ess_bulk']:.0f}, thr {r['threshold']:.1f})"
-        for r in records
-    ]
-    fig, ax = plt.subplots(figsize=(1.1 * len(quantities) + 5.5, 0.42 * len(records) + 1.8))
-    image = ax.imshow(table, cmap="viridis", vmin=0, vmax=MAX_MCSE, aspect="auto")
-    for (i, j), v in np.ndenumerate(table):
-        if np.isfinite(v):
-            over = v >= records[i]["threshold"]
-            color = "red" if over else ("w" if v < 2.5 else "k")
-            ax.text(j, i, f"{v:.2f}", ha="center", va="center", color=color, fontsize=8)
-    ax.set_xticks(range(len(quantities)), quantities, rotation=30, ha="right")
-    ax.set_yticks(range(len(records)), labels, fontsize=8)
-    fig.colorbar(image, ax=ax, label="max |NUTS − closed form| / MCSE")
-    ax.set_title(
-        "NumPyro oracle vs closed form: max error per problem and quantity\n"
-        "in MCSE units (red: at or over the run's threshold)",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def _quantity_order(q):
-    order = ["mean", "var", "freq", "joint_freq", "mean_none", "var_none"]
-    return order.index(q) if q in order else len(order)
-
-
 def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
     """Sampled-weight error vs K per count level, and the log-space bias at K = 10."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
@@ -731,13 +524,8 @@ def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/validation"))
-    parser.add_argument("--quick", action="store_true", help="the < 1 minute version")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    args = metrics.report_arguments(__doc__, "results/validation", "the < 1 minute version", argv)
     settings = QUICK if args.quick else DEFAULT
-    args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     keys = jax.random.split(jax.random.key(args.seed), 5)
     key_oracle, key_sbc, key_sbc_nuts, key_weights, key_yardstick = keys
@@ -760,7 +548,7 @@ def main(argv=None):
         key_sbc_nuts, rng, settings.sbc_nuts, settings.sbc_posterior_draws, settings.nuts
     )
     records.append(sbc_record)
-    plot_errors(records, args.out / "oracle_errors.png")
+    metrics.plot_errors(records, args.out / "oracle_errors.png")
     sbc = {
         label: dict(num_datasets=len(pit), quantities=sbc_summary(pit))
         for label, pit in pits.items()
@@ -811,9 +599,9 @@ def main(argv=None):
             seed=args.seed,
             quick=args.quick,
             nuts=dict(settings.nuts, num_chains=2),
-            threshold_mcse=MAX_MCSE,
+            threshold_mcse=metrics.MAX_MCSE,
             float64=bool(jnp.result_type(float) == jnp.float64),
-            versions=_versions(),
+            versions=results.package_versions(),
         ),
         oracle=records,
         max_error_mcse=max(r["max_error"] for r in records),
@@ -842,33 +630,13 @@ def main(argv=None):
         ],
         seconds=seconds,
     )
-    (args.out / "report.json").write_text(json.dumps(finite(report), indent=2, allow_nan=False))
+    metrics.write_report(args.out, report)
     print(
         f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} problems; "
         f"report in {args.out} ({seconds:.0f} s)",
         flush=True,
     )
     return report
-
-
-def finite(x):
-    """`x` with NaN and infinities replaced by None (strict JSON)."""
-    if isinstance(x, dict):
-        return {k: finite(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [finite(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
-def _versions():
-    import arviz
-    import numpyro
-
-    return dict(jax=jax.__version__, numpyro=numpyro.__version__, arviz=arviz.__version__)
 
 
 if __name__ == "__main__":
