@@ -47,6 +47,7 @@ from numpyro.contrib.funsor import config_enumerate, enum, infer_discrete
 from numpyro.contrib.funsor import log_density as enum_log_density
 from numpyro.infer import MCMC, NUTS
 
+from ppl_imitation.problem import Problem
 from ppl_imitation.sparse_dirichlet import SparseDirichlet
 
 __all__ = [
@@ -196,81 +197,27 @@ def _array(x, name, ndims):
 
 
 def _check_problem(prior, observer_counts, mentor_counts, action_prior, none_prior):
-    """Checks the model inputs; returns them as float64 numpy arrays (None stays None).
-
-    `none_prior` comes back as `[S, T]`, `action_prior` as given.
-    """
-    prior = _array(prior, "prior", (3,))
-    num_states, num_actions, num_slots = prior.shape
-    if min(prior.shape) == 0:
-        raise ValueError(f"prior: expected nonzero sizes [S, A, T], got {prior.shape}")
-    support = prior > 0
-    if not np.all(support.any(-1)):
-        raise ValueError("prior: a row has no supported slot")
-    if observer_counts is not None:
-        observer_counts = _array(observer_counts, "observer_counts", (3,))
-        if observer_counts.shape != prior.shape:
-            raise ValueError(
-                f"observer_counts: expected the shape of prior {prior.shape}, "
-                f"got {observer_counts.shape}"
-            )
-        if np.any(observer_counts[~support] > 0):
-            raise ValueError("observer_counts: counts on a slot the prior does not support")
-    if none_prior is not None:
-        none_prior = _array(none_prior, "none_prior", (1, 2))
-        if none_prior.shape not in ((num_slots,), (num_states, num_slots)):
-            raise ValueError(
-                f"none_prior: expected shape [S, T] = {(num_states, num_slots)} or [T], "
-                f"got {none_prior.shape}"
-            )
+    """Checks the model inputs as a `problem.Problem` (`[S, A, T]`, the mentor axis present);
+    returns `prior`, `observer_counts`, `mentor_counts` and `none_prior` (`[S, T]`; a `[T]`
+    one is broadcast) as numpy arrays (None stays None; `action_prior` is used as given)."""
+    shape = np.shape(prior)
+    if len(shape) != 3 or min(shape) == 0:
+        raise ValueError(f"prior: expected shape [S, A, T] with nonzero sizes, got {shape}")
+    num_states, _, num_slots = shape
+    if none_prior is not None and np.shape(none_prior) == (num_slots,):
         none_prior = np.broadcast_to(none_prior, (num_states, num_slots))
-        if not np.all((none_prior > 0).any(-1)):
-            raise ValueError("none_prior: a row has no supported slot")
-    num_choices = num_actions + (none_prior is not None)
-    num_mentors = 1
-    if mentor_counts is not None:
-        mentor_counts = _array(mentor_counts, "mentor_counts", (3,))
-        num_mentors = mentor_counts.shape[0]
-        if mentor_counts.shape[1:] != (num_states, num_slots):
-            raise ValueError(
-                f"mentor_counts: expected shape [J, S, T] with [S, T] = "
-                f"{(num_states, num_slots)}, got {mentor_counts.shape}"
-            )
-    if action_prior is not None:
-        action_prior = _array(action_prior, "action_prior", (1, 2, 3))
-        expected = (num_mentors, num_states, num_choices)
-        if action_prior.shape[-1] != num_choices or not _broadcasts(action_prior, expected):
-            raise ValueError(
-                f"action_prior: expected a shape that broadcasts to [J, S, A'] = {expected} "
-                f"(A' = A{' + 1, ⊥ last' if none_prior is not None else ''}), "
-                f"got {action_prior.shape}"
-            )
-        if not np.allclose(action_prior.sum(-1), 1.0, rtol=0, atol=1e-5):
-            raise ValueError("action_prior: expected it to sum to 1 over the last axis")
-    if mentor_counts is not None:
-        # covers[j, s, a]: choice a supports every successor mentor j produced at s.
-        hit = mentor_counts[:, :, None, :] > 0
-        covers = np.all(~hit | support, -1)
-        if none_prior is not None:
-            covers = np.concatenate(
-                [covers, np.all(~hit | (none_prior[:, None, :] > 0), -1)], axis=-1
-            )
-        if action_prior is not None:
-            covers = covers & (np.broadcast_to(action_prior, covers.shape) > 0)
-        if not np.all(covers.any(-1)):
-            raise ValueError(
-                "mentor_counts: no action with positive prior probability supports every "
-                "successor the mentor produced"
-            )
-    return prior, observer_counts, mentor_counts, action_prior, none_prior
-
-
-def _broadcasts(x, shape):
-    try:
-        np.broadcast_to(x, shape)
-    except ValueError:
-        return False
-    return True
+    problem = Problem.from_arrays(
+        prior,
+        np.zeros(shape) if observer_counts is None else observer_counts,
+        np.zeros((1, num_states, num_slots)) if mentor_counts is None else mentor_counts,
+        none_prior=none_prior,
+        action_prior=action_prior,
+        mentor_axis=True,
+        complete_action_prior=True,  # some candidate with positive prior covers the mentor
+    )
+    problem.check()
+    given = (prior, observer_counts, mentor_counts, none_prior)
+    return tuple(None if x is None else np.asarray(y) for x, y in zip(given, problem, strict=True))
 
 
 def _check_indices(x, name, size):
@@ -369,7 +316,7 @@ def log_density_enumerated(
         observer_transitions, mentor_transitions, seq_observer, seq_mentor = _check_transitions(
             observer_transitions, mentor_transitions, prior.shape
         )
-        prior, _, _, action_prior, none_prior = _check_problem(
+        prior, _, _, none_prior = _check_problem(
             prior,
             seq_observer if observer_counts is None else observer_counts,
             seq_mentor if mentor_counts is None else mentor_counts,
@@ -472,7 +419,7 @@ def run_nuts(
     """
     if observer_counts is None or mentor_counts is None:
         raise ValueError("observer_counts: observer_counts and mentor_counts are required")
-    prior, observer_counts, mentor_counts, action_prior, none_prior = _check_problem(
+    prior, observer_counts, mentor_counts, none_prior = _check_problem(
         prior, observer_counts, mentor_counts, action_prior, none_prior
     )
     for name, value in [

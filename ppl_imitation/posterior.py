@@ -32,13 +32,14 @@ static.
 import inspect
 import itertools
 from functools import partial, wraps
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.experimental import checkify
 from jax.scipy.special import betaln, gammaln, logsumexp, ndtri
+
+from ppl_imitation.problem import Problem, value_conditions
 
 __all__ = [
     "METHODS",
@@ -56,9 +57,6 @@ __all__ = [
 ]
 
 METHODS = ("exact", "sampled")
-SUM_TOL = 1e-5  # allowed |Σ p - 1| for weights and action priors
-
-
 def log_beta(x, support):
     """Log multivariate Beta function over the supported slots.
 
@@ -151,7 +149,7 @@ def mentor_action_posterior(
       >>> np.asarray(w_none, float).round(6)
       array([0.5     , 0.166667, 0.333333])
     """
-    inputs = _inputs(
+    problem, _ = _inputs(
         prior,
         observer_counts,
         mentor_counts,
@@ -164,10 +162,10 @@ def mentor_action_posterior(
     )
     return _mentor_action_posterior(
         key,
-        inputs.alpha,
-        inputs.mentor_counts[0],
-        inputs.none_prior,
-        jnp.log(inputs.action_prior[0]),
+        problem.alpha,
+        problem.mentor_counts[0],
+        problem.none_prior,
+        jnp.log(problem.action_prior[0]),
         method=method,
         num_samples=num_samples,
     )
@@ -194,7 +192,7 @@ def joint_mentor_posterior(
       ``[..., A', ..., A']`` joint weights, one trailing axis per mentor (``J = 1`` gives
       ``mentor_action_posterior``); see ``marginal_mentor_posteriors``.
     """
-    inputs = _inputs(
+    problem, _ = _inputs(
         prior,
         observer_counts,
         mentor_counts,
@@ -203,7 +201,7 @@ def joint_mentor_posterior(
         action_prior=action_prior,
     )
     return _joint_mentor_posterior(
-        inputs.alpha, inputs.mentor_counts, inputs.none_prior, jnp.log(inputs.action_prior)
+        problem.alpha, problem.mentor_counts, problem.none_prior, jnp.log(problem.action_prior)
     )
 
 
@@ -253,8 +251,8 @@ def posterior_moments(prior, observer_counts, mentor_counts, weights):
       array([[0.7875, 0.2125],
              [0.2875, 0.7125]])
     """
-    inputs = _inputs(prior, observer_counts, mentor_counts, weights=weights)
-    return _posterior_moments(inputs.alpha, inputs.mentor_counts, inputs.weights)
+    problem, weights = _inputs(prior, observer_counts, mentor_counts, weights=weights)
+    return _posterior_moments(problem.alpha, problem.mentor_counts, weights)
 
 
 def sample_dynamics(
@@ -280,14 +278,14 @@ def sample_dynamics(
     Returns:
       ``[num_samples, ..., A, T]`` rows, exactly 0 on unsupported slots.
     """
-    inputs = _inputs(
+    problem, weights = _inputs(
         prior, observer_counts, mentor_counts, weights=weights, num_samples=num_samples
     )
     return _sample_dynamics(
         key,
-        inputs.alpha,
-        inputs.mentor_counts,
-        inputs.weights,
+        problem.alpha,
+        problem.mentor_counts,
+        weights,
         num_samples=num_samples,
         coupled=coupled,
     )
@@ -486,14 +484,6 @@ def _log_gamma(key, alpha):
     return log_g.reshape(shape)
 
 
-class _Inputs(NamedTuple):
-    alpha: jax.Array  # [..., A, T] prior + observer_counts
-    mentor_counts: jax.Array  # [J, ..., T]
-    none_prior: jax.Array | None  # [..., T]
-    action_prior: jax.Array | None  # [J, ..., A'] (completed with its default)
-    weights: jax.Array | None  # [..., A', ..., A'] (J axes)
-
-
 def _inputs(
     prior,
     observer_counts,
@@ -507,12 +497,12 @@ def _inputs(
     key=None,
     num_samples=1,
 ):
-    """Checks and converts the arguments of every public function; see the module docstring.
+    """Checks and converts the arguments of every public function: the options here, the
+    problem by ``Problem.from_arrays`` and ``Problem.check`` (see the module docstring).
 
-    ``joint`` says whether ``mentor_counts`` has a mentor axis (``None``: infer from its rank).
-    ``action_prior`` is completed with its default when ``joint`` is not ``None`` (the
-    functions that compute weights); ``weights`` is checked when given. Shapes are always
-    checked, values only when no argument is a tracer.
+    ``joint`` says whether ``mentor_counts`` has a mentor axis (``None``: infer from its rank);
+    the functions that compute weights (``joint`` not ``None``) complete ``action_prior``
+    with its default. Returns ``(problem, weights)`` (``weights`` shape-checked, or None).
     """
     if method not in METHODS:
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
@@ -522,162 +512,18 @@ def _inputs(
         raise ValueError(f"num_samples: expected an integer >= 1, got {num_samples!r}")
     if num_samples < 1:
         raise ValueError(f"num_samples: expected an integer >= 1, got {num_samples}")
-    arrays = {
-        "prior": prior,
-        "observer_counts": observer_counts,
-        "mentor_counts": mentor_counts,
-        "none_prior": none_prior,
-    }
-    arrays = {name: jnp.asarray(x) for name, x in arrays.items() if x is not None}
-    dtype = jnp.result_type(float, *arrays.values())
-    arrays = {name: x.astype(dtype) for name, x in arrays.items()}
-    prior, observer_counts, mentor_counts = (arrays[n] for n in list(arrays)[:3])
-    none_prior = arrays.get("none_prior")
-
-    if prior.ndim < 2:
-        raise ValueError(f"prior: expected shape [..., A, T], got {prior.shape}")
-    batch, (num_actions, num_slots) = prior.shape[:-2], prior.shape[-2:]
-    if observer_counts.shape != prior.shape:
-        raise ValueError(
-            f"observer_counts: expected the shape of prior {prior.shape}, got "
-            f"{observer_counts.shape}"
-        )
-    row = batch + (num_slots,)
-    compute_weights = joint is not None
-    if joint is None:
-        joint = mentor_counts.ndim == prior.ndim
-    if joint and (mentor_counts.ndim != prior.ndim or mentor_counts.shape[1:] != row):
-        expected = "[J, " + ", ".join(map(str, row)) + "]"
-        raise ValueError(f"mentor_counts: expected shape {expected}, got {mentor_counts.shape}")
-    if not joint and mentor_counts.shape != row:
-        raise ValueError(f"mentor_counts: expected shape {row}, got {mentor_counts.shape}")
-    mentor_counts = mentor_counts if joint else mentor_counts[None]
-    num_mentors = mentor_counts.shape[0]
-    if none_prior is not None and none_prior.shape != row:
-        raise ValueError(f"none_prior: expected shape {row}, got {none_prior.shape}")
-    num_choices = num_actions + (none_prior is not None)
-
-    if compute_weights:
-        if action_prior is None:
-            action_prior = jnp.full((num_choices,), 1 / num_choices, dtype)
-        action_prior = jnp.asarray(action_prior, dtype)
-        expected = (num_mentors,) + batch + (num_choices,)
-        try:
-            if action_prior.shape[-1:] != (num_choices,):
-                raise ValueError
-            action_prior = jnp.broadcast_to(action_prior, expected)
-        except ValueError:
-            raise ValueError(
-                f"action_prior: expected a shape that broadcasts to "
-                f"{expected[0 if joint else 1 :]}, got {action_prior.shape}"
-            ) from None
-    if weights is not None:
-        weights = jnp.asarray(weights, dtype)
-        per_mentor = weights.shape[-1:] if weights.ndim else ()
-        if per_mentor not in ((num_actions,), (num_actions + 1,)) or weights.shape != (
-            batch + per_mentor * num_mentors
-        ):
-            raise ValueError(
-                f"weights: expected shape {batch} + ({num_actions} or {num_actions + 1},) "
-                f"x {num_mentors} (one axis per mentor), got {weights.shape}"
-            )
-
-    checked = [prior, observer_counts, mentor_counts, none_prior, action_prior, weights]
-    if not any(isinstance(x, jax.core.Tracer) for x in checked):
-        _check_values(
-            *(None if x is None else np.asarray(x) for x in checked),
-            mentor_axis=joint,
-        )
-    return _Inputs(prior + observer_counts, mentor_counts, none_prior, action_prior, weights)
-
-
-def _check_values(
-    prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis
-):
-    """The value checks of ``_inputs`` on concrete numpy arrays (``mentor_counts [J, ..., T]``)."""
-    conditions = _value_conditions(
+    problem = Problem.from_arrays(
         prior,
         observer_counts,
         mentor_counts,
-        none_prior,
-        action_prior,
-        weights,
-        mentor_axis=mentor_axis,
-        xp=np,
+        none_prior=none_prior,
+        action_prior=action_prior,
+        mentor_axis=joint,
+        complete_action_prior=joint is not None,
     )
-    for name, what, mask in conditions:
-        if np.any(mask):
-            index = tuple(int(i) for i in np.argwhere(mask)[0])
-            raise ValueError(f"{name}: {what}" + (f" (first at index {index})" if index else ""))
-
-
-def _value_conditions(
-    prior, observer_counts, mentor_counts, none_prior, action_prior, weights, *, mentor_axis, xp
-):
-    """The value conditions on the arguments, ``(name, what, mask)`` in the order they are reported.
-
-    ``mask`` is True where the condition fails. ``xp`` is ``numpy`` (concrete arrays: the eager
-    checks stop at the first failure, so later masks never see invalid values) or
-    ``jax.numpy`` (traced arrays, for ``checked``). ``mentor_counts`` is ``[J, ..., T]``;
-    ``mentor_axis`` says whether the caller's has that axis (it sets the index reported).
-    """
-    named = {
-        "prior": prior,
-        "observer_counts": observer_counts,
-        "mentor_counts": mentor_counts,
-        "none_prior": none_prior,
-        "action_prior": action_prior,
-        "weights": weights,
-    }
-    for name, x in named.items():
-        if x is not None:
-            yield name, "expected finite, non-negative entries", ~(xp.isfinite(x) & (x >= 0))
-    support = prior > 0
-    yield "prior", "a row has no supported slot", ~support.any(-1)
-    yield (
-        "observer_counts",
-        "counts on a slot the prior does not support",
-        (observer_counts > 0) & ~support,
-    )
-    if none_prior is not None:
-        yield "none_prior", "a row has no supported slot", ~(none_prior > 0).any(-1)
-    # covers[j, ..., a]: candidate a supports every successor mentor j produced; the ⊥
-    # column is that of none_prior, or True for a ⊥ column of weights (it carries no counts).
-    hit = mentor_counts > 0
-    covers = xp.all(~hit[..., None, :] | support, -1)
-    covers_none = xp.ones(covers.shape[:-1], bool)
-    if none_prior is not None:
-        covers_none = xp.all(~hit | (none_prior > 0), -1)
-    covers = xp.concatenate([covers, covers_none[..., None]], -1)  # [J, ..., A + 1]
-    if action_prior is not None:
-        off = xp.abs(action_prior.sum(-1) - 1) > SUM_TOL
-        yield "action_prior", "expected it to sum to 1 over the last axis", off
-        impossible = ~xp.any(covers[..., : action_prior.shape[-1]] & (action_prior > 0), -1)
-        yield (
-            "mentor_counts",
-            "no candidate action with positive prior probability supports every "
-            "successor the mentor produced",
-            impossible if mentor_axis else impossible[0],
-        )
-    if weights is not None:
-        num_mentors = mentor_counts.shape[0]
-        total = weights.reshape(weights.shape[: weights.ndim - num_mentors] + (-1,)).sum(-1)
-        yield (
-            "weights",
-            "expected them to sum to 1 over the action axes",
-            xp.abs(total - 1) > SUM_TOL,
-        )
-        covers = covers[..., : weights.shape[-1]]
-        feasible = xp.ones(weights.shape, bool)
-        for j in range(num_mentors):
-            shape = (1,) * j + (-1,) + (1,) * (num_mentors - j - 1)
-            feasible = feasible & covers[j].reshape(covers[j].shape[:-1] + shape)
-        yield (
-            "weights",
-            "positive weight on giving mentor counts to an action whose prior does not "
-            "support them",
-            (weights > 0) & ~feasible,
-        )
+    weights = None if weights is None else problem.as_weights(weights)
+    problem.check(weights)
+    return problem, weights
 
 
 def checked(function):
@@ -708,22 +554,8 @@ def checked(function):
         given = {name: arguments.get(name) for name in names + ("weights",)}
         if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(given)):
             return out  # function checked the values
-        joint = _CHECKABLE[function]
-        inputs = _inputs(**given, joint=joint)
-        prior, observer_counts = (
-            jnp.asarray(given[name], inputs.mentor_counts.dtype) for name in names[:2]
-        )
-        mentor_axis = inputs.mentor_counts.ndim == jnp.ndim(given["mentor_counts"])
-        conditions = _value_conditions(
-            prior,
-            observer_counts,
-            inputs.mentor_counts,
-            inputs.none_prior,
-            inputs.action_prior,
-            inputs.weights,
-            mentor_axis=mentor_axis,
-            xp=jnp,
-        )
+        problem, weights = _inputs(**given, joint=_CHECKABLE[function])
+        conditions = value_conditions(problem, weights=weights, xp=jnp)
         for name, what, mask in conditions:
             # The message of the eager check: the index as a Python tuple, (i,) or (i, j, ...).
             index = jnp.unravel_index(jnp.argmax(mask.reshape(-1)), mask.shape) if mask.ndim else ()

@@ -23,6 +23,8 @@ import jax
 import numpy as np
 from scipy.special import gammaln, softmax
 
+from ppl_imitation.problem import Problem as Record
+
 __all__ = [
     "KINDS",
     "Problem",
@@ -457,13 +459,9 @@ def _problems(problems, kinds, num=20):
 
 
 def _arguments(problem):
-    """``prior, observer_counts, mentor_counts`` as the posterior functions take them."""
-    mentor_counts = problem.mentor_counts
-    return (
-        problem.prior,
-        problem.observer_counts,
-        mentor_counts[0] if len(mentor_counts) == 1 else mentor_counts,
-    )
+    """``prior, observer_counts, mentor_counts`` as the posterior functions take them (the
+    project's ``problem.Problem`` record says how; the arrays stay float64 NumPy)."""
+    return Record(*problem[:5]).arguments()
 
 
 def _describe(problem):

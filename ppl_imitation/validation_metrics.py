@@ -18,6 +18,7 @@ import numpy as np
 from scipy.stats import norm
 
 from ppl_imitation import posterior
+from ppl_imitation.problem import Problem
 
 __all__ = [
     "MAX_DIVERGENCES",
@@ -130,8 +131,10 @@ def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoment
     `skew(Y) = (c6 - 3 c2 c4 + 2 c2^3) / sd(Y)^3` for `Y = (D - E D)^2`. All 0 on
     unsupported slots and on rows with one supported slot.
     """
-    inputs = posterior._inputs(prior, observer_counts, mentor_counts, weights=weights)
-    p, concentration = posterior._mixture(inputs.alpha, inputs.mentor_counts, inputs.weights)
+    problem = Problem.from_arrays(prior, observer_counts, mentor_counts)
+    weights = problem.as_weights(weights)
+    problem.check(weights)
+    p, concentration = posterior._mixture(problem.alpha, problem.mentor_counts, weights)
     p, a = np.asarray(p, np.float64), np.asarray(concentration, np.float64)
     n = a.sum(-1, keepdims=True)
     raw_k = np.cumprod([(a + i) / (n + i) for i in range(6)], axis=0)  # [6, ..., K, A, T]
@@ -176,30 +179,26 @@ def closed_form(problem, given_top=None):
       dict: `mean`, `var`, the `ExactMoments` fields (`mean_sd`, `mean_skewness`,
       `var_sd`, `var_skewness`: the MCSE scale and shape) and `varying` (the entry is not
       constant, by the prior's support), each `[S, A, T]`; `weights` `[J, S, A']` (marginal
-      per mentor); `joint` `[S, A', A']` (two mentors only); the same quantities of the ⊥
+      per mentor); `joint` `[S, A', ..., A']` (one axis per mentor: for one mentor its
+      weights); the same quantities of the ⊥
       rows with a `_none` suffix, `[J, S, T]` (with `⊥`).
     """
-    prior, observer, mentor = (problem[k] for k in ("prior", "observer_counts", "mentor_counts"))
-    none_prior, action_prior = problem.get("none_prior"), problem.get("action_prior")
-    num_mentors = mentor.shape[0]
-    out = {}
-    if num_mentors == 1:
-        mixture = np.asarray(
-            posterior.mentor_action_posterior(
-                prior, observer, mentor[0], action_prior=action_prior, none_prior=none_prior
-            )
+    record = Problem.from_arrays(
+        *(problem[k] for k in ("prior", "observer_counts", "mentor_counts")),
+        none_prior=problem.get("none_prior"),
+        action_prior=problem.get("action_prior"),
+        mentor_axis=True,
+    )
+    prior, _, mentor = (problem[k] for k in ("prior", "observer_counts", "mentor_counts"))
+    none_prior, num_mentors = problem.get("none_prior"), record.num_mentors
+    mixture = np.asarray(
+        posterior.joint_mentor_posterior(
+            *record[:3], action_prior=record.action_prior, none_prior=record.none_prior
         )
-        out["weights"] = mixture[None]
-        args = (prior, observer, mentor[0])
-    else:
-        mixture = np.asarray(
-            posterior.joint_mentor_posterior(
-                prior, observer, mentor, action_prior=action_prior, none_prior=none_prior
-            )
-        )
-        out["weights"] = np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
-        out["joint"] = mixture
-        args = (prior, observer, mentor)
+    )
+    out = {"joint": mixture}
+    out["weights"] = np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
+    args = record.arguments()
     if given_top is not None:
         flat = mixture.reshape(len(mixture), -1)
         top = np.eye(flat.shape[1])[flat.argmax(-1)].reshape(mixture.shape)
@@ -208,11 +207,7 @@ def closed_form(problem, given_top=None):
     out.update(zip(MOMENTS, exact_moments(*args, mixture), strict=True))
     out["varying"] = varying(prior)
     if none_prior is not None:
-        marginals = (
-            mixture[None]
-            if num_mentors == 1
-            else np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
-        )
+        marginals = out["weights"]
         # Mentor j's ⊥ row: Dir(n_⊥ + c_j) with probability w_j(⊥), else Dir(n_⊥) (a
         # one-action Eq. 3 mixture).
         moments = []

@@ -479,7 +479,7 @@ def _check_layout(result):
 def test_nuts_sparse_prior_on_a_subset_of_states():
     problem, result = _nuts("sparse")
     np.testing.assert_array_equal(result.states, SPARSE_STATES)
-    assert np.all(result.D[:, ~(problem["prior"][SPARSE_STATES] > 0)] == 0)
+    assert np.all(result.D[:, :, ~(problem["prior"][SPARSE_STATES] > 0)] == 0)
     args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
     weights = posterior.mentor_action_posterior(*args)
     errors = _errors(result, args, weights, np.asarray(weights)[None], SPARSE_STATES)

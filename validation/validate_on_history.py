@@ -72,6 +72,7 @@ from ppl_imitation import harness, model, posterior, results
 from ppl_imitation import validation_metrics as metrics
 from ppl_imitation.agents import make_knowledge
 from ppl_imitation.experiments import EXPERIMENTS, agent_settings
+from ppl_imitation.problem import Problem
 from ppl_imitation.reproduce import build
 
 matplotlib.use("Agg")
@@ -410,7 +411,7 @@ def state_errors(result, exact):
         result.mentor_action, exact["weights"].shape[-1]
     )
     probabilities = {"freq": (indicators, exact["weights"], 1)}
-    if "joint" in exact:
+    if pairs is not None:  # two mentors
         probabilities["joint_freq"] = (pairs, exact["joint"], 0)
     num_draws = result.mentor_action.shape[0] * result.mentor_action.shape[1]
     rare_summary = dict(num_entries=0, draws=0, expected_draws=0.0)
@@ -479,8 +480,7 @@ def compare_step(key, history, p, settings):
     per_entry = ("mean", "var", *metrics.MOMENTS, "varying")
     at_states = {q: given_top[q][states] for q in per_entry}
     at_states["weights"] = weights[:, states]
-    if "joint" in exact:
-        at_states["joint"] = exact["joint"][states]
+    at_states["joint"] = exact["joint"][states]
     for q in per_entry:
         if f"{q}_none" in given_top:
             at_states[f"{q}_none"] = given_top[f"{q}_none"][:, states]
@@ -497,11 +497,11 @@ def compare_step(key, history, p, settings):
     )
 
     # The agent's layout: w [S, A'] for one mentor, the joint [S, A', A'] for two.
-    exact_agent = weights[0] if num_mentors == 1 else exact["joint"]
+    exact_agent = exact["joint"]
     flat_exact = exact_agent.reshape(num_states, -1)
     agent = history.agent_weights[p]
     flat_agent = agent.reshape(num_states, -1)
-    mentor_at = problem["mentor_counts"][0] if num_mentors == 1 else problem["mentor_counts"]
+    _, _, mentor_at = Problem.from_arrays(**problem).arguments()  # the agent's layout
     mentor_states = np.flatnonzero(problem["mentor_counts"].sum((0, -1)) > 0)
     frequencies = assignment_frequencies(result.mentor_action, weights.shape[-1])
     checked = np.isin(states, mentor_states)  # [S'], the NUTS states with mentor data

@@ -167,7 +167,7 @@ def oracle_errors(result, exact):
         result.mentor_action, exact["weights"].shape[-1]
     )
     errors["freq"] = metrics.mcse_errors(indicators, exact["weights"], "freq").ravel()
-    if "joint" in exact:
+    if pairs is not None:  # two mentors
         errors["joint_freq"] = metrics.mcse_errors(pairs, exact["joint"], "freq").ravel()
     return dict(sorted(errors.items(), key=lambda item: metrics.quantity_order(item[0])))
 
