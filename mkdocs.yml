@@ -38,8 +38,11 @@ nav:
       - validation/posterior_validation.ipynb
       - validation/on_history_check.ipynb
   - API reference:
+      - problem: api/problem.md
       - posterior: api/posterior.md
       - model: api/model.md
+      - sparse_dirichlet: api/sparse_dirichlet.md
+      - validation_metrics: api/validation_metrics.md
       - domains: api/domains.md
       - planning: api/planning.md
       - agents: api/agents.md
