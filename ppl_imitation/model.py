@@ -217,7 +217,9 @@ def _check_problem(prior, observer_counts, mentor_counts, action_prior, none_pri
     )
     problem.check()
     given = (prior, observer_counts, mentor_counts, none_prior)
-    return tuple(None if x is None else np.asarray(y) for x, y in zip(given, problem, strict=True))
+    return tuple(
+        None if x is None else np.asarray(y) for x, y in zip(given, problem[:4], strict=True)
+    )
 
 
 def _check_indices(x, name, size):
@@ -537,10 +539,3 @@ def _diagnostics(D, D_none, prior, none_prior, diverging) -> Diagnostics:
     rhat = np.asarray(az.rhat(values))
     ess = np.asarray(az.ess(values, method="bulk"))
     return Diagnostics(float(np.max(rhat)), float(np.min(ess)), int(np.sum(diverging)))
-
-
-# ---------------------------------------------------------------------------------------------
-# Errors in Monte Carlo standard errors
-# ---------------------------------------------------------------------------------------------
-
-

@@ -383,7 +383,6 @@ def finite(x):
     return x
 
 
-
 def report_arguments(doc, default_out, quick_help, argv=None):
     """A report's command line, `--out`, `--quick`, `--seed` (`doc`: the report's docstring,
     whose first line describes it); the `--out` folder is made."""
