@@ -207,7 +207,8 @@ def closed_form(problem, given_top=None):
     out.update(zip(MOMENTS, exact_moments(*args, mixture), strict=True))
     out["varying"] = varying(prior)
     if none_prior is not None:
-        marginals = out["weights"]
+        # The marginals of the mixture the moments use (given the top assignment at given_top).
+        marginals = np.asarray(posterior.marginal_mentor_posteriors(mixture, num_mentors))
         # Mentor j's ⊥ row: Dir(n_⊥ + c_j) with probability w_j(⊥), else Dir(n_⊥) (a
         # one-action Eq. 3 mixture).
         moments = []
