@@ -26,22 +26,15 @@ counts (`observer_counts [S, A, T]`, `mentor_counts [J, S, T]`) or raw transitio
 of int arrays `[N_j]` per mentor). Both give the likelihood of the ordered sequence (no
 multinomial coefficient), so their log densities are equal.
 
-Sparse priors: a prior entry of 0 marks an unsupported slot. `D` rows are `SparseDirichlet`
-sites: a Dirichlet over the supported slots of each row, embedded into the `T` slots (exact
-zeros elsewhere). Rows in one plate have different numbers of supported slots `k`; the
-unconstrained space keeps the fixed `T - 1` coordinates per row: the first `k - 1` are the
-usual stick-breaking coordinates of the supported slots (under which a Dirichlet is a product
-of independent logit-Betas, the geometry NUTS likes best), the other `T - k` are auxiliary
-standard normals that do not move `D`. The unconstrained density is proper and its
-push-forward onto `D` is the exact prior, so NUTS samples the exact posterior of `D`, while
-`D` itself stays a sample site with the sparse Dirichlet density (what
-`log_density_enumerated` evaluates).
+Sparse priors: a prior entry of 0 marks an unsupported slot. `D` rows are
+`sparse_dirichlet.SparseDirichlet` sites (a Dirichlet over the supported slots of each row,
+exact zeros elsewhere), whose unconstrained space NUTS runs on; `D` stays a sample site with
+the sparse Dirichlet density (what `log_density_enumerated` evaluates).
 
 The posterior factorises over states, so `run_nuts(states=...)` may run NUTS on any subset of
 states of a large history (e.g. FlagWorld, S = 264) and gives the exact posterior there.
 """
 
-import math
 from typing import NamedTuple
 
 import arviz as az
@@ -50,202 +43,24 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
-from jax.scipy.special import gammaln
 from numpyro.contrib.funsor import config_enumerate, enum, infer_discrete
 from numpyro.contrib.funsor import log_density as enum_log_density
-from numpyro.distributions import constraints
-from numpyro.distributions.transforms import Transform, biject_to
 from numpyro.infer import MCMC, NUTS
 
-from ppl_imitation import posterior
+from ppl_imitation.problem import Problem
+from ppl_imitation.sparse_dirichlet import SparseDirichlet
 
 __all__ = [
     "Diagnostics",
-    "ExactMoments",
     "NutsResult",
-    "SparseDirichlet",
-    "SparseStickBreakingTransform",
-    "exact_moments",
     "imitation_model",
     "log_density_enumerated",
-    "mcse_errors",
     "run_nuts",
-    "sparse_simplex",
 ]
 
 # Plate dims: mentors -3, states -2, actions -1; enumeration starts left of them.
 MAX_PLATE_NESTING = 3
 FIRST_ENUM_DIM = -MAX_PLATE_NESTING - 1
-
-
-# ---------------------------------------------------------------------------------------------
-# The sparse Dirichlet: constraint, transform, distribution
-# ---------------------------------------------------------------------------------------------
-
-
-class _SparseSimplex(constraints.Constraint):
-    """The probability simplex of the slots where `support_mask` is True (zeros elsewhere)."""
-
-    event_dim = 1
-
-    def __init__(self, support_mask):
-        self.support_mask = support_mask
-
-    def __call__(self, x):
-        xp = jnp if isinstance(x, jax.Array) else np
-        tol = 1e-6 if xp.asarray(x).dtype == xp.float32 else 1e-12
-        on_simplex = xp.all(x >= 0, axis=-1) & (xp.abs(xp.sum(x, axis=-1) - 1) < tol)
-        return on_simplex & xp.all(xp.where(self.support_mask, True, x == 0), axis=-1)
-
-    def feasible_like(self, prototype):
-        mask = jnp.asarray(self.support_mask, jnp.result_type(prototype))
-        return jnp.broadcast_to(mask / mask.sum(-1, keepdims=True), jnp.shape(prototype))
-
-    def tree_flatten(self):
-        return (self.support_mask,), (("support_mask",), {})
-
-
-def sparse_simplex(support_mask) -> constraints.Constraint:
-    """Constraint: the simplex over the supported slots (bool `support_mask [..., T]`)."""
-    return _SparseSimplex(support_mask)
-
-
-class SparseStickBreakingTransform(Transform):
-    """Stick-breaking from `R^{T-1}` onto the simplex of the supported slots of each row.
-
-    For a row with `k` supported slots, coordinates `0..k-2` are `StickBreakingTransform`'s
-    coordinates on the `k` supported slots (in slot order); coordinates `k-1..T-2` are
-    auxiliary: they leave the value unchanged and `log_abs_det_jacobian` gives them a standard
-    normal log density, so the unconstrained density stays proper. With full support it is
-    `StickBreakingTransform` exactly.
-
-    Args:
-      support_mask: bool `[..., T]`, at least one True per row.
-    """
-
-    domain = constraints.real_vector
-
-    def __init__(self, support_mask):
-        self.support_mask = support_mask
-
-    @property
-    def codomain(self):
-        return _SparseSimplex(self.support_mask)
-
-    def _layout(self, batch_shape):
-        mask_shape = jnp.shape(self.support_mask)
-        batch_shape = jnp.broadcast_shapes(batch_shape, mask_shape[:-1])
-        mask = jnp.broadcast_to(self.support_mask, batch_shape + mask_shape[-1:])
-        order = jnp.argsort(~mask, axis=-1, stable=True)  # supported slots first
-        size = jnp.sum(mask, axis=-1, keepdims=True)
-        return order, size
-
-    def _sticks(self, x):
-        """Per coordinate: active flag, log z_i, log(1 - z_i), log of the stick left before i."""
-        order, size = self._layout(jnp.shape(x)[:-1])
-        i = jnp.arange(x.shape[-1])
-        active = i < size - 1
-        offset = jnp.log(jnp.where(active, size - 1 - i, 1).astype(x.dtype))
-        shifted = x - offset
-        log_z = jnp.where(active, jax.nn.log_sigmoid(shifted), 0.0)
-        log_1mz = jnp.where(active, jax.nn.log_sigmoid(-shifted), 0.0)
-        log_left = jnp.cumsum(log_1mz, axis=-1) - log_1mz
-        return order, size, active, log_z, log_1mz, log_left
-
-    def __call__(self, x):
-        order, size, _, log_z, log_1mz, log_left = self._sticks(x)
-        # slot i < k-1 gets z_i times the stick left; slot k-1 gets all that is left.
-        log_z_full = jnp.concatenate([log_z, jnp.zeros_like(log_z[..., :1])], axis=-1)
-        log_left_full = jnp.concatenate([log_left, log_left[..., -1:] + log_1mz[..., -1:]], axis=-1)
-        j = jnp.arange(x.shape[-1] + 1)
-        y_sorted = jnp.where(j < size, jnp.exp(log_z_full + log_left_full), 0.0)
-        inverse_order = jnp.argsort(order, axis=-1)
-        return jnp.take_along_axis(y_sorted, inverse_order, axis=-1)
-
-    def _inverse(self, y):
-        order, size = self._layout(jnp.shape(y)[:-1])
-        y_sorted = jnp.take_along_axis(y, order, axis=-1)[..., :-1]
-        i = jnp.arange(y_sorted.shape[-1])
-        active = i < size - 1
-        tiny = jnp.finfo(jnp.result_type(y)).tiny
-        left_after = jnp.clip(1 - jnp.cumsum(y_sorted, axis=-1), tiny)
-        offset = jnp.log(jnp.where(active, size - 1 - i, 1).astype(jnp.result_type(y)))
-        x = jnp.log(jnp.where(active, y_sorted, 1.0) / jnp.where(active, left_after, 1.0))
-        return jnp.where(active, x + offset, 0.0)
-
-    def log_abs_det_jacobian(self, x, y, intermediates=None):
-        _, _, active, log_z, log_1mz, log_left = self._sticks(x)
-        stick = log_z + log_left + log_1mz
-        auxiliary = -0.5 * x**2 - 0.5 * jnp.log(2 * jnp.pi)
-        return jnp.sum(jnp.where(active, stick, auxiliary), axis=-1)
-
-    def forward_shape(self, shape):
-        return shape[:-1] + (shape[-1] + 1,)
-
-    def inverse_shape(self, shape):
-        return shape[:-1] + (shape[-1] - 1,)
-
-    def tree_flatten(self):
-        return (self.support_mask,), (("support_mask",), {})
-
-
-@biject_to.register(_SparseSimplex)
-def _transform_to_sparse_simplex(constraint):
-    return SparseStickBreakingTransform(constraint.support_mask)
-
-
-class SparseDirichlet(dist.Distribution):
-    """Dirichlet over the supported slots (`concentration > 0`), exact zeros elsewhere.
-
-    The density is that of `Dir(concentration[supported])` on the supported slots; a row with
-    one supported slot is a point mass (log density 0).
-
-    Args:
-      concentration: `[..., T]`, nonnegative, at least one positive entry per row.
-    """
-
-    arg_constraints = {"concentration": constraints.independent(constraints.nonnegative, 1)}
-    pytree_data_fields = ("concentration",)
-
-    def __init__(self, concentration, *, validate_args=None):
-        if jnp.ndim(concentration) < 1:
-            raise ValueError("`concentration` must be at least one-dimensional")
-        self.concentration = jnp.asarray(concentration)
-        shape = jnp.shape(concentration)
-        super().__init__(
-            batch_shape=shape[:-1], event_shape=shape[-1:], validate_args=validate_args
-        )
-
-    @constraints.dependent_property(is_discrete=False, event_dim=1)
-    def support(self):
-        return _SparseSimplex(self.concentration > 0)
-
-    def sample(self, key, sample_shape=()):
-        mask = self.concentration > 0
-        shape = sample_shape + self.batch_shape + self.event_shape
-        log_gamma = jax.random.loggamma(key, jnp.where(mask, self.concentration, 1.0), shape)
-        value = jax.nn.softmax(jnp.where(mask, log_gamma, -jnp.inf), axis=-1)
-        # As numpyro's Dirichlet: no exact zeros on the support (finite log density).
-        return jnp.where(mask, jnp.maximum(value, jnp.finfo(value.dtype).tiny), 0.0)
-
-    def log_prob(self, value):
-        mask = self.concentration > 0
-        alpha = jnp.where(mask, self.concentration, 1.0)
-        log_value = jnp.log(jnp.where(mask, value, 1.0))
-        log_norm = jnp.sum(jnp.where(mask, gammaln(alpha), 0.0), axis=-1) - gammaln(
-            jnp.sum(self.concentration, axis=-1)
-        )
-        return jnp.sum(jnp.where(mask, (alpha - 1) * log_value, 0.0), axis=-1) - log_norm
-
-    @property
-    def mean(self):
-        return self.concentration / jnp.sum(self.concentration, axis=-1, keepdims=True)
-
-    @property
-    def variance(self):
-        total = jnp.sum(self.concentration, axis=-1, keepdims=True)
-        mean = self.concentration / total
-        return mean * (1 - mean) / (total + 1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -382,81 +197,29 @@ def _array(x, name, ndims):
 
 
 def _check_problem(prior, observer_counts, mentor_counts, action_prior, none_prior):
-    """Checks the model inputs; returns them as float64 numpy arrays (None stays None).
-
-    `none_prior` comes back as `[S, T]`, `action_prior` as given.
-    """
-    prior = _array(prior, "prior", (3,))
-    num_states, num_actions, num_slots = prior.shape
-    if min(prior.shape) == 0:
-        raise ValueError(f"prior: expected nonzero sizes [S, A, T], got {prior.shape}")
-    support = prior > 0
-    if not np.all(support.any(-1)):
-        raise ValueError("prior: a row has no supported slot")
-    if observer_counts is not None:
-        observer_counts = _array(observer_counts, "observer_counts", (3,))
-        if observer_counts.shape != prior.shape:
-            raise ValueError(
-                f"observer_counts: expected the shape of prior {prior.shape}, "
-                f"got {observer_counts.shape}"
-            )
-        if np.any(observer_counts[~support] > 0):
-            raise ValueError("observer_counts: counts on a slot the prior does not support")
-    if none_prior is not None:
-        none_prior = _array(none_prior, "none_prior", (1, 2))
-        if none_prior.shape not in ((num_slots,), (num_states, num_slots)):
-            raise ValueError(
-                f"none_prior: expected shape [S, T] = {(num_states, num_slots)} or [T], "
-                f"got {none_prior.shape}"
-            )
+    """Checks the model inputs as a `problem.Problem` (`[S, A, T]`, the mentor axis present);
+    returns `prior`, `observer_counts`, `mentor_counts` and `none_prior` (`[S, T]`; a `[T]`
+    one is broadcast) as numpy arrays (None stays None; `action_prior` is used as given)."""
+    shape = np.shape(prior)
+    if len(shape) != 3 or min(shape) == 0:
+        raise ValueError(f"prior: expected shape [S, A, T] with nonzero sizes, got {shape}")
+    num_states, _, num_slots = shape
+    if none_prior is not None and np.shape(none_prior) == (num_slots,):
         none_prior = np.broadcast_to(none_prior, (num_states, num_slots))
-        if not np.all((none_prior > 0).any(-1)):
-            raise ValueError("none_prior: a row has no supported slot")
-    num_choices = num_actions + (none_prior is not None)
-    num_mentors = 1
-    if mentor_counts is not None:
-        mentor_counts = _array(mentor_counts, "mentor_counts", (3,))
-        num_mentors = mentor_counts.shape[0]
-        if mentor_counts.shape[1:] != (num_states, num_slots):
-            raise ValueError(
-                f"mentor_counts: expected shape [J, S, T] with [S, T] = "
-                f"{(num_states, num_slots)}, got {mentor_counts.shape}"
-            )
-    if action_prior is not None:
-        action_prior = _array(action_prior, "action_prior", (1, 2, 3))
-        expected = (num_mentors, num_states, num_choices)
-        if action_prior.shape[-1] != num_choices or not _broadcasts(action_prior, expected):
-            raise ValueError(
-                f"action_prior: expected a shape that broadcasts to [J, S, A'] = {expected} "
-                f"(A' = A{' + 1, ⊥ last' if none_prior is not None else ''}), "
-                f"got {action_prior.shape}"
-            )
-        if not np.allclose(action_prior.sum(-1), 1.0, rtol=0, atol=1e-5):
-            raise ValueError("action_prior: expected it to sum to 1 over the last axis")
-    if mentor_counts is not None:
-        # covers[j, s, a]: choice a supports every successor mentor j produced at s.
-        hit = mentor_counts[:, :, None, :] > 0
-        covers = np.all(~hit | support, -1)
-        if none_prior is not None:
-            covers = np.concatenate(
-                [covers, np.all(~hit | (none_prior[:, None, :] > 0), -1)], axis=-1
-            )
-        if action_prior is not None:
-            covers = covers & (np.broadcast_to(action_prior, covers.shape) > 0)
-        if not np.all(covers.any(-1)):
-            raise ValueError(
-                "mentor_counts: no action with positive prior probability supports every "
-                "successor the mentor produced"
-            )
-    return prior, observer_counts, mentor_counts, action_prior, none_prior
-
-
-def _broadcasts(x, shape):
-    try:
-        np.broadcast_to(x, shape)
-    except ValueError:
-        return False
-    return True
+    problem = Problem.from_arrays(
+        prior,
+        np.zeros(shape) if observer_counts is None else observer_counts,
+        np.zeros((1, num_states, num_slots)) if mentor_counts is None else mentor_counts,
+        none_prior=none_prior,
+        action_prior=action_prior,
+        mentor_axis=True,
+        complete_action_prior=True,  # some candidate with positive prior covers the mentor
+    )
+    problem.check()
+    given = (prior, observer_counts, mentor_counts, none_prior)
+    return tuple(
+        None if x is None else np.asarray(y) for x, y in zip(given, problem[:4], strict=True)
+    )
 
 
 def _check_indices(x, name, size):
@@ -555,7 +318,7 @@ def log_density_enumerated(
         observer_transitions, mentor_transitions, seq_observer, seq_mentor = _check_transitions(
             observer_transitions, mentor_transitions, prior.shape
         )
-        prior, _, _, action_prior, none_prior = _check_problem(
+        prior, _, _, none_prior = _check_problem(
             prior,
             seq_observer if observer_counts is None else observer_counts,
             seq_mentor if mentor_counts is None else mentor_counts,
@@ -604,14 +367,13 @@ class Diagnostics(NamedTuple):
 
 
 class NutsResult(NamedTuple):
-    """NUTS draws of the joint posterior; draws are chain-major (`draws = chains * samples`).
+    """NUTS draws of the joint posterior, chain-major: `[chains, draws, ...]`.
 
     Fields:
-      D: `[draws, S', A, T]` transition rows at the states run.
-      D_none: `[draws, J, S', T]` the mentors' `⊥` rows, or None without `⊥`.
-      mentor_action: int `[draws, J, S']` from `infer_discrete` (value `A` is `⊥`).
+      D: `[C, N, S', A, T]` transition rows at the states run.
+      D_none: `[C, N, J, S', T]` the mentors' `⊥` rows, or None without `⊥`.
+      mentor_action: int `[C, N, J, S']` from `infer_discrete` (value `A` is `⊥`).
       states: int `[S']` the state indices run (`S' = S` unless `states=` was given).
-      num_chains: the number of chains.
       idata: ArviZ `DataTree`: posterior (`D`, `D_none`, `mentor_action`; dims chain, draw,
         mentor, state, action, slot) and sample_stats (`diverging`).
       diagnostics: `Diagnostics`.
@@ -621,7 +383,6 @@ class NutsResult(NamedTuple):
     D_none: np.ndarray | None
     mentor_action: np.ndarray
     states: np.ndarray
-    num_chains: int
     idata: object
     diagnostics: Diagnostics
 
@@ -660,7 +421,7 @@ def run_nuts(
     """
     if observer_counts is None or mentor_counts is None:
         raise ValueError("observer_counts: observer_counts and mentor_counts are required")
-    prior, observer_counts, mentor_counts, action_prior, none_prior = _check_problem(
+    prior, observer_counts, mentor_counts, none_prior = _check_problem(
         prior, observer_counts, mentor_counts, action_prior, none_prior
     )
     for name, value in [
@@ -719,19 +480,7 @@ def run_nuts(
     diverging = np.asarray(mcmc.get_extra_fields()["diverging"]).reshape(chains)
     idata = _to_datatree(D, D_none, mentor_action, diverging, states)
     diagnostics = _diagnostics(D, D_none, prior[states], kwargs["none_prior"], diverging)
-
-    def flat(x):
-        return None if x is None else x.reshape((num_chains * num_samples,) + x.shape[2:])
-
-    return NutsResult(
-        D=flat(D),
-        D_none=flat(D_none),
-        mentor_action=flat(mentor_action),
-        states=states,
-        num_chains=num_chains,
-        idata=idata,
-        diagnostics=diagnostics,
-    )
+    return NutsResult(D, D_none, mentor_action, states, idata, diagnostics)
 
 
 def _infer_mentor_actions(key, draws, kwargs):
@@ -790,108 +539,3 @@ def _diagnostics(D, D_none, prior, none_prior, diverging) -> Diagnostics:
     rhat = np.asarray(az.rhat(values))
     ess = np.asarray(az.ess(values, method="bulk"))
     return Diagnostics(float(np.max(rhat)), float(np.min(ess)), int(np.sum(diverging)))
-
-
-# ---------------------------------------------------------------------------------------------
-# Errors in Monte Carlo standard errors
-# ---------------------------------------------------------------------------------------------
-
-
-def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None):
-    """Signed errors in MCSE units per entry: `t = (estimate - expected) / MCSE`,
-    `MCSE = sd / sqrt(ESS)`, normalised for the estimate's skewness when it is known.
-
-    * `"mean"`: the draws' mean; `sd` of the draws, ESS of the draws (`arviz.ess`, "mean").
-    * `"var"`: the mean of the squared deviations `(x - mean)^2`; `sd` of those squares, ESS
-      of the squares.
-    * `"freq"`: draws are 0/1 indicators, `expected` a probability `p`; `sd` is
-      `sqrt(p (1 - p))`.
-    Where an ESS is undefined (constant draws) it is the number of draws. A zero difference
-    counts as 0 units (an entry that is exactly right, e.g. a constant).
-
-    A mean of `ESS` skewed summands (skewness `γ`) is skewed too, `g = γ / sqrt(ESS)`; with
-    `skewness` given, `t` is mapped to the normal scale by inverting the first Cornish-Fisher
-    term `t = z + g (z^2 - 1) / 6` on its increasing branch,
-    `z = (3 / g) (sqrt(1 + (2 g / 3) (t + g / 6)) - 1)` (`z = -3 / g` below its domain).
-
-    Args:
-      draws: `[chains, samples, ...]`.
-      expected: `[...]` exact values.
-      statistic: `"mean"`, `"var"` or `"freq"`.
-      sd: `[...]` the exact standard deviation of the summand (`ExactMoments`; ignored for
-        `"freq"`). None: the draws' sample standard deviation, whose ratio to the exact one
-        has a heavy left tail when the summand is skewed (the squares of a small Dirichlet
-        entry), so the errors' tails are too heavy.
-      skewness: `[...]` the exact skewness of the summand (`ExactMoments`), or None (no
-        normalisation).
-
-    Returns:
-      `[...]` signed errors in MCSE units (positive: the draws' estimate is too large).
-    """
-    draws = np.asarray(draws, np.float64)
-    expected = np.asarray(expected, np.float64)
-    if statistic == "mean":
-        summand = draws
-    elif statistic == "var":
-        summand = (draws - draws.mean((0, 1))) ** 2
-    elif statistic == "freq":
-        summand, sd = draws, np.sqrt(expected * (1 - expected))
-    else:
-        raise ValueError(f"statistic: expected 'mean', 'var' or 'freq', got {statistic!r}")
-    if sd is None:
-        sd = summand.reshape((-1,) + summand.shape[2:]).std(0, ddof=1)
-    ess = np.asarray(az.ess(summand, method="mean"))
-    ess = np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
-    error = summand.mean((0, 1)) - expected
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
-        if skewness is None:
-            return t
-        g = np.asarray(skewness, np.float64) / np.sqrt(ess)
-        g = np.where(np.abs(g) < 1e-12, 1e-12, g)  # g -> 0: z -> t
-        root = np.sqrt(np.maximum(1 + (2 * g / 3) * (t + g / 6), 0.0))
-        return np.where(error == 0, 0.0, (3 / g) * (root - 1))
-
-
-class ExactMoments(NamedTuple):
-    """The exact scale and shape of the summands of `mcse_errors`, per entry `[..., A, T]`.
-
-    Fields:
-      mean_sd, mean_skewness: standard deviation and skewness of `D` (for `"mean"`).
-      var_sd, var_skewness: of the squared deviation `(D - E D)^2` (for `"var"`).
-    """
-
-    mean_sd: np.ndarray
-    mean_skewness: np.ndarray
-    var_sd: np.ndarray
-    var_skewness: np.ndarray
-
-
-def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoments:
-    """`ExactMoments` of every entry of `D` under the Eq. 3 mixture (arguments as
-    `posterior.posterior_moments`), in float64.
-
-    From the central moments `c_m = E (D - E D)^m`: the mixture over the joint assignments
-    `k` (probability `p_k`, entry `Beta(a, b)`) of the raw moments
-    `E_k D^m = Π_{i<m} (a + i) / (a + b + i)`, centred by the binomial expansion; then
-    `sd(D) = sqrt(c2)`, `skew(D) = c3 / c2^1.5`, `sd(Y) = sqrt(c4 - c2^2)` and
-    `skew(Y) = (c6 - 3 c2 c4 + 2 c2^3) / sd(Y)^3` for `Y = (D - E D)^2`. All 0 on
-    unsupported slots and on rows with one supported slot.
-    """
-    inputs = posterior._inputs(prior, observer_counts, mentor_counts, weights=weights)
-    p, concentration = posterior._mixture(inputs.alpha, inputs.mentor_counts, inputs.weights)
-    p, a = np.asarray(p, np.float64), np.asarray(concentration, np.float64)
-    n = a.sum(-1, keepdims=True)
-    raw_k = np.cumprod([(a + i) / (n + i) for i in range(6)], axis=0)  # [6, ..., K, A, T]
-    raw = (np.concatenate([np.ones_like(raw_k[:1]), raw_k]) * p).sum(-3)  # [7, ..., A, T]
-    mu = raw[1]
-    central = [
-        sum(math.comb(m, j) * raw[j] * (-mu) ** (m - j) for j in range(m + 1)) for m in range(7)
-    ]
-    c2 = np.maximum(central[2], 0.0)
-    c3, c4, c6 = central[3], np.maximum(central[4], 0.0), np.maximum(central[6], 0.0)
-    var_sd = np.sqrt(np.maximum(c4 - c2**2, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mean_skewness = np.where(c2 > 0, c3 / c2**1.5, 0.0)
-        var_skewness = np.where(var_sd > 0, (c6 - 3 * c2 * c4 + 2 * c2**3) / var_sd**3, 0.0)
-    return ExactMoments(np.sqrt(c2), mean_skewness, var_sd, var_skewness)
