@@ -19,7 +19,9 @@ the exact ones and with the NUTS frequencies.
 The histories are checked: the counts from the trajectory's observations equal the agent's
 counts in the final carry, and a replay of the agent's posterior updates over the
 observations (the harness's and `BayesianExploration`'s key splits) reproduces its final
-weights bit for bit; the replay gives the agent's weights at the earlier steps. Replaying
+weights to float rounding (`REPLAY_ATOL`: the replay is another compiled program, and XLA
+may round the Gamma sampler's float operations differently there, by an ulp or so); the
+replay gives the agent's weights at the earlier steps. Replaying
 with `mentor_likelihood="exact"` checks that the agent's exact path is the closed form.
 
 States run by NUTS, at most `max_states` per step. NUTS is a local sampler: where two of the
@@ -82,6 +84,11 @@ DECIDED_MASS = 1e-3  # 1 - max_a w(a) at most this: one mode holds the posterior
 OVERLAP_COUNTS = 8  # mentor transitions at most this: the modes of D overlap
 MIN_EXPECTED_COUNT = 5  # π_m entries expected fewer times in the draws are rare events
 CATEGORIES = ("overlapping", "decided", "observer_only", "separated")
+
+
+# How far the replayed weights may be from the agent's (float32 weights in [0, 1]; a few
+# ulps of rounding where XLA compiles the replay's Gamma draws differently).
+REPLAY_ATOL = 1e-6
 
 
 class Case(NamedTuple):
@@ -228,23 +235,27 @@ def make_history(key, case):
         raise ValueError(f"case: {case.label} is not an imitation agent")
     steps, num_steps, J = case.steps, max(case.steps), dynamics.num_mentors
     carry, trajectory = harness.rollout(key, agent, domain, mentors, num_steps)
-    final = jax.tree.map(np.asarray, carry.agent_state.posterior)
+    final = jax.tree.map(np.asarray, agent.internals(carry.agent_state))
     counts = [history_counts(trajectory.obs, t, domain.prior.shape) for t in steps]
     observer_counts = np.stack([c[0] for c in counts])
     mentor_counts = np.stack([c[1][:J] for c in counts])  # the mentors the agent models
     last = history_counts(trajectory.obs, num_steps, domain.prior.shape)
     if not (
-        np.array_equal(last[0], final.observer_counts)
-        and np.array_equal(last[1][:J], final.mentor_counts.reshape(last[1][:J].shape))
+        np.array_equal(last[0], final["observer_counts"])
+        and np.array_equal(last[1][:J], final["mentor_counts"])
     ):
         raise RuntimeError(f"{case.label}: trajectory counts differ from the agent's counts")
 
     knowledge = make_knowledge(domain)
     steps_array = jnp.asarray(steps)
     replayed, snapshots = _replay(key, dynamics, knowledge, trajectory.obs, steps_array)
-    if not all(
-        np.array_equal(np.asarray(x), y) for x, y in zip(replayed, final, strict=True)
-    ) or not np.array_equal(np.asarray(snapshots.observer_counts), observer_counts):
+    replayed = dynamics.internals(jax.tree.map(np.asarray, replayed))
+    if not (
+        np.array_equal(replayed["observer_counts"], final["observer_counts"])
+        and np.array_equal(replayed["mentor_counts"], final["mentor_counts"])
+        and np.allclose(replayed["weights"], final["weights"], rtol=0, atol=REPLAY_ATOL)
+        and np.array_equal(np.asarray(snapshots.observer_counts), observer_counts)
+    ):
         raise RuntimeError(f"{case.label}: the replay does not reproduce the agent's posterior")
     exact_path = dataclasses.replace(dynamics, mentor_likelihood="exact")
     _, exact_snapshots = _replay(key, exact_path, knowledge, trajectory.obs, steps_array)

@@ -27,13 +27,13 @@ from ppl_imitation.agents.bayesian_exploration import (
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 from ppl_imitation.agents.implicit_imitation import ImplicitImitation, ImplicitImitationState
 from ppl_imitation.agents.oracle import Oracle, OracleState
+from ppl_imitation.agents.posterior_mean import EpsilonGreedy, EpsilonGreedyState
 from ppl_imitation.agents.posterior_sampling import (
     REDRAW_SWEEPS,
     RESAMPLE_EVERY,
     PosteriorSampling,
     PosteriorSamplingState,
 )
-from ppl_imitation.agents.posterior_mean import EpsilonGreedy, EpsilonGreedyState
 from ppl_imitation.domains import Domain
 from ppl_imitation.posterior import METHODS
 
