@@ -366,8 +366,8 @@ def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled
 
 def _assignments(num_choices, num_mentors):
     """``[A'^J, J]``: every joint assignment, in the C order of ``J`` axes of size ``A'``."""
-    product = itertools.product(range(num_choices), repeat=num_mentors)
-    return np.array(list(product), np.int32).reshape(-1, num_mentors)
+    product = list(itertools.product(range(num_choices), repeat=num_mentors))
+    return np.array(product, np.int32).reshape(len(product), num_mentors)  # J = 0: [[]]
 
 
 def _carries(table, num_actions, *, with_none=False):

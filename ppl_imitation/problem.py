@@ -125,13 +125,12 @@ class Problem(NamedTuple):
 
     def as_weights(self, weights):
         """``weights`` in the problem's dtype, shape-checked: ``[..., A', ..., A']`` (``J``
-        axes, ``A' = A`` or ``A + 1``)."""
+        axes, ``A' = A`` or ``A + 1``; ``[...]`` for no mentor)."""
         batch, num_actions = self.prior.shape[:-2], self.prior.shape[-2]
         weights = jnp.asarray(weights, self.prior.dtype)
-        per_mentor = weights.shape[-1:] if weights.ndim else ()
-        if per_mentor not in ((num_actions,), (num_actions + 1,)) or weights.shape != (
-            batch + per_mentor * self.num_mentors
-        ):
+        per_mentor = weights.shape[-1:] if weights.ndim > len(batch) else ()
+        choices = ((num_actions,), (num_actions + 1,)) if self.num_mentors else ((),)
+        if per_mentor not in choices or weights.shape != batch + per_mentor * self.num_mentors:
             raise ValueError(
                 f"weights: expected shape {batch} + ({num_actions} or {num_actions + 1},) "
                 f"x {self.num_mentors} (one axis per mentor), got {weights.shape}"

@@ -388,7 +388,7 @@ def _reference_posterior(dynamics: DynamicsPosterior, learner: Domain) -> Refere
         raise ValueError(f"no reference for {dynamics.num_mentors} mentors")
     return ReferencePosterior(
         learner,
-        imitation=dynamics.imitation,
+        imitation=dynamics.num_mentors > 0,
         likelihood=dynamics.mentor_likelihood,
         num_samples=dynamics.num_likelihood_samples,
         coupled=dynamics.coupled,

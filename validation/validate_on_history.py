@@ -231,7 +231,7 @@ def make_history(key, case):
     experiment = EXPERIMENTS[case.experiment]
     agent, domain, mentors = build(experiment, case.agent, agent_settings(experiment, case.agent))
     dynamics = agent.posterior
-    if not dynamics.imitation:
+    if dynamics.num_mentors == 0:
         raise ValueError(f"case: {case.label} is not an imitation agent")
     steps, num_steps, J = case.steps, max(case.steps), dynamics.num_mentors
     carry, trajectory = harness.rollout(key, agent, domain, mentors, num_steps)

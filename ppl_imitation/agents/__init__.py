@@ -124,13 +124,12 @@ def _imitation_posterior(settings: dict) -> DynamicsPosterior:
             f"posterior of several mentors is exact only), got {likelihood!r}"
         )
     return DynamicsPosterior(
-        imitation=True,
+        num_mentors=num_mentors,
         mentor_likelihood=likelihood,
         num_likelihood_samples=_check_int(
             "num_likelihood_samples", settings["num_likelihood_samples"], 1
         ),
         coupled=_check_flag("coupled", settings["coupled"]),
-        num_mentors=num_mentors,
         none_of_the_above=_check_flag("none_of_the_above", settings["none_of_the_above"]),
     )
 

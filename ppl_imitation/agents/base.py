@@ -14,11 +14,11 @@ It has three pure methods, each taking its key first:
 out on request (`harness.run_many`'s `on_chunk`), so that nothing outside an agent reads its
 state's fields.
 
-Planners are small pytrees too: `planner(sweep, probs, knowledge, s) -> sweep` plans in the
-model `probs [S, A, T]` from the state `s` just left (`FullSweep`, `PrioritizedSweep`); an
-agent with `M` sampled MDPs plans in each with `jax.vmap(planner, in_axes=(0, 0, None, None))`.
-An imitator's model also changes at the mentor's state: `plan` backs that state up and queues
-its predecessors before planning from the observer's.
+Planners are small pytrees too, with one protocol (`Planner`): `planner(sweep, probs,
+knowledge, s, backup) -> sweep` plans in the model `probs [S, A, T]` after a transition from
+`s` (`FullSweep`, `PrioritizedSweep`), and `planner.queue(...)` takes note of a change of the
+model at another state (an imitator's model also changes at the mentor's state). `plan` does
+both for a step; an agent with `M` sampled MDPs vmaps it over them.
 
 The harness (`harness.py`) writes one run of one agent; `jax.vmap` batches runs. Arrays over
 successors use the slot form of `domains/base.py`: slot `j` of `s` is state `succ[s, j]`.
@@ -163,25 +163,63 @@ def dirichlet_mean(alpha: jax.Array) -> jax.Array:
     return alpha / jnp.sum(alpha, axis=-1, keepdims=True)
 
 
+class Planner(Protocol):
+    """What every planner implements (`FullSweep`, `PrioritizedSweep`).
+
+    `backup(values, s) -> V(s)` is the backup to plan with (`plan` passes the greedy backup
+    of `probs` unless the agent has its own, like EGNBI's augmented one).
+    """
+
+    def __call__(
+        self, sweep: planning.SweepState, probs, knowledge: Knowledge, s, backup: Backup
+    ) -> planning.SweepState:
+        """Plan in the model `probs [S, A, T]` after a real transition from `s`."""
+        ...
+
+    def queue(
+        self, sweep: planning.SweepState, probs, knowledge: Knowledge, s, backup: Backup
+    ) -> planning.SweepState:
+        """Take note that the model changed at `s`, another state than the one just left."""
+        ...
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class FullSweep:
     """Planner: one synchronous Bellman sweep of every state per step (EGBS)."""
 
     def __call__(
-        self, sweep: planning.SweepState, probs: jax.Array, knowledge: Knowledge, s: jax.Array
+        self,
+        sweep: planning.SweepState,
+        probs: jax.Array,
+        knowledge: Knowledge,
+        s: jax.Array,
+        backup: Backup,
     ) -> planning.SweepState:
-        """Sweep the model `probs [S, A, T]` once; `s` and `sweep.priority` are unused."""
-        values = planning.bellman_sweep(
-            probs, knowledge.reward, knowledge.succ, sweep.values, knowledge.gamma
-        )
+        """Every state backed up once from the same values; `s` and `sweep.priority` unused."""
+        states = jnp.arange(knowledge.succ.shape[0])
+        values = jax.vmap(backup, in_axes=(None, 0))(sweep.values, states)
         return sweep._replace(values=values)
+
+    def queue(
+        self,
+        sweep: planning.SweepState,
+        probs: jax.Array,
+        knowledge: Knowledge,
+        s: jax.Array,
+        backup: Backup,
+    ) -> planning.SweepState:
+        """Nothing to do: the sweep after the step backs up every state."""
+        return sweep
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class PrioritizedSweep:
     """Planner: prioritized sweeping from the state just left (Moore & Atkeson 1993).
+
+    The priorities of predecessors always come from `probs` (its action axis may hold
+    pseudo-actions, like EGNBI's mentor row).
 
     Fields:
         num_backups: queued backups per step after the backup of `s` (**reconstructed**: 10).
@@ -197,13 +235,9 @@ class PrioritizedSweep:
         probs: jax.Array,
         knowledge: Knowledge,
         s: jax.Array,
-        backup: Backup | None = None,
+        backup: Backup,
     ) -> planning.SweepState:
-        """Back up `s` in the model `probs [S, A, T]`, then the queue (`planning`).
-
-        `backup(values, s)` defaults to the greedy backup of `probs`; the priorities of
-        predecessors always come from `probs` (its action axis may hold pseudo-actions).
-        """
+        """Back up `s`, then `num_backups` states from the queue (`planning`)."""
         return self._sweep(sweep, probs, knowledge, s, backup, self.num_backups)
 
     def queue(
@@ -212,16 +246,12 @@ class PrioritizedSweep:
         probs: jax.Array,
         knowledge: Knowledge,
         s: jax.Array,
-        backup: Backup | None = None,
+        backup: Backup,
     ) -> planning.SweepState:
         """Back up `s` and queue its predecessors, with no queued backups."""
         return self._sweep(sweep, probs, knowledge, s, backup, 0)
 
     def _sweep(self, sweep, probs, knowledge, s, backup, num_backups):
-        if backup is None:
-            backup = planning.greedy_backup(
-                probs, knowledge.reward, knowledge.succ, knowledge.gamma
-            )
         sweep, _ = planning.prioritized_sweeping(
             backup,
             probs,
@@ -235,7 +265,7 @@ class PrioritizedSweep:
 
 
 def plan(
-    planner: FullSweep | PrioritizedSweep,
+    planner: Planner,
     sweep: planning.SweepState,
     probs: jax.Array,
     knowledge: Knowledge,
@@ -249,17 +279,16 @@ def plan(
         states: int32 [C], the observer's state first, then the mentor's (`C <= 2`).
         refresh: bool [C], where the model changed (`refresh[0]` is not read: the planner
             always plans from the observer's state).
-        backup: for `PrioritizedSweep` (default: greedy in `probs`).
+        backup: the agent's backup (default: greedy in `probs`, `planning.greedy_backup`).
 
-    Each mentor state that changed is backed up and its predecessors queued
-    (`PrioritizedSweep.queue`; so `FullSweep` plans only without a mentor); then the
-    planner plans from `states[0]` as usual.
+    Each mentor state that changed is noted first (`Planner.queue`); then the planner plans
+    from `states[0]` as usual.
     """
+    if backup is None:
+        backup = planning.greedy_backup(probs, knowledge.reward, knowledge.succ, knowledge.gamma)
     for c in range(1, states.shape[0]):
         queued = planner.queue(sweep, probs, knowledge, states[c], backup)
         sweep = select(refresh[c], queued, sweep)
-    if backup is None:
-        return planner(sweep, probs, knowledge, states[0])
     return planner(sweep, probs, knowledge, states[0], backup)
 
 

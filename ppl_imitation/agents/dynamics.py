@@ -1,18 +1,18 @@
-"""The agents' posterior over the dynamics: observer only (docs/model.md §1.1) or with a mentor
-(1.2).
+"""The agents' posterior over the dynamics: observer only (docs/model.md §1.1) or with `J`
+mentors (1.2, 1.4).
 
-`DynamicsPosterior` keeps the counts and, for imitation, the mentor-action weights, and gives
-the rows `[A, T]` of a state: their posterior mean (EGPS, EGBI) or draws (BE, BEBI). The
-mathematics is `ppl_imitation.posterior`'s (Eq. 3-5: `mentor_action_posterior`,
-`posterior_moments`, `sample_dynamics`); this module decides what is recomputed when.
+`DynamicsPosterior` keeps the counts and the mentor-action weights, and gives the rows
+`[A, T]` of a state: their posterior mean (EGPS, EGBI) or draws (BE, BEBI). The mathematics
+is `ppl_imitation.posterior`'s (Eq. 3-5: `mentor_action_posterior`, `posterior_moments`,
+`sample_dynamics`); this module decides what is recomputed when.
 
-Without imitation the mentor counts are 0 and the weights uniform, where docs/model.md §1.2 reduces
-to 1.1; draws go through `sample_dynamics` either way, so that BE and BEBI share one sampler.
-The imitation posterior models the first `num_mentors` mentors of the observations (`J`,
-default 1); with no mentor in the observations it is the observer-only posterior. With
-`J = 1` the weights are Eq. 4's `[S, A']`; with `J >= 2` (docs/model.md §1.4) they are the exact
-joint assignment posterior `[S, A', ..., A']` (`joint_mentor_posterior`, one axis per mentor),
-and the mean and draws use it directly. `none_of_the_above` adds ⊥ (docs/model.md §1.3) as the last
+The posterior models the first `num_mentors` mentors of the observations (`J`); `J = 0` is
+the observer-only posterior (docs/model.md §1.2 with no mentor is 1.1), so BE and BEBI share
+one sampler and one mean, and BEBI with no mentor in the observations is BE. The mentors'
+counts are `[J, S, T]`; the weights are the joint over the mentors' actions, `[S, A', ...,
+A']` with one axis per mentor: `[S]` (all 1) for `J = 0`, Eq. 4's `[S, A']` for `J = 1`
+(sampled, Eq. 5, or exact), the exact joint assignment posterior for `J >= 2`
+(`joint_mentor_posterior`). `none_of_the_above` adds ⊥ (docs/model.md §1.3) as the last
 candidate, `A' = A + 1`, with the prior `Dir(n_⊥^s)`, `n_⊥^s = max_a n^{s,a}` (the locally
 uniform prior of the state: every successor some action may reach, at `prior_strength`).
 """
@@ -25,28 +25,21 @@ import jax
 import jax.numpy as jnp
 
 from ppl_imitation import posterior as closed_form
-from ppl_imitation.agents.base import (
-    Knowledge,
-    Observation,
-    dirichlet_mean,
-    set_rows,
-    static,
-)
+from ppl_imitation.agents.base import Knowledge, Observation, set_rows, static
 
 
 class PosteriorState(NamedTuple):
     """Fields:
     observer_counts: [S, A, T] the observer's transition counts `c_o`.
-    mentor_counts: [S, T] the mentor's, `c_m`; [J, S, T] for `J >= 2` mentors (None
-        without imitation).
-    weights: [S, A'] `w_s(a) = P(π_m(s) = a | H)` (Eq. 4), or the joint [S, A', ..., A']
-        for `J >= 2`, as last computed at `s`: after each change of the counts at `s`;
-        uniform until then (None without imitation). `A' = A + 1` with ⊥ (last).
+    mentor_counts: [J, S, T] the mentors', `c_m` (`J = 0`: none).
+    weights: [S, A', ..., A'] (one axis per mentor) the joint `P(π_m(s) = a | H)` (Eq. 4),
+        as last computed at `s`: after each change of the counts at `s`; uniform until then.
+        `A' = A + 1` with ⊥ (last).
     """
 
     observer_counts: jax.Array
-    mentor_counts: jax.Array | None
-    weights: jax.Array | None
+    mentor_counts: jax.Array
+    weights: jax.Array
 
 
 @jax.tree_util.register_dataclass
@@ -55,35 +48,30 @@ class DynamicsPosterior:
     """The posterior over the dynamics of an agent (Dirichlet, or the Eq. 3 mixture).
 
     Fields:
-        imitation: also count the mentor's transitions (docs/model.md §1.2); False: §1.1.
-        mentor_likelihood: how `w` is computed, "sampled" (Eq. 5, the paper) or "exact".
+        num_mentors: `J`, the mentors modelled (the first `J` of the observations); 0: the
+            observer-only posterior (docs/model.md §1.1); `J >= 2` needs
+            `mentor_likelihood="exact"` (the joint posterior is exact only).
+        mentor_likelihood: how `w` is computed for `J = 1`, "sampled" (Eq. 5, the paper) or
+            "exact".
         num_likelihood_samples: `K` of Eq. 5 (the paper: 10).
         coupled: draws from the exact joint (one mentor action per state) or factored.
-        num_mentors: `J`, the mentors modelled (the first `J` of the observations); `J >= 2`
-            needs `mentor_likelihood="exact"` (the joint posterior is exact only).
-        none_of_the_above: add ⊥ to the mentor's candidate actions (docs/model.md §1.3).
+        none_of_the_above: add ⊥ to the mentors' candidate actions (docs/model.md §1.3).
     """
 
-    imitation: bool = static(False)
+    num_mentors: int = static(0)
     mentor_likelihood: str = static("sampled")
     num_likelihood_samples: int = static(10)
     coupled: bool = static(True)
-    num_mentors: int = static(1)
     none_of_the_above: bool = static(False)
 
     def init(self, knowledge: Knowledge) -> PosteriorState:
         """No counts; uniform weights."""
         num_states, num_actions, num_slots = knowledge.prior.shape
-        if not self.imitation:
-            return PosteriorState(jnp.zeros_like(knowledge.prior), None, None)
-        dtype, num_mentors = knowledge.prior.dtype, self.num_mentors
-        choices = (num_actions + self.none_of_the_above,) * num_mentors
-        counts_shape = (
-            (num_states, num_slots) if num_mentors == 1 else (num_mentors, num_states, num_slots)
-        )
+        dtype = knowledge.prior.dtype
+        choices = (num_actions + self.none_of_the_above,) * self.num_mentors
         return PosteriorState(
             observer_counts=jnp.zeros_like(knowledge.prior),
-            mentor_counts=jnp.zeros(counts_shape, dtype),
+            mentor_counts=jnp.zeros((self.num_mentors, num_states, num_slots), dtype),
             weights=jnp.full((num_states, *choices), 1 / math.prod(choices), dtype),
         )
 
@@ -103,7 +91,7 @@ class DynamicsPosterior:
         observer_counts = state.observer_counts.at[obs.s, obs.a, obs.slot].add(obs.observer_valid)
         state = state._replace(observer_counts=observer_counts)
         num_seen, num_mentors = obs.mentor_s.shape[0], self.num_mentors
-        if not self.imitation or num_seen == 0:
+        if num_mentors == 0 or num_seen == 0:
             return state, obs.s[None], jnp.ones(1, bool)
         if num_seen < num_mentors:
             raise ValueError(
@@ -113,48 +101,40 @@ class DynamicsPosterior:
         m, slot, m_valid = (
             x[:num_mentors] for x in (obs.mentor_s, obs.mentor_slot, obs.mentor_valid)
         )
-        if num_mentors == 1:
-            mentor_counts = state.mentor_counts.at[m[0], slot[0]].add(m_valid[0])
-        else:
-            mentor_counts = state.mentor_counts.at[jnp.arange(num_mentors), m, slot].add(m_valid)
+        mentor_counts = state.mentor_counts.at[jnp.arange(num_mentors), m, slot].add(m_valid)
         states = jnp.concatenate([obs.s[None], m])
-        args = (knowledge.prior[states], observer_counts[states], self._at(mentor_counts, states))
+        prior, counts = knowledge.prior[states], observer_counts[states]
         none_prior = self._none_prior(knowledge, states)
-        if num_mentors == 1:
+        if num_mentors == 1:  # Eq. 4, sampled (Eq. 5) or exact
             weights = closed_form.mentor_action_posterior(
-                *args,
+                prior,
+                counts,
+                mentor_counts[0, states],
                 none_prior=none_prior,
                 method=self.mentor_likelihood,
                 key=key,
                 num_samples=self.num_likelihood_samples,
             )
         else:
-            weights = closed_form.joint_mentor_posterior(*args, none_prior=none_prior)
+            weights = closed_form.joint_mentor_posterior(
+                prior, counts, mentor_counts[:, states], none_prior=none_prior
+            )
         changed = jnp.concatenate([obs.observer_valid[None], m_valid])
         weights = set_rows(state.weights, states, changed, weights)
         state = PosteriorState(observer_counts, mentor_counts, weights)
         return state, states, jnp.concatenate([jnp.ones(1, bool), m_valid])
 
     def internals(self, state: PosteriorState) -> dict[str, jax.Array]:
-        """`observer_counts [S, A, T]`; with imitation also `mentor_counts [J, S, T]` and
-        `weights` (`[S, A']`, the joint `[S, A', ..., A']` for `J >= 2`)."""
-        if not self.imitation:
-            return {"observer_counts": state.observer_counts}
-        mentor_counts = state.mentor_counts
-        return {
-            "observer_counts": state.observer_counts,
-            "mentor_counts": mentor_counts[None] if mentor_counts.ndim == 2 else mentor_counts,
-            "weights": state.weights,
-        }
+        """`observer_counts [S, A, T]`, `mentor_counts [J, S, T]` and the joint `weights`."""
+        return state._asdict()
 
     def mean(self, state: PosteriorState, knowledge: Knowledge, states: jax.Array) -> jax.Array:
-        """The posterior mean rows [C, A, T] of `states [C]` (Eq. 3's mixture mean)."""
-        if not self.imitation:
-            return dirichlet_mean(knowledge.prior[states] + state.observer_counts[states])
+        """The posterior mean rows [C, A, T] of `states [C]` (Eq. 3's mixture mean; the
+        Dirichlet mean for `J = 0`)."""
         mean, _ = closed_form.posterior_moments(
             knowledge.prior[states],
             state.observer_counts[states],
-            self._at(state.mentor_counts, states),
+            state.mentor_counts[:, states],
             state.weights[states],
         )
         return mean
@@ -171,15 +151,14 @@ class DynamicsPosterior:
 
         State `c` is drawn with `keys[c]` alone, so its rows do not depend on the others.
         """
-        mentor_counts, weights = self._mentor(state, knowledge)
 
         def draw(key, s):
             return closed_form.sample_dynamics(
                 key,
                 knowledge.prior[s],
                 state.observer_counts[s],
-                self._at(mentor_counts, s),
-                weights[s],
+                state.mentor_counts[:, s],
+                state.weights[s],
                 num_samples=num_samples,
                 coupled=self.coupled,
             )
@@ -190,31 +169,15 @@ class DynamicsPosterior:
         self, key: jax.Array, state: PosteriorState, knowledge: Knowledge, num_samples: int
     ) -> jax.Array:
         """`num_samples` MDPs [N, S, A, T] drawn from the posterior."""
-        mentor_counts, weights = self._mentor(state, knowledge)
         return closed_form.sample_dynamics(
             key,
             knowledge.prior,
             state.observer_counts,
-            mentor_counts,
-            weights,
+            state.mentor_counts,
+            state.weights,
             num_samples=num_samples,
             coupled=self.coupled,
         )
-
-    def _mentor(self, state: PosteriorState, knowledge: Knowledge):
-        """Mentor counts [S, T] and weights [S, A] (0 and uniform without imitation)."""
-        if self.imitation:
-            return state.mentor_counts, state.weights
-        num_states, num_actions, num_slots = knowledge.prior.shape
-        dtype = knowledge.prior.dtype
-        return (
-            jnp.zeros((num_states, num_slots), dtype),
-            jnp.full((num_states, num_actions), 1 / num_actions, dtype),
-        )
-
-    def _at(self, mentor_counts: jax.Array, states: jax.Array) -> jax.Array:
-        """The mentor counts of `states`: `[..., T]`, or `[J, ..., T]` for `J >= 2`."""
-        return mentor_counts[states] if mentor_counts.ndim == 2 else mentor_counts[:, states]
 
     def _none_prior(self, knowledge: Knowledge, states: jax.Array) -> jax.Array | None:
         """⊥'s Dirichlet prior `[C, T]` at `states` (`max_a n^{s,a}`), None without ⊥."""
