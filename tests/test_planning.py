@@ -4,7 +4,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
 
 from ppl_imitation.domains import DOMAIN_NAMES, dense_transitions, make_domain
 from ppl_imitation.domains.base import slot_domain
@@ -18,6 +17,7 @@ from ppl_imitation.planning import (
     q_values,
     value_iteration,
 )
+from tests import reference as ref
 
 TOL = 1e-6  # value_iteration's default relative tolerance
 FLOAT32_ROUNDING = 1e-5  # relative error of float32 sweeps accumulated over 1 / (1 − γ) steps

@@ -1,6 +1,5 @@
-"""BE, BEBI, EGBI, EGNBI, PSRL and PSBI: lockstep with the NumPy
-reference, VPI by hand, imitation of an Oracle beats BE early, BEBI without mentor observations
-is BE."""
+"""BE and BEBI (`agents/bayesian_exploration.py`): lockstep with the NumPy reference, VPI by
+hand, BEBI without mentor observations is BE, imitation of an Oracle beats BE early."""
 
 import jax
 import jax.numpy as jnp
@@ -10,19 +9,7 @@ import pytest
 from ppl_imitation import agents, domains, harness, planning, results
 from ppl_imitation.agents.bayesian_exploration import BayesianExplorationState
 from tests import reference_agents
-
-LOCKSTEP_STEPS = 300  # past the first full redraw (every 200 steps) of BE and BEBI
-
-
-def _values(state) -> np.ndarray:
-    return np.asarray(state.sweeps.values if hasattr(state, "sweeps") else state.sweep.values)
-
-
-def _mentor_counts(agent_or_state) -> np.ndarray:
-    """EGNBI keeps the mentor's counts itself, the Bayesian imitators in their posterior."""
-    if hasattr(agent_or_state, "mentor_counts"):
-        return np.asarray(agent_or_state.mentor_counts)
-    return np.asarray(agent_or_state.posterior.mentor_counts)
+from tests.agents.lockstep import LOCKSTEP_STEPS, check_lockstep, values
 
 
 @pytest.mark.parametrize(
@@ -31,49 +18,15 @@ def _mentor_counts(agent_or_state) -> np.ndarray:
         ("BE", "chain", {}),
         ("BEBI", "chain", {}),  # sampled w (Eq. 5), coupled draws
         ("BEBI", "loop", {"mentor_likelihood": "exact", "coupled": False}),
-        ("EGBI", "chain", {}),
-        ("EGBI", "loop", {"mentor_likelihood": "exact"}),
-        ("EGNBI", "chain", {}),
-        ("EGNBI", "nosouth", {}),
-        ("PSRL", "chain", {}),
         # ⊥ (docs/model.md §1.3). With sampled w on Chain the runs part at step 273 over float32 vs
         # float64 prioritized sweeping (models and weights still equal to the bit).
         ("BEBI", "chain", {"none_of_the_above": True, "mentor_likelihood": "exact"}),
-        ("EGBI", "loop", {"none_of_the_above": True, "mentor_likelihood": "exact"}),
-        ("PSBI", "loop", {"mentor_likelihood": "exact", "resample_every": 40}),
         pytest.param("BE", "loop", {}, marks=pytest.mark.slow),
         pytest.param("BEBI", "nosouth", {}, marks=pytest.mark.slow),
-        pytest.param("EGNBI", "flagworld", {}, marks=pytest.mark.slow),
     ],
 )
 def test_agent_matches_numpy_reference_in_lockstep(agent_name, domain_name, settings):
-    learner = domains.make_domain(domain_name)
-    mentor = domains.make_domain(domains.mentor_domain(domain_name))
-    agent = agents.make_agent(agent_name, learner, **settings)
-    key = jax.random.key(0)
-    carry, trajectory = harness.rollout(key, agent, learner, mentor, LOCKSTEP_STEPS)
-    ref = reference_agents.run_reference(key, agent, learner, mentor, num_steps=LOCKSTEP_STEPS)
-
-    np.testing.assert_array_equal(trajectory.obs.s, ref.s)
-    np.testing.assert_array_equal(trajectory.obs.a, ref.a)
-    np.testing.assert_array_equal(trajectory.r, ref.r)
-    # float32 JAX against float64 NumPy, on the same float32 Dirichlet draws.
-    values = _values(carry.agent_state).reshape(ref.agent.values.shape)  # PSRL, PSBI: [S]
-    np.testing.assert_allclose(values, ref.agent.values, rtol=1e-5, atol=1e-5)
-    state = carry.agent_state
-    np.testing.assert_array_equal(state.posterior.observer_counts, ref.agent.counts)
-    if agent_name not in ("BE", "PSRL"):
-        mentor_counts = _mentor_counts(state)
-        np.testing.assert_array_equal(mentor_counts, _mentor_counts(ref.agent))
-        assert np.sum(mentor_counts) > LOCKSTEP_STEPS / 2  # the mentor was watched
-    if agent_name in ("BEBI", "EGBI", "PSBI"):
-        weights = ref.agent.posterior.weights
-        np.testing.assert_allclose(state.posterior.weights, weights, rtol=1e-4, atol=1e-6)
-        assert np.abs(weights - 1 / weights.shape[1]).max() > 0.1  # w moved off uniform
-    # Not a vacuous comparison: the values moved off 0, and where the goal is within reach
-    # of 300 steps (not No-South's) the run earned reward.
-    assert np.abs(ref.agent.values).max() > 0
-    assert ref.r.sum() > 0 or domain_name == "nosouth"
+    check_lockstep(agent_name, domain_name, settings)
 
 
 # Hand-made Q samples [M, A]: the means tie at 2, so a1 = 0 and a2 = 1 (lower index first).
@@ -161,7 +114,7 @@ def test_bebi_without_mentor_observations_is_be():
     for carry, trajectory in others:
         np.testing.assert_array_equal(trajectory.obs.a, be_trajectory.obs.a)
         np.testing.assert_array_equal(carry.agent_state.models, be_carry.agent_state.models)
-        np.testing.assert_array_equal(_values(carry.agent_state), _values(be_carry.agent_state))
+        np.testing.assert_array_equal(values(carry.agent_state), values(be_carry.agent_state))
     assert len(set(np.asarray(be_trajectory.obs.a))) == 2  # both actions tried
 
 
@@ -189,45 +142,3 @@ def test_bebi_imitating_an_oracle_beats_be_early_on_flagworld():
     se = gain.std(ddof=1) / np.sqrt(IMITATION_RUNS)
     # Measured on other seeds: gain about 4.5 per 200 steps, t = gain / se about 7.
     assert gain.mean() > 2 * se, (gain.mean(), se, final)
-
-
-@pytest.mark.parametrize(
-    "name, settings, message",
-    [
-        ("BE", {"num_mdps": 0}, "num_mdps must be an integer >= 1"),
-        ("BE", {"resample_every": 2.5}, "resample_every must be an integer >= 1"),
-        ("BE", {"mentor_likelihood": "exact"}, "valid choices: num_mdps, resample_every"),
-        ("BEBI", {"mentor_likelihood": "guess"}, "mentor_likelihood must be one of exact, sampled"),
-        ("BEBI", {"num_likelihood_samples": 0}, "num_likelihood_samples must be an integer"),
-        ("EGBI", {"coupled": "yes"}, "coupled must be True or False"),
-        ("EGBI", {"epsilon": -0.1}, "epsilon must lie in"),
-        ("EGNBI", {"confidence_z": -1.0}, "confidence_z must be >= 0"),
-        ("EGNBI", {"num_mdps": 5}, "valid choices: epsilon, ps_backups, ps_threshold"),
-    ],
-)
-def test_registry_rejects_bad_settings_of_the_bayesian_agents(name, settings, message):
-    with pytest.raises(ValueError, match=message):
-        agents.make_agent(name, domains.make_domain("chain"), **settings)
-
-
-def test_registry_settings_reach_the_agents():
-    chain = domains.make_domain("chain")
-    bebi = agents.make_agent(
-        "BEBI", chain, num_mdps=3, mentor_likelihood="exact", coupled=False, ps_backups=4
-    )
-    assert (bebi.num_mdps, bebi.planner.num_backups) == (3, 4)
-    assert bebi.posterior == agents.DynamicsPosterior(
-        imitation=True, mentor_likelihood="exact", num_likelihood_samples=10, coupled=False
-    )
-    assert agents.make_agent("BE", chain).posterior == agents.DynamicsPosterior()
-    egbi = agents.make_agent("EGBI", chain, epsilon=0.05)
-    assert egbi.epsilon == 0.05 and egbi.posterior.imitation
-    assert agents.make_agent("EGNBI", chain, confidence_z=1.0).confidence_z == 1.0
-    for name in ("BE", "BEBI", "EGBI", "EGNBI"):
-        assert agents.make_agent(name, chain).name == name
-
-
-def test_imitators_reject_several_mentors():
-    chain = domains.make_domain("chain")
-    with pytest.raises(ValueError, match="models one mentor"):
-        harness.run(jax.random.key(0), agents.make_agent("EGNBI", chain), chain, [chain] * 2, 5)

@@ -1,6 +1,7 @@
-"""Runs a user can trust: every failure a user can cause is one line and exit 2 with the
-previous outputs intact; Ctrl-C keeps the finished agents and `--resume` completes to the
-outputs of an uninterrupted run; run slices merge to one run; progress output."""
+"""Runs of an experiment (`reproduce.py`, through the command line) a user can trust: every
+failure a user can cause is one line and exit 2 with the previous outputs intact; Ctrl-C keeps
+the finished agents and `--resume` completes to the outputs of an uninterrupted run; run slices
+merge to one run; progress output."""
 
 import errno
 import hashlib

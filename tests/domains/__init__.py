@@ -1,0 +1,1 @@
+"""Tests of `ppl_imitation.domains`, one file per module."""

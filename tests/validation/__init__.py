@@ -1,0 +1,1 @@
+"""Tests of the validation reports of `validation/`, one file per script."""
