@@ -52,6 +52,7 @@ nav:
       - experiments: api/experiments.md
       - results: api/results.md
       - plots: api/plots.md
+      - gridplot: api/gridplot.md
       - testing: api/testing.md
       - findings: api/findings.md
 

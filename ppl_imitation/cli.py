@@ -175,12 +175,12 @@ def _list() -> None:
 
 
 def _render(name: str) -> None:
-    from ppl_imitation import domains
+    from ppl_imitation import domains, gridplot
 
     grid = _grid_domains()
     if name not in grid:
         raise ValueError(f"domain: cannot render {name!r}; expected one of {', '.join(grid)}")
-    print(domains.render(domains.make_domain(name)))
+    print(gridplot.render(domains.make_domain(name)))
 
 
 def _merge(args: argparse.Namespace, progress) -> None:

@@ -1,5 +1,6 @@
-"""Figures: learning curves of an experiment (mean windowed reward and 95% band per agent), and
-maps of a per-state quantity on a grid domain (e.g. where the ⊥ weight goes, docs/model.md)."""
+"""Figures: learning curves of an experiment (mean windowed reward and 95% band per agent).
+
+Maps of grid domains are drawn by `ppl_imitation.gridplot`."""
 
 from pathlib import Path
 
@@ -7,7 +8,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
 
-from ppl_imitation.domains import Domain
 from ppl_imitation.results import Z95
 
 AGENT_STYLE = {
@@ -53,46 +53,6 @@ def plot_learning_curves(ds: xr.Dataset, path: str | Path | None = None, ax=None
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize="small", ncols=2)
     fig = fig or ax.figure
-    if path is not None:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-    return fig
-
-
-def cell_map(domain: Domain, per_state: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """`[height, width]`: the `weight`-weighted mean of `per_state [S]` over the states of
-    each cell (all flag subsets); NaN on walls and where the weights sum to 0."""
-    grid = domain.grid
-    if grid is None:
-        raise ValueError(f"domain: {domain.name!r} is not a grid domain")
-    total = np.zeros((grid.height, grid.width))
-    mass = np.zeros((grid.height, grid.width))
-    x, y = grid.cell[:, 0], grid.cell[:, 1]
-    np.add.at(total, (y, x), np.asarray(weight) * np.asarray(per_state))
-    np.add.at(mass, (y, x), np.asarray(weight))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(mass > 0, total / mass, np.nan)
-
-
-def plot_cell_map(
-    domain: Domain, values: np.ndarray, path: str | Path | None = None, *, title: str, label: str
-):
-    """Heat map of `values [height, width]` (from `cell_map`) with walls and marks drawn.
-
-    Returns the matplotlib Figure; saved as PNG when `path` is given.
-    """
-    grid = domain.grid
-    fig, ax = plt.subplots(
-        figsize=(1.0 * grid.width + 1.5, 1.0 * grid.height), layout="constrained"
-    )
-    image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0)
-    ax.imshow(np.where(grid.walls, 1.0, np.nan), cmap="Greys", vmin=0.0, vmax=1.5)
-    for name, (x, y) in grid.marks.items():
-        ax.text(x, y, name, ha="center", va="center", color="red", fontsize=9, weight="bold")
-    ax.set_xticks(range(grid.width))
-    ax.set_yticks(range(grid.height))
-    ax.set_title(title, fontsize="small")
-    fig.colorbar(image, ax=ax, label=label)
     if path is not None:
         fig.savefig(path, dpi=120)
         plt.close(fig)

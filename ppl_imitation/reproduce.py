@@ -26,7 +26,7 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, experiments, harness, plots, results
+from ppl_imitation import agents, domains, experiments, gridplot, harness, plots, results
 from ppl_imitation.experiments import (
     EPSILON_GREEDY_AGENTS,
     EPSILON_GRID,
@@ -516,8 +516,8 @@ def none_weight_map(
     internals = agent.internals(carry.agent_state)
     visits = np.asarray(internals["mentor_counts"]).sum((0, -1))
     none_weight = np.asarray(internals["weights"])[:, -1]
-    values = plots.cell_map(learner, none_weight, visits)
-    plots.plot_cell_map(
+    values = gridplot.cell_map(learner, none_weight, visits)
+    gridplot.plot_cell_map(
         learner,
         values,
         path,

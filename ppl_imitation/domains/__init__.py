@@ -14,7 +14,6 @@ from ppl_imitation.domains.flagworld import (
     make_flagworld_diagonal,
     make_flagworld_moved_goal,
 )
-from ppl_imitation.domains.grid import render
 from ppl_imitation.domains.loop import make_loop
 from ppl_imitation.domains.nosouth import make_nosouth
 from ppl_imitation.domains.tutoring import make_tutoring
@@ -26,7 +25,6 @@ __all__ = [
     "dense_transitions",
     "make_domain",
     "mentor_domain",
-    "render",
 ]
 
 _MAKERS: dict[str, Callable[..., Domain]] = {

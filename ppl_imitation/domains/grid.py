@@ -1,20 +1,15 @@
-"""Grid moves shared by FlagWorld and No-South, and the text rendering of grid domains.
+"""Grid moves shared by FlagWorld and No-South (their drawing is `ppl_imitation.gridplot`).
 
 Conventions: cells are `(x, y)` with `y = 0` the top row; the free cells of a map are
 numbered row by row (`y`, then `x`), `C` of them. Actions N, E, S, W are `0, 1, 2, 3`; the
 intended move happens with probability `1 − 2 slip`, each perpendicular one with `slip`.
 """
 
-from collections.abc import Mapping
-
 import numpy as np
-
-from ppl_imitation.domains.base import Domain
 
 MOVES = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]])  # [A, 2] (dx, dy) of N, E, S, W
 # NE, SE, SW, NW: diagonal move `d` is the sum of the moves `d` and `d + 1 (mod 4)`.
 DIAGONAL_MOVES = MOVES + np.roll(MOVES, -1, axis=0)
-ARROWS = "^>v<"
 
 
 def free_cells(walls: np.ndarray) -> np.ndarray:
@@ -87,41 +82,3 @@ def block_neighbours(walls: np.ndarray) -> list[list[int]]:
     cells = free_cells(walls)
     near = (np.abs(cells[:, None, :] - cells[None, :, :]) <= 1).all(axis=-1)  # [C, C]
     return [np.flatnonzero(row).tolist() for row in near]
-
-
-def render(
-    domain: Domain,
-    values: np.ndarray | None = None,
-    marks: Mapping[str, tuple[int, int]] | None = None,
-    *,
-    policy: np.ndarray | None = None,
-    flags: int = 0,
-) -> str:
-    """A text map of a grid domain.
-
-    Each cell shows `#` for a wall, else its mark names (`S`, `G`, `F1`.., plus `marks`),
-    the action's arrow and the value, or `.` when it has none of these.
-    Values and arrows are those of the states holding the flag set `flags` (bit mask).
-
-    Args:
-        values: [S] optional values to print.
-        marks: optional extra named cells, e.g. `{"M": (3, 2)}` (the name is printed).
-        policy: int [S] optional actions, printed as `^ > v <` for N E S W.
-        flags: which flag subset's states to show.
-    """
-    grid = domain.grid
-    if grid is None:
-        raise ValueError(f"render: domain {domain.name!r} is not a grid domain")
-    tokens = [["#" if wall else "" for wall in row] for row in grid.walls]
-    named = {**grid.marks, **(marks or {})}
-    for name, (x, y) in named.items():
-        tokens[y][x] += name
-    for s in np.flatnonzero(grid.flags == flags):
-        x, y = grid.cell[s]
-        if policy is not None:
-            tokens[y][x] += ARROWS[int(policy[s])]
-        if values is not None:
-            tokens[y][x] += f"{float(values[s]):.2f}"
-    width = max(len(token) for row in tokens for token in row)
-    lines = [" ".join((token or ".").rjust(width) for token in row) for row in tokens]
-    return "\n".join(lines)

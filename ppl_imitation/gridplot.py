@@ -1,15 +1,68 @@
-"""Drawing helpers for the notebooks: grid-domain maps and values over a state's successor slots.
+"""Drawing of grid domains: a text map (`render`, what `ppl-imitation render` prints) and
+matplotlib pictures (the notebooks' maps, values over a state's successor slots, policies,
+routes; `cell_map` and `plot_cell_map`, the per-cell maps `reproduce` writes).
 
 Pictures only: nothing here computes a posterior (that is `ppl_imitation.posterior`). Cells are
 `(x, y)` with `y = 0` the top row, as in `ppl_imitation.domains`; slot `j` of state `s` is the
-state `domain.succ[s, j]`.
+state `domain.succ[s, j]`. Actions N, E, S, W are `0, 1, 2, 3` (`domains.grid.MOVES`).
 """
+
+from collections.abc import Mapping
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Rectangle
 
-ACTIONS = "NESW"  # action indices 0..3 of the grid domains
+from ppl_imitation.domains import Domain
+from ppl_imitation.domains.grid import MOVES
+
+ACTIONS = "NESW"  # action indices 0..3 of the grid domains, as letters
+ARROWS = "^>v<"  # and as the arrows of `render`
+
+
+# ---------------------------------------------------------------- text
+
+
+def render(
+    domain: Domain,
+    values: np.ndarray | None = None,
+    marks: Mapping[str, tuple[int, int]] | None = None,
+    *,
+    policy: np.ndarray | None = None,
+    flags: int = 0,
+) -> str:
+    """A text map of a grid domain.
+
+    Each cell shows `#` for a wall, else its mark names (`S`, `G`, `F1`.., plus `marks`),
+    the action's arrow and the value, or `.` when it has none of these.
+    Values and arrows are those of the states holding the flag set `flags` (bit mask).
+
+    Args:
+        values: [S] optional values to print.
+        marks: optional extra named cells, e.g. `{"M": (3, 2)}` (the name is printed).
+        policy: int [S] optional actions, printed as `^ > v <` for N E S W.
+        flags: which flag subset's states to show.
+    """
+    grid = domain.grid
+    if grid is None:
+        raise ValueError(f"render: domain {domain.name!r} is not a grid domain")
+    tokens = [["#" if wall else "" for wall in row] for row in grid.walls]
+    named = {**grid.marks, **(marks or {})}
+    for name, (x, y) in named.items():
+        tokens[y][x] += name
+    for s in np.flatnonzero(grid.flags == flags):
+        x, y = grid.cell[s]
+        if policy is not None:
+            tokens[y][x] += ARROWS[int(policy[s])]
+        if values is not None:
+            tokens[y][x] += f"{float(values[s]):.2f}"
+    width = max(len(token) for row in tokens for token in row)
+    lines = [" ".join((token or ".").rjust(width) for token in row) for row in tokens]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- pictures (matplotlib)
 
 
 def state_at(domain, x, y, flags=0):
@@ -85,8 +138,8 @@ def paint_slots(ax, domain, s, row, fmt="{:.2f}", vmax=1.0, cmap="Oranges"):
 def draw_policy(ax, domain, policy, flags=0, color="tab:green"):
     """Arrows of `policy [S]` (N E S W) on the cells of the states holding flag set `flags`."""
     grid = domain.grid
-    states = np.flatnonzero((grid.flags == flags) & ~domain.reset)
-    moves = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]])[np.asarray(policy)[states]]
+    states = layer_states(domain, flags)
+    moves = MOVES[np.asarray(policy)[states]]
     x, y = grid.cell[states].T
     # angles="xy": arrows point along data coordinates, where N is dy = -1 (y grows downwards).
     ax.quiver(
@@ -147,12 +200,11 @@ def draw_action_weights(ax, domain, weights, states, highlight=None, scale=0.45)
         highlight: optional int [S], an action per state drawn in red (e.g. the mentor's).
     """
     grid = domain.grid
-    moves = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]])
     for s in np.asarray(states):
         x, y = grid.cell[s]
         for a in range(4):
             colour = "tab:red" if highlight is not None and highlight[s] == a else "0.35"
-            dx, dy = scale * weights[s, a] * moves[a]
+            dx, dy = scale * weights[s, a] * MOVES[a]
             ax.plot([x, x + dx], [y, y + dy], color=colour, linewidth=3, solid_capstyle="butt")
         ax.plot(x, y, "o", color="0.35", markersize=1.5)
 
@@ -178,3 +230,43 @@ def paint_cells(
             label = fmt.format(picture[yi, xi])
             ax.text(xi, yi, label, ha="center", va="center", fontsize=6, color=colour)
     return image
+
+
+def cell_map(domain: Domain, per_state: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """`[height, width]`: the `weight`-weighted mean of `per_state [S]` over the states of
+    each cell (all flag subsets); NaN on walls and where the weights sum to 0."""
+    grid = domain.grid
+    if grid is None:
+        raise ValueError(f"domain: {domain.name!r} is not a grid domain")
+    total = np.zeros((grid.height, grid.width))
+    mass = np.zeros((grid.height, grid.width))
+    x, y = grid.cell[:, 0], grid.cell[:, 1]
+    np.add.at(total, (y, x), np.asarray(weight) * np.asarray(per_state))
+    np.add.at(mass, (y, x), np.asarray(weight))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(mass > 0, total / mass, np.nan)
+
+
+def plot_cell_map(
+    domain: Domain, values: np.ndarray, path: str | Path | None = None, *, title: str, label: str
+):
+    """Heat map of `values [height, width]` (from `cell_map`) with walls and marks drawn.
+
+    Returns the matplotlib Figure; saved as PNG when `path` is given.
+    """
+    grid = domain.grid
+    fig, ax = plt.subplots(
+        figsize=(1.0 * grid.width + 1.5, 1.0 * grid.height), layout="constrained"
+    )
+    image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0)
+    ax.imshow(np.where(grid.walls, 1.0, np.nan), cmap="Greys", vmin=0.0, vmax=1.5)
+    for name, (x, y) in grid.marks.items():
+        ax.text(x, y, name, ha="center", va="center", color="red", fontsize=9, weight="bold")
+    ax.set_xticks(range(grid.width))
+    ax.set_yticks(range(grid.height))
+    ax.set_title(title, fontsize="small")
+    fig.colorbar(image, ax=ax, label=label)
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
