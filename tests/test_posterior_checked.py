@@ -79,6 +79,17 @@ def checked_jit(entry, *, vmap=False):
     return P.raising(jax.jit(jax.vmap(inner) if vmap else inner))
 
 
+def eager_message(function, arguments) -> str:
+    """The eager ``ValueError``'s message of ``function(**arguments)``, after checking that
+    ``raising(jit(checked(function)))`` raises it too."""
+    with pytest.raises(ValueError) as eager:
+        function(**arguments)
+    with pytest.raises(ValueError) as jitted:
+        checked_jit(function)(**arguments)
+    assert str(jitted.value) == str(eager.value)
+    return str(eager.value)
+
+
 def ids(cases):
     return [f"{function_of(f).__name__}-{name}-{i}" for i, (f, _, name) in enumerate(cases)]
 
@@ -141,12 +152,8 @@ def test_joint_weights_are_checked_with_a_mentor_axis():
         "mentor_counts": mentor_counts,
         "none_prior": problem.none_prior,
     }
-    with pytest.raises(ValueError) as eager:
-        P.joint_mentor_posterior(**arguments)
-    with pytest.raises(ValueError) as jitted:
-        checked_jit(P.joint_mentor_posterior)(**arguments)
-    assert str(jitted.value) == str(eager.value)
-    assert str(eager.value).startswith("mentor_counts: expected finite, non-negative entries")
+    message = eager_message(P.joint_mentor_posterior, arguments)
+    assert message.startswith("mentor_counts: expected finite, non-negative entries")
     good = dict(arguments, mentor_counts=problem.mentor_counts)
     np.testing.assert_allclose(
         checked_jit(P.joint_mentor_posterior)(**good),
@@ -163,12 +170,8 @@ def test_impossible_mentor_counts_raise_under_jit():
     mentor_counts = PROBLEM.mentor_counts[0].copy()
     mentor_counts[1, 2] = 4.0
     arguments = dict(prior=prior, observer_counts=observer_counts, mentor_counts=mentor_counts)
-    with pytest.raises(ValueError) as eager:
-        P.mentor_action_posterior(**arguments)
-    with pytest.raises(ValueError) as jitted:
-        checked_jit(P.mentor_action_posterior)(**arguments)
-    assert str(jitted.value) == str(eager.value)
-    assert str(eager.value).startswith("mentor_counts: no candidate action")
+    message = eager_message(P.mentor_action_posterior, arguments)
+    assert message.startswith("mentor_counts: no candidate action")
 
 
 def test_misuse_is_refused():
