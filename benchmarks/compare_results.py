@@ -4,8 +4,8 @@ For a change that draws other random numbers (a new sampler) but should leave th
 behaviour as it was: per agent in both files, the difference of the means (new − old) of
 the final-window reward (the last window of `results.windowed`) and of the total reward,
 with its two-sample standard error (Welch; conservative, since the runs of the two files with
-one key share the environment's and the mentors' draws) and z = difference / SE. |z| < 2 for most agents is what a correct
-change gives; identical files give 0 ± 0.
+one key share the environment's and the mentors' draws) and z = difference / SE. |z| < 2
+for most agents is what a correct change gives; identical files give 0 ± 0.
 
     .venv/bin/python -m benchmarks.compare_results OLD/results.nc NEW/results.nc
 """

@@ -23,10 +23,11 @@ def values(state) -> np.ndarray:
 
 
 def mentor_counts(agent_or_state) -> np.ndarray:
-    """EGNBI keeps the mentor's counts itself, the Bayesian imitators in their posterior."""
+    """The one mentor's counts [S, T]: EGNBI keeps them itself, the Bayesian imitators in
+    their posterior ([J, S, T], J = 1)."""
     if hasattr(agent_or_state, "mentor_counts"):
         return np.asarray(agent_or_state.mentor_counts)
-    return np.asarray(agent_or_state.posterior.mentor_counts)
+    return np.asarray(agent_or_state.posterior.mentor_counts)[0]
 
 
 def check_lockstep(agent_name: str, domain_name: str, settings: dict) -> None:

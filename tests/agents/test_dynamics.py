@@ -43,7 +43,7 @@ def test_imitation_posterior_weights_are_the_closed_form_after_a_run(
     observer, mentors = _counts_from(trajectory, chain, 2)
     mentors = mentors[:num_mentors]
     np.testing.assert_array_equal(state.observer_counts, observer)
-    np.testing.assert_array_equal(state.mentor_counts, mentors[0] if num_mentors == 1 else mentors)
+    np.testing.assert_array_equal(state.mentor_counts, mentors)
     num_choices = chain.prior.shape[1] + none_of_the_above
     assert state.weights.shape == (chain.prior.shape[0],) + (num_choices,) * num_mentors
     for s in range(chain.prior.shape[0]):
@@ -61,7 +61,7 @@ def _one_state_posterior(posterior, learner, s, observer_counts, mentor_counts):
     state = posterior.init(knowledge)
     state = state._replace(
         observer_counts=state.observer_counts.at[s].set(observer_counts),
-        mentor_counts=state.mentor_counts.at[s].set(mentor_counts),
+        mentor_counts=state.mentor_counts.at[0, s].set(mentor_counts),
     )
     slot = int(np.argmax(mentor_counts))
     obs = agents.Observation(
@@ -90,7 +90,7 @@ def test_none_of_the_above_takes_a_diagonal_mentors_weight_and_leaves_the_observ
     )
     north_east = 4
     with_none, without = (
-        agents.DynamicsPosterior(imitation=True, mentor_likelihood="exact", none_of_the_above=b)
+        agents.DynamicsPosterior(num_mentors=1, mentor_likelihood="exact", none_of_the_above=b)
         for b in (True, False)
     )
     none_weights, gaps, gaps_without = [], [], []
@@ -103,7 +103,7 @@ def test_none_of_the_above_takes_a_diagonal_mentors_weight_and_leaves_the_observ
         expected = np_weights(
             flagworld.prior[s],
             np.asarray(state.observer_counts[s], float),
-            np.asarray(state.mentor_counts[s], float),
+            np.asarray(state.mentor_counts[0, s], float),
             none_prior=flagworld.prior[s].max(0),
         )
         np.testing.assert_allclose(state.weights[s], expected, rtol=1e-4, atol=1e-6)

@@ -125,7 +125,7 @@ def test_posterior_sampling_agents_in_the_registry():
     assert isinstance(psbi, agents.PosteriorSampling)
     assert (psbi.name, psbi.resample_every) == ("PSBI", 7)
     assert psbi.posterior == agents.DynamicsPosterior(
-        imitation=True, mentor_likelihood="exact", num_likelihood_samples=10, coupled=True
+        num_mentors=1, mentor_likelihood="exact", num_likelihood_samples=10, coupled=True
     )
     assert agents.make_agent("PSRL", chain).posterior == agents.DynamicsPosterior()
     with pytest.raises(ValueError, match="resample_every must be an integer >= 1"):

@@ -66,11 +66,11 @@ def test_registry_settings_reach_the_agents():
     )
     assert (bebi.num_mdps, bebi.planner.num_backups) == (3, 4)
     assert bebi.posterior == agents.DynamicsPosterior(
-        imitation=True, mentor_likelihood="exact", num_likelihood_samples=10, coupled=False
+        num_mentors=1, mentor_likelihood="exact", num_likelihood_samples=10, coupled=False
     )
     assert agents.make_agent("BE", chain).posterior == agents.DynamicsPosterior()
     egbi = agents.make_agent("EGBI", chain, epsilon=0.05)
-    assert egbi.epsilon == 0.05 and egbi.posterior.imitation
+    assert egbi.epsilon == 0.05 and egbi.posterior.num_mentors == 1
     assert agents.make_agent("EGNBI", chain, confidence_z=1.0).confidence_z == 1.0
     for name in ("BE", "BEBI", "EGBI", "EGNBI"):
         assert agents.make_agent(name, chain).name == name
