@@ -331,7 +331,7 @@ def _mixture(alpha, mentor_counts, weights):
     """The Eq. 3 mixture's components: probabilities ``[..., K, 1, 1]`` and Dirichlet
     concentrations ``[..., K, A, T]``, one per joint assignment ``k``."""
     batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
-    table = _assignments(weights.shape[-1], mentor_counts.shape[0])
+    table = _assignments(_num_choices(weights, mentor_counts), mentor_counts.shape[0])
     counts = jnp.moveaxis(mentor_counts, 0, -2)[..., None, :, :]  # [..., 1, J, T]
     loads = jnp.asarray(_carries(table, num_actions), alpha.dtype) @ counts  # [..., K, A, T]
     concentration = jnp.where(alpha[..., None, :, :] > 0, alpha[..., None, :, :] + loads, 0)
@@ -353,7 +353,7 @@ def _posterior_moments(alpha, mentor_counts, weights):
 def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled):
     key_assign, key_rows = jax.random.split(key)
     batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
-    table = jnp.asarray(_assignments(weights.shape[-1], mentor_counts.shape[0]))
+    table = jnp.asarray(_assignments(_num_choices(weights, mentor_counts), mentor_counts.shape[0]))
     log_p = jnp.log(weights.reshape(batch + (1, -1)))  # [..., 1, K]
     shape = (num_samples,) + batch + (1 if coupled else num_actions, log_p.shape[-1])
     gumbel = jax.random.gumbel(key_assign, (np.prod(shape, dtype=int),), alpha.dtype)
@@ -362,6 +362,12 @@ def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled
     loads = carries.astype(alpha.dtype) @ jnp.moveaxis(mentor_counts, 0, -2)
     concentration = jnp.where(alpha > 0, alpha + loads, 0)
     return jnp.exp(sample_log_dirichlet(key_rows, concentration))
+
+
+def _num_choices(weights, mentor_counts):
+    """``A'``, the candidates of a mentor's action, from joint weights ``[..., A', ..., A']``
+    (1 without mentors: their weights have no mentor axis)."""
+    return weights.shape[-1] if mentor_counts.shape[0] else 1
 
 
 def _assignments(num_choices, num_mentors):

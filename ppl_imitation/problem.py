@@ -131,6 +131,11 @@ class Problem(NamedTuple):
         per_mentor = weights.shape[-1:] if weights.ndim > len(batch) else ()
         choices = ((num_actions,), (num_actions + 1,)) if self.num_mentors else ((),)
         if per_mentor not in choices or weights.shape != batch + per_mentor * self.num_mentors:
+            if not self.num_mentors:
+                raise ValueError(
+                    f"weights: expected shape {batch} (no mentor: no action axis), got "
+                    f"{weights.shape}"
+                )
             raise ValueError(
                 f"weights: expected shape {batch} + ({num_actions} or {num_actions + 1},) "
                 f"x {self.num_mentors} (one axis per mentor), got {weights.shape}"
@@ -209,7 +214,7 @@ def value_conditions(problem, *, weights=None, xp=jnp):
             "expected them to sum to 1 over the action axes",
             xp.abs(total - 1) > SUM_TOL,
         )
-        covers = covers[..., : weights.shape[-1]]
+        covers = covers[..., : weights.shape[-1]] if num_mentors else covers
         feasible = xp.ones(weights.shape, bool)
         for j in range(num_mentors):
             shape = (1,) * j + (-1,) + (1,) * (num_mentors - j - 1)

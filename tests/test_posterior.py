@@ -736,3 +736,27 @@ def test_module_passes_in_float64():
         timeout=300,
     )
     assert result.returncode == 0, result.stdout[-5000:] + result.stderr[-2000:]
+
+
+def test_no_mentor_is_the_observer_only_posterior():
+    """J = 0 (mentor counts [0, ..., T], weights with no action axis): the mean and variance
+    are the Dirichlet's, `α / α_0` and `m (1 − m) / (α_0 + 1)` (NumPy), and the draws are
+    those of a mentor that was never seen (same key); weights with an action axis are
+    refused."""
+    rng = np.random.default_rng(3)
+    prior = rng.uniform(0.5, 2.0, (3, 2, 4)) * (rng.uniform(size=(3, 1, 4)) < 0.8)
+    observer_counts = rng.poisson(2.0, prior.shape) * (prior > 0)
+    none, ones = np.zeros((0, 3, 4)), np.ones(3)
+    mean, var = posterior.posterior_moments(prior, observer_counts, none, ones)
+    alpha = prior + observer_counts
+    m = alpha / alpha.sum(-1, keepdims=True)
+    np.testing.assert_allclose(mean, m, rtol=1e-6)
+    np.testing.assert_allclose(var, m * (1 - m) / (alpha.sum(-1, keepdims=True) + 1), rtol=1e-5)
+    key = jax.random.key(0)
+    draws = posterior.sample_dynamics(key, prior, observer_counts, none, ones, num_samples=3)
+    unseen = posterior.sample_dynamics(
+        key, prior, observer_counts, np.zeros((3, 4)), np.full((3, 2), 0.5), num_samples=3
+    )
+    np.testing.assert_array_equal(draws, unseen)
+    with pytest.raises(ValueError, match=r"weights: expected shape \(3,\) \(no mentor"):
+        posterior.sample_dynamics(key, prior, observer_counts, none, np.ones((3, 2)), num_samples=1)
