@@ -37,11 +37,13 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
             assert summary["p_value"] >= 0.05 / 8 and summary["calibrated"], (label, name)
 
     # The yardstick on exact independent draws: normal tails with the exact sd and skewness
-    # (the report's); the sample sd of the squares gives the variance a heavy left tail.
+    # (the report's); the sample sd of the squares gives the variance a heavy left tail
+    # (more than twice the normal's P(z < -3); the quick report's draws are too few for its
+    # tail test to reject the normal at its tolerance every time, so that test is made on
+    # 20,000 replicates in tests/test_validation_metrics.py).
     yardstick = report["yardstick"]["errors"]
     assert yardstick["mean, exact+skew"]["normal_tails"]
     assert yardstick["var, exact+skew"]["normal_tails"]
-    assert not yardstick["var, sample"]["normal_tails"]
     tails = {t["cut"]: t for t in yardstick["var, sample"]["tails"]}
     assert tails[3.0]["below"] > 2 * tails[3.0]["normal"]
 
