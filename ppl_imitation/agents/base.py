@@ -292,6 +292,15 @@ def plan(
     return planner(sweep, probs, knowledge, states[0], backup)
 
 
+def every(period, step: jax.Array, update: Callable, state):
+    """`update(state)` after every `period`-th step (`step` counts from 0), else `state`.
+
+    `step` (`Observation.step`) is the same in every run, so this stays a real branch when
+    runs are vmapped.
+    """
+    return jax.lax.cond((step + 1) % period == 0, update, lambda state: state, state)
+
+
 def select(pred: jax.Array, on_true, on_false):
     """`on_true` where the scalar `pred` holds, else `on_false`, leaf by leaf (two pytrees)."""
     return jax.tree.map(lambda x, y: jnp.where(pred, x, y), on_true, on_false)

@@ -20,6 +20,7 @@ without a mentor (BEBI without mentor observations is BE, step for step).
 """
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -30,6 +31,7 @@ from ppl_imitation.agents.base import (
     Knowledge,
     Observation,
     PrioritizedSweep,
+    every,
     initial_sweep,
     plan,
     random_argmax,
@@ -134,14 +136,8 @@ class BayesianExploration:
             self.planner, state.sweeps, models, knowledge, states, refresh
         )
         state = BayesianExplorationState(posterior, models, sweeps)
-        # After every `resample_every`-th update; `obs.step` is the same in every run, so
-        # this is a real branch when runs are vmapped.
-        return jax.lax.cond(
-            (obs.step + 1) % self.resample_every == 0,
-            lambda state: self._redraw(key_redraw, state, knowledge),
-            lambda state: state,
-            state,
-        )
+        redraw = functools.partial(self._redraw, key_redraw, knowledge=knowledge)
+        return every(self.resample_every, obs.step, redraw, state)
 
     def internals(self, state: BayesianExplorationState) -> dict[str, jax.Array]:
         """The posterior's (`DynamicsPosterior.internals`) and `values [M, S]`."""

@@ -12,6 +12,7 @@ Keys: `init` draws the first MDP with its key; `update` splits its key into
 """
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -21,6 +22,7 @@ from ppl_imitation.agents.base import (
     Knowledge,
     Observation,
     PrioritizedSweep,
+    every,
     initial_sweep,
     plan,
     random_argmax,
@@ -96,14 +98,8 @@ class PosteriorSampling:
         )
         sweep = plan(self.planner, state.sweep, state.model, knowledge, states, refresh)
         state = PosteriorSamplingState(posterior, state.model, sweep)
-        # After every `resample_every`-th update; `obs.step` is the same in every run, so
-        # this is a real branch when runs are vmapped.
-        return jax.lax.cond(
-            (obs.step + 1) % self.resample_every == 0,
-            lambda state: self._redraw(key_redraw, state, knowledge),
-            lambda state: state,
-            state,
-        )
+        redraw = functools.partial(self._redraw, key_redraw, knowledge=knowledge)
+        return every(self.resample_every, obs.step, redraw, state)
 
     def internals(self, state: PosteriorSamplingState) -> dict[str, jax.Array]:
         """The posterior's (`DynamicsPosterior.internals`) and `values [S]`."""
