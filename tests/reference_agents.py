@@ -384,7 +384,7 @@ class ReferenceImplicitImitation:
 
 
 def _reference_posterior(dynamics: DynamicsPosterior, learner: Domain) -> ReferencePosterior:
-    if dynamics.num_mentors != 1:
+    if dynamics.num_mentors > 1:
         raise ValueError(f"no reference for {dynamics.num_mentors} mentors")
     return ReferencePosterior(
         learner,
