@@ -24,10 +24,11 @@ def values(state) -> np.ndarray:
 
 def mentor_counts(agent_or_state) -> np.ndarray:
     """The one mentor's counts [S, T]: EGNBI keeps them itself, the Bayesian imitators in
-    their posterior ([J, S, T], J = 1)."""
+    their posterior (the JAX agents' `[J, S, T]` with J = 1, the references' `[S, T]`)."""
     if hasattr(agent_or_state, "mentor_counts"):
         return np.asarray(agent_or_state.mentor_counts)
-    return np.asarray(agent_or_state.posterior.mentor_counts)[0]
+    counts = np.asarray(agent_or_state.posterior.mentor_counts)
+    return counts.reshape(counts.shape[-2:])
 
 
 def check_lockstep(agent_name: str, domain_name: str, settings: dict) -> None:
