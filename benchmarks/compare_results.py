@@ -43,7 +43,10 @@ def main(argv=None) -> None:
     parser.add_argument("old")
     parser.add_argument("new")
     args = parser.parse_args(argv)
-    old, new = results.load(args.old), results.load(args.new)
+    try:
+        old, new = results.load(args.old), results.load(args.new)
+    except (OSError, ValueError) as error:
+        parser.exit(2, f"compare_results: error: {error}\n")
     print(f"{old.attrs['experiment']}: new − old, mean ± SE (z)")
     print(f"{'agent':10} {'final window':>28} {'total reward':>28}")
     for row in compare(old, new):
