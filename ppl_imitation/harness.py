@@ -249,9 +249,27 @@ def _rollout_jit(key, agent, world, num_steps):
     return _rollout(key, agent, world, num_steps)
 
 
-@functools.partial(jax.jit, static_argnames="num_steps")
-def _start_many(keys, agent, world, num_steps):
-    return jax.vmap(lambda key: _start(key, agent, world, num_steps))(keys)
+_RUNS, _SAME = jax.sharding.PartitionSpec("runs"), jax.sharding.PartitionSpec()
+
+
+def _mesh(devices) -> jax.sharding.Mesh:
+    return jax.sharding.Mesh(np.array(devices), ("runs",))
+
+
+def _per_device(mesh, function, in_specs):
+    """`function` run by each device of `mesh` on its own block of the runs (`jax.shard_map`),
+    its outputs split along runs. No device waits on another: a while loop over one device's
+    runs ends when they are done. (`check_vma=False`: its check rejects a while loop whose carry
+    starts as a constant and becomes per-run; nothing here is reduced across devices.)"""
+    return jax.shard_map(function, mesh=mesh, in_specs=in_specs, out_specs=_RUNS, check_vma=False)
+
+
+@functools.partial(jax.jit, static_argnames=("num_steps", "mesh"))
+def _start_many(keys, agent, world, num_steps, mesh):
+    def start(keys, agent, world):
+        return jax.vmap(lambda key: _start(key, agent, world, num_steps))(keys)
+
+    return _per_device(mesh, start, (_RUNS, _SAME, _SAME))(keys, agent, world)
 
 
 @jax.jit
@@ -259,15 +277,19 @@ def _internals(agent, carry):
     return jax.vmap(agent.internals)(carry.agent_state)
 
 
-@functools.partial(jax.jit, donate_argnums=2)
-def _scan_many(agent, world, carry, inputs, steps):
+@functools.partial(jax.jit, donate_argnums=2, static_argnames="mesh")
+def _scan_many(agent, world, carry, inputs, steps, mesh):
     """One chunk of steps of every run: inputs [R, chunk, ...] -> carries, rewards [R, chunk].
 
     `steps [chunk]` are not batched over runs, so that schedules on them stay branches.
     """
-    scan = jax.vmap(lambda c, x: _scan(agent, world, c, x, steps))
-    carry, trajectory = scan(carry, inputs)
-    return carry, trajectory.r
+
+    def scan(carry, inputs, agent, world, steps):
+        carry, trajectory = jax.vmap(lambda c, x: _scan(agent, world, c, x, steps))(carry, inputs)
+        return carry, trajectory.r
+
+    in_specs = (_RUNS, _RUNS, _SAME, _SAME, _SAME)
+    return _per_device(mesh, scan, in_specs)(carry, inputs, agent, world, steps)
 
 
 def rollout(
@@ -343,13 +365,10 @@ def run_many(
     # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
     padding = -len(runs) % len(devices)
     keys = jnp.concatenate([keys, jnp.repeat(keys[:1], padding, axis=0)])
-    if len(devices) > 1:
-        sharding = jax.sharding.NamedSharding(
-            jax.sharding.Mesh(np.array(devices), ("runs",)), jax.sharding.PartitionSpec("runs")
-        )
-        keys = jax.device_put(keys, sharding)
+    mesh = _mesh(devices)
+    keys = jax.device_put(keys, jax.sharding.NamedSharding(mesh, _RUNS))
     world = make_world(learner, mentor)
-    carry, inputs = _wait(_start_many(keys, agent, world, num_steps))
+    carry, inputs = _wait(_start_many(keys, agent, world, num_steps, mesh))
 
     def internals() -> dict[str, np.ndarray]:
         return {k: np.asarray(v)[: len(runs)] for k, v in _internals(agent, carry).items()}
@@ -360,7 +379,7 @@ def run_many(
         steps = slice(start, min(start + chunk_steps, num_steps))
         chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
         indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
-        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices))
+        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices, mesh))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
             on_chunk(steps.stop, internals)
@@ -393,7 +412,13 @@ def estimate_bytes(
     """
     world = make_world(learner, mentor)
     carry, inputs = jax.eval_shape(
-        lambda: _start_many(run_keys(jax.random.key(0), num_runs), agent, world, num_steps)
+        lambda: _start_many(
+            run_keys(jax.random.key(0), num_runs),
+            agent,
+            world,
+            num_steps,
+            _mesh(jax.local_devices()[:1]),
+        )
     )
 
     def size(tree):
