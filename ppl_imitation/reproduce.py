@@ -52,14 +52,24 @@ FILE_MODE = 0o666 & ~_UMASK  # what open() would give (mkstemp's files are 0o600
 
 class Progress:
     """How a run reports: lines (one per agent as it ends, also one as it starts on a
-    terminal; the table), a progress bar with rate and ETA while an agent runs (only when
-    stdout is a terminal), none of these when `quiet`, and a stop request (`stop`, set from
-    another thread) honoured between chunks of a run."""
+    terminal; the table), a progress bar with rate and ETA while an agent runs on a terminal,
+    or, when stdout is not one (a log file, a batch job), a line at most every `every_s`
+    seconds with the steps done and the time left; none of these when `quiet`; and a stop
+    request (`stop`, set from another thread) honoured between chunks of a run."""
 
-    def __init__(self, *, quiet: bool = False, stop: threading.Event | None = None):
+    def __init__(
+        self,
+        *,
+        quiet: bool = False,
+        stop: threading.Event | None = None,
+        every_s: float = 60.0,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self.quiet = quiet
         self.stop = stop or threading.Event()
         self.interactive = not quiet and sys.stdout.isatty()
+        self.every_s = every_s
+        self.clock = clock
         self.on_interrupt = "interrupted"  # what Ctrl-C now keeps, and how to continue
 
     def line(self, text: str) -> None:
@@ -83,9 +93,18 @@ class Progress:
             leave=False,
             mininterval=0,  # chunks come about once a second
         ) as bar:
+            start = last = self.clock()
 
             def on_chunk(done: int, internals: Callable | None = None) -> None:
+                nonlocal last
                 bar.update(done - bar.n)
+                now = self.clock()
+                if not (self.quiet or self.interactive) and now - last >= self.every_s:
+                    last, spent = now, now - start
+                    left = spent * (steps - done) / done
+                    self.line(
+                        f"  {label}: {done}/{steps} steps, {spent:.0f} s, about {left:.0f} s left"
+                    )
                 self.check()
 
             yield on_chunk

@@ -299,6 +299,21 @@ def test_the_bar_shows_steps_rate_and_eta(capsys):
     assert "BEBI" in err and "100/100" in err and "step/s" in err and "<" in err  # ETA
 
 
+def test_without_a_terminal_a_line_reports_the_steps_at_most_every_interval(capsys):
+    times = iter([0.0, 10.0, 70.0, 100.0, 140.0])  # the bar's start, then one per chunk
+    progress = reproduce.Progress(every_s=60, clock=lambda: next(times))
+    progress.interactive = False  # stdout is a file
+    with progress.bar("BE", 400) as on_chunk:
+        for done in (100, 200, 300, 400):
+            on_chunk(done)
+    lines = capsys.readouterr().out.splitlines()
+    # 70 s after the start (200 steps: 70 s left), then 140 s (400 steps); not at 10 or 100 s.
+    assert lines == [
+        "  BE: 200/400 steps, 70 s, about 70 s left",
+        "  BE: 400/400 steps, 140 s, about 0 s left",
+    ]
+
+
 def test_quiet_prints_no_progress(tmp_path, capsys):
     assert cli.main(REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out
