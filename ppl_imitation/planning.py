@@ -168,7 +168,8 @@ def prioritized_sweeping(
 
     Args:
         backup: `backup(values, s) -> scalar`, the new value of `s` (e.g. `greedy_backup`).
-        probs: [S, A, T] the model used for the priorities.
+        probs: [S, R, T] the rows through which `backup` reads each state's successors (the
+            model's actions for `greedy_backup`), used for the priorities.
         preds: the predecessor table of the domain's `succ`.
         sweep_state: values [S] and priority [S].
         s: the state just left.

@@ -218,8 +218,11 @@ class FullSweep:
 class PrioritizedSweep:
     """Planner: prioritized sweeping from the state just left (Moore & Atkeson 1993).
 
-    The priorities of predecessors always come from `probs` (its action axis may hold
-    pseudo-actions, like EGNBI's mentor row).
+    The priorities of predecessors come from `probs [S, R, T]`: every row through which the
+    backup reads a state's successors. When `V(t)` changes by `Δ`, each predecessor `p` is
+    queued with `max_r probs[p, r, j] |Δ|` (`j` the slot of `t` at `p`). For the greedy
+    backup the rows are the model's actions (`R = A`); a backup that reads more rows needs
+    them all here (EGNBI: the observer's actions and the mentor's row, `R = A + 1`).
 
     Fields:
         num_backups: queued backups per step after the backup of `s` (**reconstructed**: 10).

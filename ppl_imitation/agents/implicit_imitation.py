@@ -16,7 +16,8 @@ When the mentor term wins at `s` (it counts and `Q_m(s) > max_a Q_o(s, a)`), the
 is the observer action whose row is closest to `P̂_m(s, ·)` in L1 distance (total variation;
 **reconstructed**, as is the rest of this reading of the paper); otherwise it is greedy on
 `Q_o`. Acting is ε-greedy; planning is prioritized sweeping with the augmented backup, its
-priorities taken over the observer's actions and the mentor's row.
+priorities taken over the rows that backup reads (`backup_rows`: the observer's actions and
+the mentor's row).
 """
 
 import dataclasses
@@ -47,15 +48,28 @@ class ImplicitImitationState(NamedTuple):
     """Fields:
     posterior: the observer's counts (observer-only posterior).
     mentor_counts: [S, T] the mentor's transition counts `c_m`.
-    model: [S, A + 1, T] the observer's posterior-mean rows `P̂_o(s, a)`, then the mentor's
-        `P̂_m(s)` (0 where the mentor was never seen).
+    observer_model: [S, A, T] the observer's posterior-mean rows `P̂_o(s, a)`.
+    mentor_model: [S, T] the mentor's rows `P̂_m(s)` (0 where the mentor was never seen).
     sweep: values [S] and the prioritized-sweeping queue [S].
     """
 
     posterior: PosteriorState
     mentor_counts: jax.Array
-    model: jax.Array
+    observer_model: jax.Array
+    mentor_model: jax.Array
     sweep: planning.SweepState
+
+
+def backup_rows(state: ImplicitImitationState) -> jax.Array:
+    """The rows `[S, A + 1, T]` through which the augmented backup reads a state's successors:
+    the observer's actions, then the mentor's row.
+
+    They are the planner's `probs`: a change of `V(t)` reaches a predecessor `s` through them,
+    and prioritized sweeping queues `s` by the largest. The mentor's row counts wherever the
+    mentor was seen, whether or not its term passes the confidence test at the moment; where
+    it was never seen the row is 0 and adds nothing.
+    """
+    return jnp.concatenate([state.observer_model, state.mentor_model[:, None]], axis=1)
 
 
 def dirichlet_linear_moments(alpha: jax.Array, x: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -85,13 +99,13 @@ class ImplicitImitation:
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> ImplicitImitationState:
         num_states, _, num_slots = knowledge.prior.shape
-        unseen = jnp.zeros((num_states, 1, num_slots), knowledge.prior.dtype)
-        model = jnp.concatenate([dirichlet_mean(knowledge.prior), unseen], axis=1)
+        observer_model = dirichlet_mean(knowledge.prior)
         return ImplicitImitationState(
             posterior=OBSERVER.init(knowledge),
             mentor_counts=jnp.zeros((num_states, num_slots), knowledge.prior.dtype),
-            model=model,
-            sweep=initial_sweep(knowledge, model[:, :-1]),
+            observer_model=observer_model,
+            mentor_model=jnp.zeros((num_states, num_slots), knowledge.prior.dtype),
+            sweep=initial_sweep(knowledge, observer_model),
         )
 
     def terms(
@@ -126,24 +140,29 @@ class ImplicitImitation:
     ) -> jax.Array:
         q_o, q_m, counts = self.terms(state, knowledge, state.sweep.values, s)
         mentor_wins = counts & (q_m > jnp.max(q_o))
-        distance = jnp.sum(jnp.abs(state.model[s, :-1] - state.model[s, -1]), axis=-1)
+        distance = jnp.sum(jnp.abs(state.observer_model[s] - state.mentor_model[s]), axis=-1)
         return epsilon_greedy(key, jnp.where(mentor_wins, -distance, q_o), self.epsilon)
 
     def update(
         self, key: jax.Array, state: ImplicitImitationState, knowledge: Knowledge, obs: Observation
     ) -> ImplicitImitationState:
         posterior, states, refresh = OBSERVER.observe(key, state.posterior, knowledge, obs)
-        model = state.model.at[obs.s, :-1].set(OBSERVER.mean(posterior, knowledge, states)[0])
-        mentor_counts = state.mentor_counts
+        observer_row = OBSERVER.mean(posterior, knowledge, states)[0]
+        observer_model = state.observer_model.at[obs.s].set(observer_row)
+        mentor_counts, mentor_model = state.mentor_counts, state.mentor_model
         if single_mentor(obs, self.name):
             m, seen = obs.mentor_s[0], obs.mentor_valid[0]
             mentor_counts = mentor_counts.at[m, obs.mentor_slot[0]].add(seen)
             mentor_row = dirichlet_mean(state_prior(knowledge.prior[m]) + mentor_counts[m])
-            model = model.at[m, -1].set(jnp.where(seen, mentor_row, model[m, -1]))
+            mentor_model = mentor_model.at[m].set(jnp.where(seen, mentor_row, mentor_model[m]))
             states, refresh = jnp.stack([obs.s, m]), jnp.stack([refresh[0], seen])
-        state = ImplicitImitationState(posterior, mentor_counts, model, state.sweep)
+        state = ImplicitImitationState(
+            posterior, mentor_counts, observer_model, mentor_model, state.sweep
+        )
         backup = self.backup(state, knowledge)
-        sweep = plan(self.planner, state.sweep, model, knowledge, states, refresh, backup)
+        sweep = plan(
+            self.planner, state.sweep, backup_rows(state), knowledge, states, refresh, backup
+        )
         return state._replace(sweep=sweep)
 
     def internals(self, state: ImplicitImitationState) -> dict[str, jax.Array]:
