@@ -319,8 +319,8 @@ def set_rows(model: jax.Array, states: jax.Array, refresh: jax.Array, rows: jax.
     return model
 
 
-def single_mentor(obs: Observation, who: str) -> bool:
-    """Whether `obs` holds one mentor (`J = 1`) rather than none; ValueError for `J > 1`.
+def check_single_mentor(obs: Observation, who: str) -> None:
+    """ValueError unless `obs` holds at most one mentor (`J <= 1`).
 
     Implicit imitation (EGNBI) models one mentor (docs/model.md §1.2); the Bayesian imitators model
     several through `DynamicsPosterior.num_mentors` (docs/model.md §1.4).
@@ -331,7 +331,6 @@ def single_mentor(obs: Observation, who: str) -> bool:
             f"{who} models one mentor (docs/model.md §1.2), got {num_mentors} mentors; several "
             "mentors (docs/model.md §1.4) are implemented for the Bayesian imitators only"
         )
-    return num_mentors == 1
 
 
 def initial_sweep(knowledge: Knowledge, probs: jax.Array) -> planning.SweepState:

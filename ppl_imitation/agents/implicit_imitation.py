@@ -31,11 +31,12 @@ from ppl_imitation.agents.base import (
     Knowledge,
     Observation,
     PrioritizedSweep,
+    check_single_mentor,
     dirichlet_mean,
     epsilon_greedy,
     initial_sweep,
     plan,
-    single_mentor,
+    set_rows,
     static,
 )
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
@@ -149,13 +150,12 @@ class ImplicitImitation:
         posterior, states, refresh = OBSERVER.observe(key, state.posterior, knowledge, obs)
         observer_row = OBSERVER.mean(posterior, knowledge, states)[0]
         observer_model = state.observer_model.at[obs.s].set(observer_row)
-        mentor_counts, mentor_model = state.mentor_counts, state.mentor_model
-        if single_mentor(obs, self.name):
-            m, seen = obs.mentor_s[0], obs.mentor_valid[0]
-            mentor_counts = mentor_counts.at[m, obs.mentor_slot[0]].add(seen)
-            mentor_row = dirichlet_mean(state_prior(knowledge.prior[m]) + mentor_counts[m])
-            mentor_model = mentor_model.at[m].set(jnp.where(seen, mentor_row, mentor_model[m]))
-            states, refresh = jnp.stack([obs.s, m]), jnp.stack([refresh[0], seen])
+        check_single_mentor(obs, self.name)
+        m, seen = obs.mentor_s, obs.mentor_valid  # [J], no mentor or one
+        mentor_counts = state.mentor_counts.at[m, obs.mentor_slot].add(seen)
+        mentor_rows = dirichlet_mean(state_prior(knowledge.prior[m]) + mentor_counts[m])
+        mentor_model = set_rows(state.mentor_model, m, seen, mentor_rows)
+        states, refresh = jnp.concatenate([states, m]), jnp.concatenate([refresh, seen])
         state = ImplicitImitationState(
             posterior, mentor_counts, observer_model, mentor_model, state.sweep
         )
