@@ -218,8 +218,11 @@ class FullSweep:
 class PrioritizedSweep:
     """Planner: prioritized sweeping from the state just left (Moore & Atkeson 1993).
 
-    The priorities of predecessors always come from `probs` (its action axis may hold
-    pseudo-actions, like EGNBI's mentor row).
+    The priorities of predecessors come from `probs [S, R, T]`: every row through which the
+    backup reads a state's successors. When `V(t)` changes by `Δ`, each predecessor `p` is
+    queued with `max_r probs[p, r, j] |Δ|` (`j` the slot of `t` at `p`). For the greedy
+    backup the rows are the model's actions (`R = A`); a backup that reads more rows needs
+    them all here (EGNBI: the observer's actions and the mentor's row, `R = A + 1`).
 
     Fields:
         num_backups: queued backups per step after the backup of `s` (**reconstructed**: 10).
@@ -316,8 +319,8 @@ def set_rows(model: jax.Array, states: jax.Array, refresh: jax.Array, rows: jax.
     return model
 
 
-def single_mentor(obs: Observation, who: str) -> bool:
-    """Whether `obs` holds one mentor (`J = 1`) rather than none; ValueError for `J > 1`.
+def check_single_mentor(obs: Observation, who: str) -> None:
+    """ValueError unless `obs` holds at most one mentor (`J <= 1`).
 
     Implicit imitation (EGNBI) models one mentor (docs/model.md §1.2); the Bayesian imitators model
     several through `DynamicsPosterior.num_mentors` (docs/model.md §1.4).
@@ -328,7 +331,6 @@ def single_mentor(obs: Observation, who: str) -> bool:
             f"{who} models one mentor (docs/model.md §1.2), got {num_mentors} mentors; several "
             "mentors (docs/model.md §1.4) are implemented for the Bayesian imitators only"
         )
-    return num_mentors == 1
 
 
 def initial_sweep(knowledge: Knowledge, probs: jax.Array) -> planning.SweepState:
