@@ -202,7 +202,7 @@ def _merge(args: argparse.Namespace, progress) -> None:
 
 
 def _run(args: argparse.Namespace, progress) -> None:
-    from ppl_imitation import reproduce, results
+    from ppl_imitation import reproduce, results, tuning
 
     if args.command == "list":
         _list()
@@ -214,7 +214,7 @@ def _run(args: argparse.Namespace, progress) -> None:
     elif args.command == "merge":
         _merge(args, progress)
     elif args.command == "use-epsilons":
-        record = reproduce.install_tuned_epsilons(args.file)
+        record = tuning.install_tuned_epsilons(args.file)
         print(f"{experiments.TUNED_EPSILONS_PATH}: now uses {record['epsilons']}")
     elif args.command == "findings":
         from ppl_imitation import findings
@@ -257,9 +257,9 @@ def _run(args: argparse.Namespace, progress) -> None:
                 print(f"{what}: {path}")
         else:
             runs = preset.runs if args.testing else args.runs
-            agent_names = reproduce.tune_agents(experiment, args.agents and tuple(args.agents))
+            agent_names = tuning.tune_agents(experiment, args.agents and tuple(args.agents))
             folder = reproduce.prepare_folder(Path(args.out) / experiment.name)
-            chosen = reproduce.tune(
+            chosen = tuning.tune(
                 experiment,
                 runs=runs,
                 steps=steps,
@@ -268,7 +268,7 @@ def _run(args: argparse.Namespace, progress) -> None:
                 shard=not args.no_shard,
                 progress=progress,
             )
-            record = reproduce.tuning_record(
+            record = tuning.tuning_record(
                 experiment, chosen, runs=runs, steps=steps, seed=args.seed
             )
             text = json.dumps(record, indent=2, sort_keys=True) + "\n"

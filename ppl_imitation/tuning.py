@@ -1,0 +1,135 @@
+"""ε tuning of the ε-greedy agents (docs/protocol.md): choosing each agent's ε from the grid
+(`tune`, what `ppl-imitation tune` calls) and copying a choice into the shipped table that runs
+read (`install_tuned_epsilons`, what `ppl-imitation use-epsilons` calls)."""
+
+import json
+from pathlib import Path
+
+from ppl_imitation import experiments
+from ppl_imitation.experiments import (
+    EPSILON_GREEDY_AGENTS,
+    EPSILON_GRID,
+    EXPERIMENTS,
+    Experiment,
+    registry_agent,
+    tuning_key,
+)
+from ppl_imitation.reproduce import Progress, check_agents, run_agent, write_files
+
+TUNING_RUNS = 10
+
+
+def tune(
+    experiment: Experiment,
+    *,
+    runs: int = TUNING_RUNS,
+    steps: int,
+    agent_names: tuple[str, ...] | None = None,
+    seed: int,
+    shard: bool = True,
+    progress: Progress | None = None,
+) -> dict[str, float]:
+    """Pick each ε-greedy agent's ε from the grid of docs/protocol.md by mean reward per step
+    over the horizon; returns `{agent: ε}`. Changes no file (`tuning_record`,
+    `install_tuned_epsilons`).
+
+    Uses `tuning_key(seed)`, disjoint from the evaluation seeds. `agent_names` default to the
+    experiment's ε-greedy agents; ValueError for an agent without ε."""
+    progress = progress or Progress()
+    agent_names = tune_agents(experiment, agent_names)
+    key = tuning_key(seed)
+    chosen = {}
+    for name in agent_names:
+        scores = {}
+        for epsilon in EPSILON_GRID:
+            rewards = run_agent(
+                experiment,
+                key,
+                name,
+                runs=runs,
+                steps=steps,
+                settings={"epsilon": epsilon},
+                shard=shard,
+                progress=progress,
+            )
+            scores[epsilon] = float(rewards.mean())
+        chosen[name] = max(scores, key=scores.get)
+        progress.line(
+            f"{name}: ε = {chosen[name]} (mean reward per step "
+            + ", ".join(f"{e}: {s:.4f}" for e, s in scores.items())
+            + ")"
+        )
+    return chosen
+
+
+def tune_agents(experiment: Experiment, agent_names: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The agents `tune` tunes: `agent_names`, default the experiment's ε-greedy ones;
+    ValueError for an unknown agent or one without ε."""
+    greedy = [
+        n for n in experiment.agents if registry_agent(experiment, n) in EPSILON_GREEDY_AGENTS
+    ]
+    agent_names = tuple(greedy if agent_names is None else agent_names)
+    check_agents(agent_names, experiment)
+    no_epsilon = [
+        n for n in agent_names if registry_agent(experiment, n) not in EPSILON_GREEDY_AGENTS
+    ]
+    if no_epsilon or not agent_names:
+        raise ValueError(
+            f"agents: {', '.join(no_epsilon) or 'none given'} has no ε to tune; "
+            f"tune takes the ε-greedy agents ({', '.join(EPSILON_GREEDY_AGENTS)})"
+        )
+    return agent_names
+
+
+def tuning_record(
+    experiment: Experiment, chosen: dict[str, float], *, runs: int, steps: int, seed: int
+) -> dict:
+    """`tune`'s result in the format of the shipped table (`tuned_epsilons.json`): the
+    chosen ε and the command that reproduces each."""
+    return {
+        "epsilons": {experiment.name: dict(chosen)},
+        "commands": {
+            experiment.name: {
+                name: f"ppl-imitation tune {experiment.name} --agents {name} --runs {runs} "
+                f"--steps {steps} --seed {seed}"
+                for name in chosen
+            }
+        },
+    }
+
+
+def install_tuned_epsilons(record_path: Path, table: Path | None = None) -> dict:
+    """Copy the ε of a `tune` output file into the table `table` (default the shipped
+    `experiments.TUNED_EPSILONS_PATH`; the entries of the file replace those of the table,
+    the others are kept). Returns the record. ValueError when the file is not a `tune`
+    output."""
+    record_path = Path(record_path)
+    table = Path(table or experiments.TUNED_EPSILONS_PATH)
+    try:
+        record = json.loads(record_path.read_text())
+        entries = [
+            (experiment, name, float(epsilon), record["commands"][experiment][name])
+            for experiment, chosen in record["epsilons"].items()
+            for name, epsilon in chosen.items()
+        ]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise ValueError(
+            f"epsilons: {str(record_path)!r} is not an output of `ppl-imitation tune` ({error})"
+        ) from None
+    for experiment, name, epsilon, _ in entries:
+        if (
+            experiment not in EXPERIMENTS
+            or epsilon not in EPSILON_GRID
+            or (registry_agent(EXPERIMENTS[experiment], name) not in EPSILON_GREEDY_AGENTS)
+        ):
+            raise ValueError(
+                f"epsilons: {str(record_path)!r} has an unknown entry {experiment}/{name}={epsilon}"
+            )
+    stored = json.loads(table.read_text()) if table.exists() else {}
+    stored = {"epsilons": {}, "commands": {}} | stored
+    for experiment, name, epsilon, command in entries:
+        stored["epsilons"].setdefault(experiment, {})[name] = epsilon
+        stored["commands"].setdefault(experiment, {})[name] = command
+    text = json.dumps(stored, indent=2, sort_keys=True) + "\n"
+    write_files(table.parent, {table.name: lambda path: path.write_text(text)})
+    return record
