@@ -2,6 +2,7 @@
 (`tune`, what `ppl-imitation tune` calls) and copying a choice into the shipped table that runs
 read (`install_tuned_epsilons`, what `ppl-imitation use-epsilons` calls)."""
 
+import functools
 import json
 from pathlib import Path
 
@@ -38,21 +39,12 @@ def tune(
     progress = progress or Progress()
     agent_names = tune_agents(experiment, agent_names)
     key = tuning_key(seed)
+    run = functools.partial(  # every agent and ε on the same runs
+        run_agent, experiment, key, runs=runs, steps=steps, shard=shard, progress=progress
+    )
     chosen = {}
     for name in agent_names:
-        scores = {}
-        for epsilon in EPSILON_GRID:
-            rewards = run_agent(
-                experiment,
-                key,
-                name,
-                runs=runs,
-                steps=steps,
-                settings={"epsilon": epsilon},
-                shard=shard,
-                progress=progress,
-            )
-            scores[epsilon] = float(rewards.mean())
+        scores = {e: float(run(name, settings={"epsilon": e}).mean()) for e in EPSILON_GRID}
         chosen[name] = max(scores, key=scores.get)
         progress.line(
             f"{name}: ε = {chosen[name]} (mean reward per step "
