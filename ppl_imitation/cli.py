@@ -184,7 +184,7 @@ def _render(name: str) -> None:
 
 
 def _merge(args: argparse.Namespace, progress) -> None:
-    from ppl_imitation import reproduce, results
+    from ppl_imitation import outputs, results
 
     if len(args.results) < 2:
         raise ValueError(f"results: expected at least two files to merge, got {len(args.results)}")
@@ -196,13 +196,13 @@ def _merge(args: argparse.Namespace, progress) -> None:
         experiment = EXPERIMENTS.get(merged.attrs["experiment"])
         known = experiment.agents if experiment else ()
         order = [a for a in known if a in present] + [a for a in present if a not in known]
-    paths = reproduce.write_results(results.select(merged, order), args.out, progress=progress)
+    paths = outputs.write_results(results.select(merged, order), args.out, progress=progress)
     for what, path in paths.items():
         print(f"{what}: {path}")
 
 
 def _run(args: argparse.Namespace, progress) -> None:
-    from ppl_imitation import reproduce, results, tuning
+    from ppl_imitation import outputs, reproduce, results, tuning
 
     if args.command == "list":
         _list()
@@ -258,7 +258,7 @@ def _run(args: argparse.Namespace, progress) -> None:
         else:
             runs = preset.runs if args.testing else args.runs
             agent_names = tuning.tune_agents(experiment, args.agents and tuple(args.agents))
-            folder = reproduce.prepare_folder(Path(args.out) / experiment.name)
+            folder = outputs.prepare_folder(Path(args.out) / experiment.name)
             chosen = tuning.tune(
                 experiment,
                 runs=runs,
@@ -272,7 +272,7 @@ def _run(args: argparse.Namespace, progress) -> None:
                 experiment, chosen, runs=runs, steps=steps, seed=args.seed
             )
             text = json.dumps(record, indent=2, sort_keys=True) + "\n"
-            paths = reproduce.write_files(
+            paths = outputs.write_files(
                 folder, {"tuned_epsilons.json": lambda path: path.write_text(text)}
             )
             print(text, end="")
@@ -317,7 +317,7 @@ def _interruptible(work, progress) -> None:
     `GRACE_S` to end cleanly, print what was kept and leave at once with exit status 130:
     an XLA computation may still be in flight, and finalizing the interpreter under it can
     crash. Outputs are renamed into place under `COMMIT_LOCK`, so none is half-written."""
-    from ppl_imitation import reproduce
+    from ppl_imitation import outputs, reproduce
 
     outcome = {}
 
@@ -338,7 +338,7 @@ def _interruptible(work, progress) -> None:
             worker.join(GRACE_S)
         except KeyboardInterrupt:
             pass
-        with reproduce.COMMIT_LOCK:
+        with outputs.COMMIT_LOCK:
             error = outcome.get("error")
             message = str(error) if isinstance(error, reproduce.Interrupted) else None
             print(f"\nppl-imitation: {message or progress.on_interrupt}", file=sys.stderr)

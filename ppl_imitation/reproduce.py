@@ -1,19 +1,17 @@
-"""Run an experiment of the registry: all agents on paired seeds, results, figure, summary.
+"""Running an experiment of the registry (`ppl-imitation reproduce`): its agents on paired
+seeds, checked before any compute and each saved as it finishes, then its outputs.
 
-`reproduce` is what `ppl-imitation reproduce` calls (ε tuning is `ppl_imitation.tuning`).
-
-Outputs are safe to rerun over (docs/protocol.md): every folder is checked (or made) before
-any compute; each agent's results are saved as it finishes (`parts/<agent>.nc`, the format
-`merge` reads), so an interrupted run continues with `resume=True`; the final files are
-written to temporary files in the target folder and renamed into place only when all of them
-are written, so a folder holds one complete run or the previous one.
+Reruns are safe (docs/protocol.md): the names, the folder, the parts to resume and the memory
+are checked first; each agent's results are saved as it finishes (`parts/<agent>.nc`, the
+format `merge` reads), so an interrupted run continues with `resume=True`; the outputs are
+written all or none (`ppl_imitation.outputs`). For a ⊥-enabled agent, `none_weight_map`
+reruns one run to draw where its ⊥ weight goes.
 """
 
 import contextlib
 import os
 import shutil
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -25,7 +23,7 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, gridplot, harness, plots, results
+from ppl_imitation import agents, domains, gridplot, harness, results
 from ppl_imitation.experiments import (
     Experiment,
     agent_settings,
@@ -34,14 +32,9 @@ from ppl_imitation.experiments import (
     mentor_domains,
     registry_agent,
 )
+from ppl_imitation.outputs import output_writers, prepare_folder, write_files
 
 PARTS = "parts"  # the folder of finished agents' results, inside the output folder
-TEMP_PREFIX = ".ppl-tmp-"  # temporary files in an output folder, renamed into place when done
-# Held while outputs are renamed into place; `ppl-imitation` takes it before exiting on Ctrl-C.
-COMMIT_LOCK = threading.Lock()
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
-FILE_MODE = 0o666 & ~_UMASK  # what open() would give (mkstemp's files are 0o600)
 
 
 class Progress:
@@ -129,57 +122,6 @@ def output_folder(out: Path, experiment: str, run_slice: RunSlice | None = None)
     if run_slice is None:
         return Path(out) / experiment
     return Path(out) / f"{experiment}-slice-{run_slice.index}-of-{run_slice.count}"
-
-
-def prepare_folder(folder: Path) -> Path:
-    """Make `folder` (and its parents) and check that files can be written in it; remove
-    temporary files that an earlier, killed run left. ValueError if it cannot be written."""
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as error:
-        raise ValueError(
-            f"out: cannot write in {str(folder)!r} ({error.strerror or error})"
-        ) from None
-    for stale in folder.glob(TEMP_PREFIX + "*"):
-        stale.unlink(missing_ok=True)
-    return folder
-
-
-def write_files(
-    folder: Path,
-    writers: dict[str, Callable[[Path], object]],
-    *,
-    progress: Progress | None = None,
-    replaces: str | None = None,
-) -> dict[str, Path]:
-    """Write each file `name` of `writers` (`writer(path)` writes it) under `folder`: first
-    all to temporary files there, then rename them into place together (under
-    `COMMIT_LOCK`). On any failure, or a stop request before the renames, nothing in `folder`
-    changes. `replaces`: a glob of earlier outputs that are removed unless written now."""
-    temps = {}
-    try:
-        for name, write in writers.items():
-            fd, temp = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix="-" + name)
-            os.close(fd)
-            temps[name] = Path(temp)
-            write(temps[name])
-            os.chmod(temps[name], FILE_MODE)
-        with COMMIT_LOCK:
-            if progress is not None:
-                progress.check()
-            for name, temp in temps.items():
-                os.replace(temp, folder / name)
-            for old in folder.glob(replaces) if replaces else ():
-                if old.name not in writers:
-                    old.unlink()
-    finally:
-        for temp in temps.values():
-            temp.unlink(missing_ok=True)
-    return {name: folder / name for name in writers}
 
 
 def build(experiment: Experiment, name: str, settings: dict):
@@ -465,29 +407,6 @@ def reproduce(
     shutil.rmtree(parts)
     progress.on_interrupt = "interrupted after the outputs were written"
     return paths
-
-
-def output_writers(ds: xr.Dataset, progress: Progress | None = None) -> dict[str, Callable]:
-    """The writers (`write_files`) of `results.nc`, `curves.png`, `summary.txt` and
-    `summary.csv` of `ds`; prints the summary table through `progress`."""
-    table = results.format_summary(results.summarize(ds))
-    (progress or Progress()).line(table)
-    head = (
-        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
-        f"seed {ds.attrs['seed']}\n"
-    )
-    return {
-        "results.nc": lambda path: results.save(ds, path),
-        "curves.png": lambda path: plots.plot_learning_curves(ds, path),
-        "summary.txt": lambda path: path.write_text(head + table + "\n"),
-        "summary.csv": lambda path: path.write_text(results.format_csv([ds])),
-    }
-
-
-def write_results(ds: xr.Dataset, out: Path, progress: Progress | None = None) -> dict[str, Path]:
-    """Write the outputs of `ds` (`output_writers`) under `out/<experiment>`, all or none."""
-    folder = prepare_folder(Path(out) / ds.attrs["experiment"])
-    return write_files(folder, output_writers(ds, progress), progress=progress)
 
 
 def none_weight_map(

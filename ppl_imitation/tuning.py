@@ -15,7 +15,8 @@ from ppl_imitation.experiments import (
     registry_agent,
     tuning_key,
 )
-from ppl_imitation.reproduce import Progress, check_agents, run_agent, write_files
+from ppl_imitation.outputs import write_files
+from ppl_imitation.reproduce import Progress, check_agents, run_agent
 
 TUNING_RUNS = 10
 

@@ -1,7 +1,7 @@
-"""Runs of an experiment (`reproduce.py`, through the command line) a user can trust: every
-failure a user can cause is one line and exit 2 with the previous outputs intact; Ctrl-C keeps
-the finished agents and `--resume` completes to the outputs of an uninterrupted run; run slices
-merge to one run; progress output."""
+"""Runs of an experiment (`reproduce.py`, writing through `outputs.py`; through the command
+line) a user can trust: every failure a user can cause is one line and exit 2 with the previous
+outputs intact; Ctrl-C keeps the finished agents and `--resume` completes to the outputs of an
+uninterrupted run; run slices merge to one run; progress output."""
 
 import errno
 import hashlib
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from ppl_imitation import cli, plots, reproduce, results
+from ppl_imitation import cli, outputs, plots, reproduce, results
 
 NAMES = ("Oracle", "EGPS", "BEBI")
 
@@ -111,7 +111,7 @@ def test_sigint_keeps_finished_agents_and_resume_completes_the_same_outputs(
     assert "kept Oracle" in message and "--resume" in message
     now = _checksums(folder)
     assert {k: v for k, v in now.items() if not k.startswith(reproduce.PARTS)} == before
-    assert not any(reproduce.TEMP_PREFIX in k for k in now)
+    assert not any(outputs.TEMP_PREFIX in k for k in now)
 
     result = _cli("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path)
     assert result.returncode == 2 and "--resume" in result.stderr  # parts are not overwritten
