@@ -1,20 +1,17 @@
-"""Run an experiment of the registry: all agents on paired seeds, results, figure, summary.
+"""Running an experiment of the registry (`ppl-imitation reproduce`): its agents on paired
+seeds, checked before any compute and each saved as it finishes, then its outputs.
 
-`reproduce` is what `ppl-imitation reproduce` calls; `tune` is `ppl-imitation tune`.
-
-Outputs are safe to rerun over (docs/protocol.md): every folder is checked (or made) before
-any compute; each agent's results are saved as it finishes (`parts/<agent>.nc`, the format
-`merge` reads), so an interrupted run continues with `resume=True`; the final files are
-written to temporary files in the target folder and renamed into place only when all of them
-are written, so a folder holds one complete run or the previous one.
+Reruns are safe (docs/protocol.md): the names, the folder, the parts to resume and the memory
+are checked first; each agent's results are saved as it finishes (`parts/<agent>.nc`, the
+format `merge` reads), so an interrupted run continues with `resume=True`; the outputs are
+written all or none (`ppl_imitation.outputs`). For a ⊥-enabled agent, `none_weight_map`
+reruns one run to draw where its ⊥ weight goes.
 """
 
 import contextlib
-import json
 import os
 import shutil
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -26,28 +23,18 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, experiments, gridplot, harness, plots, results
+from ppl_imitation import agents, domains, gridplot, harness, results
 from ppl_imitation.experiments import (
-    EPSILON_GREEDY_AGENTS,
-    EPSILON_GRID,
-    EXPERIMENTS,
     Experiment,
     agent_settings,
     evaluation_key,
     learner_params,
     mentor_domains,
     registry_agent,
-    tuning_key,
 )
+from ppl_imitation.outputs import output_writers, prepare_folder, write_files
 
-TUNING_RUNS = 10
 PARTS = "parts"  # the folder of finished agents' results, inside the output folder
-TEMP_PREFIX = ".ppl-tmp-"  # temporary files in an output folder, renamed into place when done
-# Held while outputs are renamed into place; `ppl-imitation` takes it before exiting on Ctrl-C.
-COMMIT_LOCK = threading.Lock()
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
-FILE_MODE = 0o666 & ~_UMASK  # what open() would give (mkstemp's files are 0o600)
 
 
 class Progress:
@@ -154,57 +141,6 @@ def output_folder(out: Path, experiment: str, run_slice: RunSlice | None = None)
     if run_slice is None:
         return Path(out) / experiment
     return Path(out) / f"{experiment}-slice-{run_slice.index}-of-{run_slice.count}"
-
-
-def prepare_folder(folder: Path) -> Path:
-    """Make `folder` (and its parents) and check that files can be written in it; remove
-    temporary files that an earlier, killed run left. ValueError if it cannot be written."""
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as error:
-        raise ValueError(
-            f"out: cannot write in {str(folder)!r} ({error.strerror or error})"
-        ) from None
-    for stale in folder.glob(TEMP_PREFIX + "*"):
-        stale.unlink(missing_ok=True)
-    return folder
-
-
-def write_files(
-    folder: Path,
-    writers: dict[str, Callable[[Path], object]],
-    *,
-    progress: Progress | None = None,
-    replaces: str | None = None,
-) -> dict[str, Path]:
-    """Write each file `name` of `writers` (`writer(path)` writes it) under `folder`: first
-    all to temporary files there, then rename them into place together (under
-    `COMMIT_LOCK`). On any failure, or a stop request before the renames, nothing in `folder`
-    changes. `replaces`: a glob of earlier outputs that are removed unless written now."""
-    temps = {}
-    try:
-        for name, write in writers.items():
-            fd, temp = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix="-" + name)
-            os.close(fd)
-            temps[name] = Path(temp)
-            write(temps[name])
-            os.chmod(temps[name], FILE_MODE)
-        with COMMIT_LOCK:
-            if progress is not None:
-                progress.check()
-            for name, temp in temps.items():
-                os.replace(temp, folder / name)
-            for old in folder.glob(replaces) if replaces else ():
-                if old.name not in writers:
-                    old.unlink()
-    finally:
-        for temp in temps.values():
-            temp.unlink(missing_ok=True)
-    return {name: folder / name for name in writers}
 
 
 def build(experiment: Experiment, name: str, settings: dict):
@@ -492,29 +428,6 @@ def reproduce(
     return paths
 
 
-def output_writers(ds: xr.Dataset, progress: Progress | None = None) -> dict[str, Callable]:
-    """The writers (`write_files`) of `results.nc`, `curves.png`, `summary.txt` and
-    `summary.csv` of `ds`; prints the summary table through `progress`."""
-    table = results.format_summary(results.summarize(ds))
-    (progress or Progress()).line(table)
-    head = (
-        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
-        f"seed {ds.attrs['seed']}\n"
-    )
-    return {
-        "results.nc": lambda path: results.save(ds, path),
-        "curves.png": lambda path: plots.plot_learning_curves(ds, path),
-        "summary.txt": lambda path: path.write_text(head + table + "\n"),
-        "summary.csv": lambda path: path.write_text(results.format_csv([ds])),
-    }
-
-
-def write_results(ds: xr.Dataset, out: Path, progress: Progress | None = None) -> dict[str, Path]:
-    """Write the outputs of `ds` (`output_writers`) under `out/<experiment>`, all or none."""
-    folder = prepare_folder(Path(out) / ds.attrs["experiment"])
-    return write_files(folder, output_writers(ds, progress), progress=progress)
-
-
 def none_weight_map(
     experiment: Experiment,
     name: str,
@@ -545,119 +458,3 @@ def none_weight_map(
         label="w(⊥)",
     )
     return values
-
-
-def tune(
-    experiment: Experiment,
-    *,
-    runs: int = TUNING_RUNS,
-    steps: int,
-    agent_names: tuple[str, ...] | None = None,
-    seed: int,
-    shard: bool = True,
-    progress: Progress | None = None,
-) -> dict[str, float]:
-    """Pick each ε-greedy agent's ε from the grid of docs/protocol.md by mean reward per step
-    over the horizon; returns `{agent: ε}`. Changes no file (`tuning_record`,
-    `install_tuned_epsilons`).
-
-    Uses `tuning_key(seed)`, disjoint from the evaluation seeds. `agent_names` default to the
-    experiment's ε-greedy agents; ValueError for an agent without ε."""
-    progress = progress or Progress()
-    agent_names = tune_agents(experiment, agent_names)
-    key = tuning_key(seed)
-    chosen = {}
-    for name in agent_names:
-        scores = {}
-        for epsilon in EPSILON_GRID:
-            rewards = run_agent(
-                experiment,
-                key,
-                name,
-                runs=runs,
-                steps=steps,
-                settings={"epsilon": epsilon},
-                shard=shard,
-                progress=progress,
-            )
-            scores[epsilon] = float(rewards.mean())
-        chosen[name] = max(scores, key=scores.get)
-        progress.line(
-            f"{name}: ε = {chosen[name]} (mean reward per step "
-            + ", ".join(f"{e}: {s:.4f}" for e, s in scores.items())
-            + ")"
-        )
-    return chosen
-
-
-def tune_agents(experiment: Experiment, agent_names: tuple[str, ...] | None) -> tuple[str, ...]:
-    """The agents `tune` tunes: `agent_names`, default the experiment's ε-greedy ones;
-    ValueError for an unknown agent or one without ε."""
-    greedy = [
-        n for n in experiment.agents if registry_agent(experiment, n) in EPSILON_GREEDY_AGENTS
-    ]
-    agent_names = tuple(greedy if agent_names is None else agent_names)
-    check_agents(agent_names, experiment)
-    no_epsilon = [
-        n for n in agent_names if registry_agent(experiment, n) not in EPSILON_GREEDY_AGENTS
-    ]
-    if no_epsilon or not agent_names:
-        raise ValueError(
-            f"agents: {', '.join(no_epsilon) or 'none given'} has no ε to tune; "
-            f"tune takes the ε-greedy agents ({', '.join(EPSILON_GREEDY_AGENTS)})"
-        )
-    return agent_names
-
-
-def tuning_record(
-    experiment: Experiment, chosen: dict[str, float], *, runs: int, steps: int, seed: int
-) -> dict:
-    """`tune`'s result in the format of the shipped table (`tuned_epsilons.json`): the
-    chosen ε and the command that reproduces each."""
-    return {
-        "epsilons": {experiment.name: dict(chosen)},
-        "commands": {
-            experiment.name: {
-                name: f"ppl-imitation tune {experiment.name} --agents {name} --runs {runs} "
-                f"--steps {steps} --seed {seed}"
-                for name in chosen
-            }
-        },
-    }
-
-
-def install_tuned_epsilons(record_path: Path, table: Path | None = None) -> dict:
-    """Copy the ε of a `tune` output file into the table `table` (default the shipped
-    `experiments.TUNED_EPSILONS_PATH`; the entries of the file replace those of the table,
-    the others are kept). Returns the record. ValueError when the file is not a `tune`
-    output."""
-    record_path = Path(record_path)
-    table = Path(table or experiments.TUNED_EPSILONS_PATH)
-    try:
-        record = json.loads(record_path.read_text())
-        entries = [
-            (experiment, name, float(epsilon), record["commands"][experiment][name])
-            for experiment, chosen in record["epsilons"].items()
-            for name, epsilon in chosen.items()
-        ]
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
-        raise ValueError(
-            f"epsilons: {str(record_path)!r} is not an output of `ppl-imitation tune` ({error})"
-        ) from None
-    for experiment, name, epsilon, _ in entries:
-        if (
-            experiment not in EXPERIMENTS
-            or epsilon not in EPSILON_GRID
-            or (registry_agent(EXPERIMENTS[experiment], name) not in EPSILON_GREEDY_AGENTS)
-        ):
-            raise ValueError(
-                f"epsilons: {str(record_path)!r} has an unknown entry {experiment}/{name}={epsilon}"
-            )
-    stored = json.loads(table.read_text()) if table.exists() else {}
-    stored = {"epsilons": {}, "commands": {}} | stored
-    for experiment, name, epsilon, command in entries:
-        stored["epsilons"].setdefault(experiment, {})[name] = epsilon
-        stored["commands"].setdefault(experiment, {})[name] = command
-    text = json.dumps(stored, indent=2, sort_keys=True) + "\n"
-    write_files(table.parent, {table.name: lambda path: path.write_text(text)})
-    return record
