@@ -4,8 +4,9 @@ seeds, checked before any compute and each saved as it finishes, then its output
 Reruns are safe (docs/protocol.md): the names, the folder, the parts to resume and the memory
 are checked first; each agent's results are saved as it finishes (`parts/<agent>.nc`, the
 format `merge` reads), so an interrupted run continues with `resume=True`; the outputs are
-written all or none (`ppl_imitation.outputs`). For a ⊥-enabled agent, `none_weight_map`
-reruns one run to draw where its ⊥ weight goes.
+written all or none (`ppl_imitation.outputs`). For a ⊥-enabled agent, the final record of
+its first run (`agent.internals`: the mentor counts and weights, kept in
+`parts/<agent>.none.npz`) is drawn by `none_weight_map`: where its ⊥ weight goes.
 """
 
 import contextlib
@@ -213,9 +214,12 @@ def run_agent(
     shard: bool = True,
     progress: Progress | None = None,
     label: str = "",
+    on_end: Callable[[dict[str, np.ndarray]], None] | None = None,
 ) -> np.ndarray:
     """Rewards `[len(selected), steps]` of agent `name` (its experiment settings, updated
-    with `settings`) on runs `selected` (default all `runs`) keyed `run_keys(key, runs)`."""
+    with `settings`) on runs `selected` (default all `runs`) keyed `run_keys(key, runs)`.
+    `on_end(internals)`: given the agent's record after the last step (`agent.internals`,
+    arrays `[len(selected), ...]`)."""
     progress = progress or Progress()
     selected = range(runs) if selected is None else selected
     settings = agent_settings(experiment, name) | (settings or {})
@@ -225,7 +229,13 @@ def run_agent(
     if progress.interactive:
         progress.line(what)
     start = time.perf_counter()
-    with progress.bar(f"{label}{name}", steps) as on_chunk:
+    with progress.bar(f"{label}{name}", steps) as on_bar:
+
+        def on_chunk(done: int, internals: Callable[[], dict]) -> None:
+            on_bar(done)
+            if on_end is not None and done == steps:
+                on_end(internals())
+
         rewards = harness.run_many(
             key,
             agent,
@@ -372,7 +382,16 @@ def reproduce(
         )
         for name in agent_names
     }
+    none_agents = [
+        n for n in agent_names if resolved_settings(experiment, n).get("none_of_the_above")
+    ]
     kept = _load_parts(parts, expected, selected, steps, resume)
+    for name in set(kept) & set(none_agents):
+        if not (parts / f"{name}{NONE_MAP_SUFFIX}").is_file():
+            raise ValueError(
+                f"resume: {str(parts / name)!r}.nc has no {NONE_MAP_SUFFIX} beside it; "
+                "delete it to recompute that agent"
+            )
     prepare_folder(parts)
     key = evaluation_key(seed)
     finished = []
@@ -388,6 +407,7 @@ def reproduce(
             progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
             finished.append(kept[name])
             continue
+        final = {}
         try:
             rewards = run_agent(
                 experiment,
@@ -399,11 +419,16 @@ def reproduce(
                 shard=shard,
                 progress=progress,
                 label=label,
+                on_end=final.update if name in none_agents else None,
             )
         except KeyboardInterrupt:
             raise Interrupted(progress.on_interrupt) from None
         part = dataset(name, rewards)
-        write_files(parts, {f"{name}.nc": lambda p, ds=part: results.save(ds, p)})
+        files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
+        if name in none_agents:
+            first = {k: final[k][0] for k in NONE_MAP_RECORD}
+            files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: _save_arrays(p, first)
+        write_files(parts, files)
         finished.append(part)
     progress.on_interrupt = (
         f"interrupted while writing the outputs; the previous ones in {folder} are intact "
@@ -411,14 +436,12 @@ def reproduce(
     )
     merged = results.merge(finished, whole=False) if len(finished) > 1 else finished[0]
     writers = output_writers(merged, progress=progress)
-    for name in agent_names:
-        if resolved_settings(experiment, name).get("none_of_the_above"):
-            run_key = harness.run_keys(key, runs)[selected[0]]
-            writers[f"none_map_{name}.png"] = lambda path, name=name, run_key=run_key: (
-                none_weight_map(
-                    experiment, name, run_key=run_key, run=selected[0], steps=steps, path=path
-                )
-            )
+    for name in none_agents:
+        with np.load(parts / f"{name}{NONE_MAP_SUFFIX}") as record:
+            first = dict(record)
+        writers[f"none_map_{name}.png"] = lambda path, name=name, first=first: none_weight_map(
+            experiment, name, first, run=selected[0], steps=steps, path=path
+        )
     try:
         paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")
     except KeyboardInterrupt:
@@ -428,24 +451,32 @@ def reproduce(
     return paths
 
 
+NONE_MAP_RECORD = ("mentor_counts", "weights")  # of `agent.internals`, for the ⊥ map
+NONE_MAP_SUFFIX = ".none.npz"  # beside an agent's part: its first run's NONE_MAP_RECORD
+
+
+def _save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    with open(path, "wb") as file:  # a file, so that NumPy adds no suffix to the name
+        np.savez(file, **arrays)
+
+
 def none_weight_map(
     experiment: Experiment,
     name: str,
+    internals: dict[str, np.ndarray],
     *,
-    run_key: jax.Array,
     steps: int,
     path: Path,
     run: int = 0,
 ) -> np.ndarray:
-    """Where the ⊥ weight goes (docs/model.md): the final `w_s(⊥)` of the run `run_key`
-    (run index `run`, for the title) of agent `name` (a ⊥-enabled imitator), averaged per
-    cell over its states weighted by the mentor's visits, drawn on the map. Returns the
-    `[height, width]` map."""
-    agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
+    """Where the ⊥ weight goes (docs/model.md): the final `w_s(⊥)` of one run of agent
+    `name` (a ⊥-enabled imitator; `internals`: its `agent.internals` record after `steps`
+    steps of run `run`, at least `mentor_counts [J, S, T]` and `weights [S, A + 1]`),
+    averaged per cell over its states weighted by the mentor's visits, drawn on the map.
+    Returns the `[height, width]` map."""
+    learner = build(experiment, name, agent_settings(experiment, name))[1]
     if learner.grid is None:
         raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
-    carry, _ = harness.rollout(run_key, agent, learner, mentor, steps)
-    internals = agent.internals(carry.agent_state)
     visits = np.asarray(internals["mentor_counts"]).sum((0, -1))
     none_weight = np.asarray(internals["weights"])[:, -1]
     values = gridplot.cell_map(learner, none_weight, visits)
