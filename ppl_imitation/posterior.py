@@ -17,10 +17,12 @@ above", ``[..., T]``, docs/model.md §1.3) is given, ``⊥`` as index ``A``: wei
   with the same action pool their counts in that action's row.
 
 Numerics: the exact weights use the Dirichlet-multinomial pmf of ``c_m`` (``L`` times the
-multinomial coefficient of ``c_m``, the same for every candidate), built from ``betaln``, so
-they stay accurate in float32 for counts up to 10^6; the naive difference of ``lgamma`` sums
-loses about one unit of log-likelihood there. Dirichlet draws are made in log space, so tiny
-concentrations do not underflow, and rows with one supported slot are exact point masses.
+multinomial coefficient of ``c_m``, the same for every candidate), built from ``betaln``; in
+float32 their log-likelihood differences are off by about 1e-3 at counts near 2 x 10^5
+(weights off by a few 1e-4; float64 is exact to rounding), where the naive difference of
+``lgamma`` sums loses about one unit of log-likelihood. Dirichlet draws are made in log
+space, so tiny concentrations do not underflow, and rows with one supported slot are exact
+point masses.
 
 All functions are pure and work under ``jax.jit`` and ``jax.vmap``, in float32 and float64.
 Inputs are checked when concrete (``ValueError`` naming the argument); under a transformation

@@ -279,7 +279,9 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
       problems: ``Problem``s; default ``problem_set()`` (its one-mentor kinds unless joint).
       joint: the calling convention above.
       rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``
-        (float32 rounding passes: the project's float32 functions stay within a fifth of it).
+        (float32 rounding passes on ``problem_set()``: the project's float32 functions stay
+        within a fifth of it there; on ``"extreme"`` problems with mentor counts near 10^5 or
+        more, float32 weights can be off by a few 1e-4, which fails it: float64 passes).
 
     Raises:
       AssertionError: naming the problem, the entries (state, candidates), expected vs got.
