@@ -7,6 +7,7 @@ pure and jittable and compute in the dtype of their inputs (float32 unless
 domain or in checks. Greedy ties go to the lowest action index (`argmax`).
 """
 
+import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -131,8 +132,15 @@ class SweepState(NamedTuple):
     priority: jax.Array
 
 
+def _reach(probs, p, j) -> jax.Array:
+    """`max_r probs[p, r, j]` over the rows of `probs` (an `[S, R, T]` array, or a tuple of
+    such blocks whose rows together are the rows), read at `p, j` only."""
+    blocks = probs if isinstance(probs, tuple) else (probs,)
+    return functools.reduce(jnp.maximum, [jnp.max(b[p, :, j], axis=-1) for b in blocks])
+
+
 def _backup_and_push(backup, probs, preds, state: SweepState, s, active=True) -> SweepState:
-    """Back up `s`, dequeue it, and queue each predecessor p with `max_a probs[p, a, j] |ΔV(s)|`.
+    """Back up `s`, dequeue it, and queue each predecessor p with `max_r probs[p, r, j] |ΔV(s)|`.
 
     Where `active` is False nothing changes (written into the scatters, so that no copy of
     the whole state is selected).
@@ -140,7 +148,7 @@ def _backup_and_push(backup, probs, preds, state: SweepState, s, active=True) ->
     new_value = backup(state.values, s)
     delta = jnp.where(active, jnp.abs(new_value - state.values[s]), 0.0)
     p, j = preds.state[s], preds.slot[s]
-    push = jnp.where(preds.valid[s], jnp.max(probs[p, :, j], axis=-1) * delta, 0.0)
+    push = jnp.where(preds.valid[s], _reach(probs, p, j) * delta, 0.0)
     dequeued = jnp.where(active, 0.0, state.priority[s])
     # Priorities are >= 0, so an inactive push of 0 leaves them as they are.
     priority = state.priority.at[s].set(dequeued).at[p].max(push.astype(state.priority.dtype))
@@ -169,7 +177,8 @@ def prioritized_sweeping(
     Args:
         backup: `backup(values, s) -> scalar`, the new value of `s` (e.g. `greedy_backup`).
         probs: [S, R, T] the rows through which `backup` reads each state's successors (the
-            model's actions for `greedy_backup`), used for the priorities.
+            model's actions for `greedy_backup`), used for the priorities; or a tuple of
+            such blocks, so that rows kept apart need not be joined into one array.
         preds: the predecessor table of the domain's `succ`.
         sweep_state: values [S] and priority [S].
         s: the state just left.
@@ -180,7 +189,8 @@ def prioritized_sweeping(
         The new `SweepState` and the number of queued backups done (0..num_backups), not
         counting the backup of `s`.
     """
-    probs, preds = jnp.asarray(probs), Predecessors(*(jnp.asarray(x) for x in preds))
+    probs = tuple(map(jnp.asarray, probs)) if isinstance(probs, tuple) else jnp.asarray(probs)
+    preds = Predecessors(*(jnp.asarray(x) for x in preds))
     sweep_state = _backup_and_push(backup, probs, preds, sweep_state, s)
 
     def body(_, carry):

@@ -222,7 +222,8 @@ class PrioritizedSweep:
     backup reads a state's successors. When `V(t)` changes by `Δ`, each predecessor `p` is
     queued with `max_r probs[p, r, j] |Δ|` (`j` the slot of `t` at `p`). For the greedy
     backup the rows are the model's actions (`R = A`); a backup that reads more rows needs
-    them all here (EGNBI: the observer's actions and the mentor's row, `R = A + 1`).
+    them all here, possibly as a tuple of blocks (EGNBI: the observer's actions and the
+    mentor's row).
 
     Fields:
         num_backups: queued backups per step after the backup of `s` (**reconstructed**: 10).

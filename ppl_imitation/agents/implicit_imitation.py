@@ -61,16 +61,17 @@ class ImplicitImitationState(NamedTuple):
     sweep: planning.SweepState
 
 
-def backup_rows(state: ImplicitImitationState) -> jax.Array:
-    """The rows `[S, A + 1, T]` through which the augmented backup reads a state's successors:
-    the observer's actions, then the mentor's row.
+def backup_rows(state: ImplicitImitationState) -> tuple[jax.Array, jax.Array]:
+    """The rows through which the augmented backup reads a state's successors: the
+    observer's actions `[S, A, T]` and the mentor's row `[S, 1, T]`, as the two blocks the
+    planner takes (kept apart: joining them would copy the whole model at every step).
 
     They are the planner's `probs`: a change of `V(t)` reaches a predecessor `s` through them,
     and prioritized sweeping queues `s` by the largest. The mentor's row counts wherever the
     mentor was seen, whether or not its term passes the confidence test at the moment; where
     it was never seen the row is 0 and adds nothing.
     """
-    return jnp.concatenate([state.observer_model, state.mentor_model[:, None]], axis=1)
+    return state.observer_model, state.mentor_model[:, None]
 
 
 def dirichlet_linear_moments(alpha: jax.Array, x: jax.Array) -> tuple[jax.Array, jax.Array]:
