@@ -75,6 +75,11 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     rep.add_argument("--testing", action="store_true", help="use the tiny testing preset")
     rep.add_argument(
+        "--setting",
+        help="run the agents a reconstructed choice changes, made otherwise (see `list`), "
+        "into OUT/EXPERIMENT@SETTING",
+    )
+    rep.add_argument(
         "--run-slice",
         type=_run_slice,
         metavar="I/N",
@@ -96,6 +101,15 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
     tune.add_argument("--agents", nargs="+", help="agents to tune (default: the ε-greedy ones)")
     tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument(
+        "--grid",
+        type=float,
+        nargs="+",
+        default=experiments.EPSILON_GRID,
+        help="ε values to choose from (default the protocol's: "
+        + " ".join(f"{e:g}" for e in experiments.EPSILON_GRID)
+        + ")",
+    )
     tune.add_argument("--testing", action="store_true", help="the tiny testing preset")
     tune.add_argument(
         "--out",
@@ -110,6 +124,9 @@ def _parser() -> argparse.ArgumentParser:
         "ppl_imitation/tuned_epsilons.json (what `reproduce` uses)",
     )
     use.add_argument("file", type=Path, help="tuned_epsilons.json written by `tune`")
+    use.add_argument(
+        "--setting", help="copy into the table of this setting (epsilon-from-0) instead"
+    )
 
     for command in (rep, tune):
         command.add_argument(
@@ -139,6 +156,17 @@ def _parser() -> argparse.ArgumentParser:
     )
     find.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     find.add_argument("--csv", type=Path, default=Path("results/findings.csv"), help="CSV to write")
+
+    sens = sub.add_parser(
+        "sensitivity",
+        help="the findings under the defaults and under each setting (reproduce --setting)",
+    )
+    sens.add_argument(
+        "results", nargs="+", type=Path, help="results.nc of the defaults and of settings"
+    )
+    sens.add_argument(
+        "--csv", type=Path, default=Path("results/sensitivity.csv"), help="CSV to write"
+    )
 
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain")
@@ -171,6 +199,10 @@ def _list() -> None:
         shown = {n: agent_settings(e, n)["epsilon"] for n in e.agents if n in EPSILON_GREEDY_AGENTS}
         status = "tuned" if e.name in tuned else "default, not tuned"
         print(f"  {e.name:<22} " + ", ".join(f"{n}={v}" for n, v in shown.items()) + f" ({status})")
+    print("settings (ppl-imitation reproduce EXPERIMENT --setting NAME; the sensitivity table):")
+    for setting in experiments.SETTINGS.values():
+        print(f"  {setting.name:<22} {setting.choice}")
+        print(f"  {'':<22} agents {', '.join(setting.agents)} on {', '.join(setting.experiments)}")
     print("grid domains (ppl-imitation render NAME): " + ", ".join(_grid_domains()))
 
 
@@ -214,8 +246,15 @@ def _run(args: argparse.Namespace, progress) -> None:
     elif args.command == "merge":
         _merge(args, progress)
     elif args.command == "use-epsilons":
-        record = tuning.install_tuned_epsilons(args.file)
-        print(f"{experiments.TUNED_EPSILONS_PATH}: now uses {record['epsilons']}")
+        if args.setting:  # the table of a setting (`epsilon-from-0`), on its grid
+            table = experiments.get_setting(args.setting).epsilons
+            if table is None:
+                raise ValueError(f"setting: {args.setting!r} has no table of tuned ε")
+            grid = experiments.EPSILON_GRID_FROM_0
+        else:
+            table, grid = experiments.TUNED_EPSILONS_PATH, experiments.EPSILON_GRID
+        record = tuning.install_tuned_epsilons(args.file, table, grid)
+        print(f"{table}: now uses {record['epsilons']}")
     elif args.command == "findings":
         from ppl_imitation import findings
 
@@ -223,10 +262,22 @@ def _run(args: argparse.Namespace, progress) -> None:
         if not verdicts:
             raise ValueError("results: no paper findings for these experiments")
         print(findings.format_table(verdicts))
-        findings.write_csv(verdicts, args.csv)
+        findings.write_csv([v._asdict() for v in verdicts], args.csv)
+        print(f"csv: {args.csv}")
+    elif args.command == "sensitivity":
+        from ppl_imitation import findings
+
+        names, rows = findings.sensitivity([results.load(path) for path in args.results])
+        if not rows:
+            raise ValueError("results: none of the defaults' results of a paper experiment")
+        print(findings.format_sensitivity(names, rows))
+        records = findings.sensitivity_records(names, rows)
+        findings.write_csv(records, args.csv, findings.SENSITIVITY_COLUMNS)
         print(f"csv: {args.csv}")
     else:
         experiment = get_experiment(args.experiment)
+        if getattr(args, "setting", None):
+            experiment = experiments.under_setting(experiment, args.setting)
         preset = experiment.testing if args.testing else experiment.default
         steps = args.steps or preset.steps
         if args.command == "reproduce":
@@ -234,7 +285,8 @@ def _run(args: argparse.Namespace, progress) -> None:
             reproduce.check_agents(agent_names, experiment)
             runs = args.runs or preset.runs
             progress.line(
-                f"{experiment.name}: {len(agent_names)} agents, {runs} runs x {steps} steps"
+                f"{reproduce.experiment_id(experiment)}: {len(agent_names)} agents, "
+                f"{runs} runs x {steps} steps"
                 + (
                     f", runs slice {args.run_slice.index}/{args.run_slice.count}"
                     if args.run_slice
@@ -265,11 +317,12 @@ def _run(args: argparse.Namespace, progress) -> None:
                 steps=steps,
                 agent_names=agent_names,
                 seed=args.seed,
+                grid=args.grid,
                 shard=not args.no_shard,
                 progress=progress,
             )
             record = tuning.tuning_record(
-                experiment, chosen, runs=runs, steps=steps, seed=args.seed
+                experiment, chosen, runs=runs, steps=steps, seed=args.seed, grid=args.grid
             )
             text = json.dumps(record, indent=2, sort_keys=True) + "\n"
             paths = outputs.write_files(

@@ -21,8 +21,10 @@ from ppl_imitation.domains import mentor_domain
 PAPER_AGENTS = ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
 EPSILON_GREEDY_AGENTS = ("EGBS", "EGPS", "EGBI", "EGNBI")
 EPSILON_GRID = (0.01, 0.02, 0.05, 0.1, 0.2)
+EPSILON_GRID_FROM_0 = (0.0, 0.005, *EPSILON_GRID)  # the sensitivity table's grid
 DEFAULT_EPSILON = 0.1
 TUNED_EPSILONS_PATH = Path(__file__).with_name("tuned_epsilons.json")
+TUNED_EPSILONS_FROM_0_PATH = Path(__file__).with_name("tuned_epsilons_from_0.json")
 
 
 class Preset(NamedTuple):
@@ -61,6 +63,9 @@ class Experiment(NamedTuple):
       mentors: the mentors' domains, one mentor each (None: `domains.mentor_domain(domain)`).
       variants: label -> `Variant`: agents of this experiment that are a registry agent with
         fixed settings (`settings[label]` is added on top) and learner-domain parameters.
+      domain_params: keyword parameters of the learner's and the mentors' domains for every
+        agent (a `Setting`'s; a variant's own parameters are added on top).
+      setting: the name of the `Setting` this experiment is run under ("" for the defaults).
     """
 
     name: str
@@ -72,6 +77,8 @@ class Experiment(NamedTuple):
     finding: str
     mentors: tuple[str, ...] | None = None
     variants: dict[str, Variant] = {}
+    domain_params: dict = {}
+    setting: str = ""
 
 
 def _paper(
@@ -200,6 +207,110 @@ for _domain, _steps in (("flagworld", 5000), ("nosouth", 3000)):
         )
 
 
+class Setting(NamedTuple):
+    """A reconstructed choice made otherwise, for the agents it changes: one column of the
+    sensitivity table (docs/protocol.md §6). A run under a setting runs only those agents;
+    the findings take the others from the run of the defaults (paired runs, the same bits).
+
+    Fields:
+      name: id (`ppl-imitation reproduce EXPERIMENT --setting NAME`).
+      choice: what is changed, in a few words.
+      experiments: the experiments it is run on.
+      agents: the registry agents it changes, in plotting order (those of `experiments`).
+      domain_params: parameters of the learner's and the mentors' domains.
+      settings: keyword settings of every agent in `agents` (`agents.make_agent`).
+      epsilons: a table of tuned ε in the format of `tuned_epsilons.json` that replaces the
+        shipped one.
+    """
+
+    name: str
+    choice: str
+    experiments: tuple[str, ...]
+    agents: tuple[str, ...]
+    domain_params: dict = {}
+    settings: dict = {}
+    epsilons: Path | None = None
+
+
+PAPER_EXPERIMENTS = ("loop", "chain", "flagworld", "flagworld-moved-goal", "tutoring", "nosouth")
+_LEARNERS = tuple(a for a in PAPER_AGENTS if a != "Oracle")  # all but the one that knows D
+SETTINGS: dict[str, Setting] = {
+    s.name: s
+    for s in (
+        Setting(
+            "epsilon-0.1",
+            "ε = 0.1, untuned",
+            PAPER_EXPERIMENTS,
+            EPSILON_GREEDY_AGENTS,
+            settings={"epsilon": 0.1},
+        ),
+        Setting(
+            "epsilon-from-0",
+            "ε tuned on a grid from 0 (0, 0.005, 0.01, ..., 0.2)",
+            PAPER_EXPERIMENTS,
+            EPSILON_GREEDY_AGENTS,
+            epsilons=TUNED_EPSILONS_FROM_0_PATH,
+        ),
+        Setting(
+            "prior-0.1",
+            "prior strength 0.1 (default 1)",
+            PAPER_EXPERIMENTS,
+            _LEARNERS,
+            domain_params={"prior_strength": 0.1},
+        ),
+        *(
+            Setting(
+                f"redraw-{k}",
+                f"PSRL and PSBI redraw every {k} steps (default 10)",
+                ("flagworld", "tutoring"),
+                ("PSRL", "PSBI"),
+                settings={"resample_every": k},
+            )
+            for k in (1, 50)
+        ),
+        Setting(
+            "reward-on-arrival",
+            "FlagWorld's reward on entering the goal (default: for the action taken in it)",
+            ("flagworld",),
+            PAPER_AGENTS,
+            domain_params={"reward_on_arrival": True},
+        ),
+    )
+}
+
+
+def get_setting(name: str) -> Setting:
+    """The registered setting `name`; ValueError listing the valid names otherwise."""
+    if name not in SETTINGS:
+        raise ValueError(f"setting: unknown name {name!r}; expected one of {', '.join(SETTINGS)}")
+    return SETTINGS[name]
+
+
+def under_setting(experiment: Experiment, name: str) -> Experiment:
+    """`experiment` under the setting `name`: its agents are the setting's, with the
+    setting's domain parameters and agent settings (ε from its table, when it has one).
+    ValueError when the setting is not run on this experiment."""
+    setting = get_setting(name)
+    if experiment.name not in setting.experiments or experiment.setting:
+        raise ValueError(
+            f"setting: {name!r} is run on {', '.join(setting.experiments)}, "
+            f"not on {experiment.name!r}"
+        )
+    epsilons = {}
+    if setting.epsilons is not None:
+        epsilons = tuned_epsilons(setting.epsilons).get(experiment.name, {})
+    settings = dict(experiment.settings)
+    for agent in setting.agents:
+        extra = {"epsilon": epsilons[agent]} if agent in epsilons else {}
+        settings[agent] = settings.get(agent, {}) | setting.settings | extra
+    return experiment._replace(
+        agents=setting.agents,
+        settings=settings,
+        domain_params=experiment.domain_params | setting.domain_params,
+        setting=name,
+    )
+
+
 def mentor_domains(experiment: Experiment) -> tuple[str, ...]:
     """The domains of the experiment's mentors, one per mentor."""
     if experiment.mentors is None:
@@ -213,8 +324,10 @@ def registry_agent(experiment: Experiment, label: str) -> str:
 
 
 def learner_params(experiment: Experiment, label: str) -> dict:
-    """The learner-domain parameters of the experiment's agent `label` (none but a variant's)."""
-    return dict(experiment.variants[label].domain_params) if label in experiment.variants else {}
+    """The learner-domain parameters of the experiment's agent `label`: the experiment's,
+    then its variant's."""
+    own = experiment.variants[label].domain_params if label in experiment.variants else {}
+    return dict(experiment.domain_params) | dict(own)
 
 
 def get_experiment(name: str) -> Experiment:
@@ -226,11 +339,13 @@ def get_experiment(name: str) -> Experiment:
     return EXPERIMENTS[name]
 
 
-def tuned_epsilons() -> dict[str, dict[str, float]]:
-    """Tuned ε per experiment and ε-greedy agent (`ppl-imitation use-epsilons` sets them)."""
-    if not TUNED_EPSILONS_PATH.exists():
+def tuned_epsilons(table: Path | None = None) -> dict[str, dict[str, float]]:
+    """Tuned ε per experiment and ε-greedy agent in `table` (default the shipped one, which
+    `ppl-imitation use-epsilons` sets)."""
+    table = Path(table or TUNED_EPSILONS_PATH)
+    if not table.exists():
         return {}
-    return json.loads(TUNED_EPSILONS_PATH.read_text())["epsilons"]
+    return json.loads(Path(table).read_text())["epsilons"]
 
 
 def agent_settings(experiment: Experiment, agent: str) -> dict:

@@ -20,11 +20,18 @@ Student's t with `n - 1` degrees of freedom (2.01 for 50 runs, 3.18 for 4):
 
 A finding with several comparisons agrees when all of them agree, differs when any
 differs, and cannot tell otherwise; its statistic is that of the comparison that decides
-(the first that differs, else the weakest). A finding whose agents are not all in the
-results cannot tell.
+(the first that differs, else the weakest). A paper finding whose agents are not all in the
+results cannot tell; a finding beyond the paper is only judged on results that hold its
+agents.
+
+The sensitivity table (docs/protocol.md §6, `sensitivity`) judges every finding again under
+each `experiments.Setting`: on the results of the defaults with the agents the setting
+changes replaced by their run under it (`under_setting`; paired runs, so the other agents
+are the same bits).
 """
 
 import csv
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -55,6 +62,12 @@ class Finding(NamedTuple):
     name: str
     claim: str
     comparisons: tuple[Comparison, ...]
+    paper: bool = True  # a claim of the paper (else a question beyond it, judged when run)
+
+    @property
+    def agents(self) -> set[str]:
+        """The agents its comparisons name."""
+        return {x for c in self.comparisons for x in (c.a, c.b)}
 
     def verdict(self, ds: xr.Dataset) -> "Verdict":
         """The verdict on the results dataset `ds` (`evaluate`)."""
@@ -114,7 +127,7 @@ def evaluate(ds: xr.Dataset, finding: Finding) -> Verdict:
     """The verdict of `finding` on the results dataset `ds` (see the module docstring)."""
     present = {str(a) for a in ds["agent"].values}
     runs = int(ds.sizes["run"])
-    missing = sorted({x for c in finding.comparisons for x in (c.a, c.b)} - present)
+    missing = sorted(finding.agents - present)
     if missing:
         text = f"not in the results: {', '.join(missing)}"
         return Verdict(*finding[:3], CANNOT_TELL, text, np.nan, np.nan, runs)
@@ -130,8 +143,144 @@ def evaluate(ds: xr.Dataset, finding: Finding) -> Verdict:
 
 
 def evaluate_all(ds: xr.Dataset) -> list[Verdict]:
-    """The verdicts of every finding of `ds`'s experiment (none for other experiments)."""
-    return [evaluate(ds, f) for f in FINDINGS.get(ds.attrs["experiment"], ())]
+    """The verdicts of every paper finding of `ds`'s experiment (none for other
+    experiments), and of its findings beyond the paper whose agents `ds` holds."""
+    present = {str(a) for a in ds["agent"].values}
+    return [
+        evaluate(ds, f)
+        for f in FINDINGS.get(ds.attrs["experiment"], ())
+        if f.paper or f.agents <= present
+    ]
+
+
+def setting_of(ds: xr.Dataset) -> str:
+    """The `experiments.Setting` a results dataset was run under ("" for the defaults)."""
+    return json.loads(ds.attrs["config"]).get("setting", "")
+
+
+def under_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
+    """The results `base` of the defaults with the agents of `changed` (a run of the same
+    experiment, seed, runs and steps under a setting) in their place, or added. ValueError
+    naming what does not match."""
+    if setting_of(base) or not setting_of(changed):
+        raise ValueError(
+            "results: expected the defaults' results and a setting's, got settings "
+            f"{setting_of(base) or 'none'!r} and {setting_of(changed) or 'none'!r}"
+        )
+    for what in ("experiment", "domain", "seed", "window"):
+        if base.attrs[what] != changed.attrs[what]:
+            raise ValueError(
+                f"results: {what} differs between the defaults and setting "
+                f"{setting_of(changed)!r} ({base.attrs[what]!r} vs {changed.attrs[what]!r})"
+            )
+    if not np.array_equal(base["run"].values, changed["run"].values):
+        raise ValueError(f"results: setting {setting_of(changed)!r} holds other runs")
+    if base.sizes["step"] != changed.sizes["step"]:
+        raise ValueError(f"results: setting {setting_of(changed)!r} holds another number of steps")
+    new = [str(a) for a in changed["agent"].values]
+    kept = [str(a) for a in base["agent"].values if str(a) not in new]
+    variables = ["reward", "windowed"]
+    joined = xr.concat([base[variables].sel(agent=kept), changed[variables]], dim="agent")
+    order = [str(a) for a in base["agent"].values if str(a) in kept or str(a) in new]
+    order += [a for a in new if a not in order]
+    return joined.sel(agent=order).assign_attrs(changed.attrs)
+
+
+class SensitivityRow(NamedTuple):
+    """One finding's verdicts: under the defaults and under each setting run on its
+    experiment (`None` where the setting was not run; `changed` says whether the setting
+    changes any of the finding's agents)."""
+
+    experiment: str
+    finding: str
+    default: Verdict
+    settings: dict[str, tuple[Verdict, bool] | None]
+
+
+def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[SensitivityRow]]:
+    """The settings (in the order of `experiments.SETTINGS`) and one row per finding of the
+    experiments whose defaults' results are in `datasets` (several of one experiment are
+    merged, `results.merge`), judged under each setting's results there (`under_setting`).
+    ValueError for a setting's results without the defaults' results of their experiment."""
+    from ppl_imitation import experiments, results
+
+    bases: dict[str, list[xr.Dataset]] = {}
+    changed: dict[tuple[str, str], xr.Dataset] = {}
+    for ds in datasets:
+        setting = setting_of(ds)
+        if setting:
+            experiments.get_setting(setting)
+            changed[ds.attrs["experiment"], setting] = ds
+        else:
+            bases.setdefault(ds.attrs["experiment"], []).append(ds)
+    for experiment, setting in changed:
+        if experiment not in bases:
+            raise ValueError(
+                f"results: setting {setting!r} of {experiment!r} needs that experiment's "
+                "results under the defaults too"
+            )
+    names = [s for s in experiments.SETTINGS if any(key[1] == s for key in changed)]
+    rows = []
+    for experiment, parts in bases.items():
+        base = results.merge(parts) if len(parts) > 1 else parts[0]
+        combined = {
+            s: under_setting(base, changed[experiment, s])
+            for s in names
+            if (experiment, s) in changed
+        }
+        by_setting = {s: {v.finding: v for v in evaluate_all(ds)} for s, ds in combined.items()}
+        for verdict in evaluate_all(base):
+            finding = next(f for f in FINDINGS[experiment] if f.name == verdict.finding)
+            cells = {}
+            for s in names:
+                if s not in combined:
+                    cells[s] = None
+                    continue
+                agents = set(experiments.SETTINGS[s].agents)
+                new = {str(a) for a in changed[experiment, s]["agent"].values} & agents
+                cells[s] = (by_setting[s][verdict.finding], bool(finding.agents & new))
+            rows.append(SensitivityRow(experiment, verdict.finding, verdict, cells))
+    return names, rows
+
+
+def _cell(verdict: Verdict) -> str:
+    if np.isnan(verdict.mean):
+        return verdict.verdict
+    return f"{verdict.verdict} ({verdict.mean:+.2f} ± {verdict.se:.2f})"
+
+
+def format_sensitivity(names: list[str], rows: list[SensitivityRow]) -> str:
+    """A Markdown table: experiment, finding, the verdict under the defaults and under each
+    setting, with the deciding paired difference ± SE; "not run" where a setting was not
+    run on the experiment, "unchanged" where it changes none of the finding's agents."""
+    lines = [
+        "| experiment | finding | defaults | " + " | ".join(names) + " |",
+        "|---|---|---|" + "---|" * len(names),
+    ]
+    for row in rows:
+        cells = []
+        for s in names:
+            cell = row.settings[s]
+            cells.append("not run" if cell is None else _cell(cell[0]) if cell[1] else "unchanged")
+        lines.append(
+            f"| {row.experiment} | {row.finding} | {_cell(row.default)} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def sensitivity_records(names: list[str], rows: list[SensitivityRow]) -> list[dict]:
+    """The table as flat records (`SENSITIVITY_COLUMNS`), one per finding and setting run
+    ("defaults" for the defaults)."""
+    records = []
+    for row in rows:
+        cells = [("defaults", row.default, False)] + [
+            (s, *row.settings[s]) for s in names if row.settings[s] is not None
+        ]
+        for setting, verdict, changed in cells:
+            records.append({"setting": setting, "changed": changed} | verdict._asdict())
+    return records
 
 
 def format_table(verdicts: list[Verdict]) -> str:
@@ -145,19 +294,21 @@ def format_table(verdicts: list[Verdict]) -> str:
 
 
 CSV_COLUMNS = ("experiment", "finding", "claim", "verdict", "statistic", "mean", "se", "runs")
+SENSITIVITY_COLUMNS = ("setting", "changed", *CSV_COLUMNS)
 
 
-def write_csv(verdicts: list[Verdict], path: Path) -> None:
-    """Write the verdicts as CSV (`CSV_COLUMNS`), atomically: a temporary file, renamed."""
+def write_csv(records: list[dict], path: Path, columns: tuple[str, ...] = CSV_COLUMNS) -> None:
+    """Write `records` (verdicts as `Verdict._asdict()`, or `sensitivity_records`) as CSV
+    with `columns`, atomically: a temporary file, renamed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(handle, "w", newline="") as file:
             writer = csv.writer(file)
-            writer.writerow(CSV_COLUMNS)
-            for v in verdicts:
-                writer.writerow([getattr(v, c) for c in CSV_COLUMNS])
+            writer.writerow(columns)
+            for record in records:
+                writer.writerow([record[c] for c in columns])
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)
@@ -253,6 +404,31 @@ _FINDINGS = [
         "BEBI is the most ahead early: more reward in the first quarter than EGBI and EGNBI.",
         _beats("BEBI", ("EGBI", "EGNBI"), "early"),
     ),
+]
+
+# Beyond the paper: the questions of posterior sampling (README, "Posterior sampling"), judged
+# where PSRL and PSBI are run (and under the redraw periods of the sensitivity table).
+_FINDINGS += [
+    finding
+    for experiment in ("flagworld", "tutoring")
+    for finding in (
+        Finding(
+            experiment,
+            "PSBI beats PSRL",
+            "Beyond the paper: imitation helps posterior sampling too (PSBI more total "
+            "reward than PSRL).",
+            (Comparison("PSBI", "PSRL", "total"),),
+            paper=False,
+        ),
+        Finding(
+            experiment,
+            "BE beats PSRL",
+            "Beyond the paper: Bayesian exploration beats posterior sampling (BE more total "
+            "reward than PSRL).",
+            (Comparison("BE", "PSRL", "total"),),
+            paper=False,
+        ),
+    )
 ]
 
 FINDINGS: dict[str, tuple[Finding, ...]] = {}

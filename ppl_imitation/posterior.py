@@ -59,6 +59,8 @@ __all__ = [
 ]
 
 METHODS = ("exact", "sampled")
+
+
 def log_beta(x, support):
     """Log multivariate Beta function over the supported slots.
 

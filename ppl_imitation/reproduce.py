@@ -138,17 +138,25 @@ def parse_run_slice(text: str) -> RunSlice:
 
 
 def output_folder(out: Path, experiment: str, run_slice: RunSlice | None = None) -> Path:
-    """`out/<experiment>`, or `out/<experiment>-slice-I-of-N` for a run slice."""
+    """`out/<experiment>`, or `out/<experiment>-slice-I-of-N` for a run slice (`experiment`
+    is `experiment_id`)."""
     if run_slice is None:
         return Path(out) / experiment
     return Path(out) / f"{experiment}-slice-{run_slice.index}-of-{run_slice.count}"
+
+
+def experiment_id(experiment: Experiment) -> str:
+    """`name`, or `name@setting` under a `Setting` (its output folder's name)."""
+    return f"{experiment.name}@{experiment.setting}" if experiment.setting else experiment.name
 
 
 def build(experiment: Experiment, name: str, settings: dict):
     """The experiment's agent `name` (a registry agent or a variant) with `settings`, its
     learner domain (with the variant's parameters) and the mentors' domains."""
     learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
-    mentor = [domains.make_domain(m) for m in mentor_domains(experiment)]
+    mentor = [
+        domains.make_domain(m, **experiment.domain_params) for m in mentor_domains(experiment)
+    ]
     agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
     return agent, learner, mentor
 
@@ -289,6 +297,8 @@ def experiment_config(
         "experiment": experiment.name,
         "domain": experiment.domain,
         "mentor_domains": list(mentor_domains(experiment)),
+        "setting": experiment.setting,
+        "domain_params": dict(experiment.domain_params),
         "runs": runs,
         "steps": steps,
         "agents": {name: resolved_settings(experiment, name) for name in agent_names},
@@ -359,7 +369,7 @@ def reproduce(
     check_agents(agent_names, experiment)
     selected = (run_slice or RunSlice(1, 1)).runs(runs)
     check_memory(experiment, agent_names, selected, steps, num_runs=runs)
-    folder = prepare_folder(output_folder(out, experiment.name, run_slice))
+    folder = prepare_folder(output_folder(out, experiment_id(experiment), run_slice))
     parts = folder / PARTS
     config = experiment_config(experiment, runs=runs, steps=steps, agent_names=agent_names)
 

@@ -39,6 +39,8 @@ def windowed(rewards: np.ndarray, window: int = WINDOW) -> np.ndarray:
     """
     curve = xr.DataArray(np.asarray(rewards, np.float64))
     return curve.rolling({curve.dims[-1]: window}, min_periods=1).sum().values
+
+
 Z95 = 1.959963984540054
 PACKAGES = ("ppl-imitation", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz")
 # netCDF encoding of every data variable: zlib with the shuffle filter.

@@ -28,24 +28,26 @@ def tune(
     steps: int,
     agent_names: tuple[str, ...] | None = None,
     seed: int,
+    grid: tuple[float, ...] = EPSILON_GRID,
     shard: bool = True,
     progress: Progress | None = None,
 ) -> dict[str, float]:
-    """Pick each ε-greedy agent's ε from the grid of docs/protocol.md by mean reward per step
-    over the horizon; returns `{agent: ε}`. Changes no file (`tuning_record`,
+    """Pick each ε-greedy agent's ε from `grid` (default that of docs/protocol.md) by mean
+    reward per step over the horizon; returns `{agent: ε}`. Changes no file (`tuning_record`,
     `install_tuned_epsilons`).
 
     Uses `tuning_key(seed)`, disjoint from the evaluation seeds. `agent_names` default to the
     experiment's ε-greedy agents; ValueError for an agent without ε."""
     progress = progress or Progress()
     agent_names = tune_agents(experiment, agent_names)
+    grid = check_grid(grid)
     key = tuning_key(seed)
     run = functools.partial(  # every agent and ε on the same runs
         run_agent, experiment, key, runs=runs, steps=steps, shard=shard, progress=progress
     )
     chosen = {}
     for name in agent_names:
-        scores = {e: float(run(name, settings={"epsilon": e}).mean()) for e in EPSILON_GRID}
+        scores = {e: float(run(name, settings={"epsilon": e}).mean()) for e in grid}
         chosen[name] = max(scores, key=scores.get)
         progress.line(
             f"{name}: ε = {chosen[name]} (mean reward per step "
@@ -53,6 +55,14 @@ def tune(
             + ")"
         )
     return chosen
+
+
+def check_grid(grid) -> tuple[float, ...]:
+    """`grid` as sorted floats; ValueError unless it is one or more distinct ε in [0, 1]."""
+    values = sorted(float(e) for e in grid)
+    if not values or len(set(values)) < len(values) or not 0.0 <= values[0] <= values[-1] <= 1.0:
+        raise ValueError(f"grid: expected distinct ε values in [0, 1], got {list(grid)}")
+    return tuple(values)
 
 
 def tune_agents(experiment: Experiment, agent_names: tuple[str, ...] | None) -> tuple[str, ...]:
@@ -75,27 +85,37 @@ def tune_agents(experiment: Experiment, agent_names: tuple[str, ...] | None) -> 
 
 
 def tuning_record(
-    experiment: Experiment, chosen: dict[str, float], *, runs: int, steps: int, seed: int
+    experiment: Experiment,
+    chosen: dict[str, float],
+    *,
+    runs: int,
+    steps: int,
+    seed: int,
+    grid: tuple[float, ...] = EPSILON_GRID,
 ) -> dict:
     """`tune`'s result in the format of the shipped table (`tuned_epsilons.json`): the
     chosen ε and the command that reproduces each."""
+    grid = check_grid(grid)
+    shown = "" if grid == EPSILON_GRID else " --grid " + " ".join(f"{e:g}" for e in grid)
     return {
         "epsilons": {experiment.name: dict(chosen)},
         "commands": {
             experiment.name: {
                 name: f"ppl-imitation tune {experiment.name} --agents {name} --runs {runs} "
-                f"--steps {steps} --seed {seed}"
+                f"--steps {steps} --seed {seed}{shown}"
                 for name in chosen
             }
         },
     }
 
 
-def install_tuned_epsilons(record_path: Path, table: Path | None = None) -> dict:
+def install_tuned_epsilons(
+    record_path: Path, table: Path | None = None, grid: tuple[float, ...] = EPSILON_GRID
+) -> dict:
     """Copy the ε of a `tune` output file into the table `table` (default the shipped
     `experiments.TUNED_EPSILONS_PATH`; the entries of the file replace those of the table,
-    the others are kept). Returns the record. ValueError when the file is not a `tune`
-    output."""
+    the others are kept); every ε must be one of `grid`. Returns the record. ValueError when
+    the file is not a `tune` output."""
     record_path = Path(record_path)
     table = Path(table or experiments.TUNED_EPSILONS_PATH)
     try:
@@ -112,7 +132,7 @@ def install_tuned_epsilons(record_path: Path, table: Path | None = None) -> dict
     for experiment, name, epsilon, _ in entries:
         if (
             experiment not in EXPERIMENTS
-            or epsilon not in EPSILON_GRID
+            or epsilon not in grid
             or (registry_agent(EXPERIMENTS[experiment], name) not in EPSILON_GREEDY_AGENTS)
         ):
             raise ValueError(

@@ -192,9 +192,11 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
         np.add.at(counts, (obs.s, obs.a, obs.slot), obs.observer_valid)
         np.testing.assert_array_equal(record["observer_counts"][2], counts)
         expected = agent.internals(carry.agent_state)
-        assert record.keys() == expected.keys() == {
-            "observer_counts", "mentor_counts", "weights", "values"
-        }
+        assert (
+            record.keys()
+            == expected.keys()
+            == {"observer_counts", "mentor_counts", "weights", "values"}
+        )
         for name, value in expected.items():
             np.testing.assert_array_equal(record[name][2], value, err_msg=name)
     part = harness.run_many(

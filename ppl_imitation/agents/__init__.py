@@ -68,8 +68,6 @@ __all__ = [
 ]
 
 
-
-
 def _check_epsilon(epsilon: float) -> float:
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")

@@ -148,6 +148,7 @@ class BayesianExploration:
     ) -> BayesianExplorationState:
         """Every row of every MDP redrawn; each MDP's values swept `redraw_sweeps` times."""
         models = self.posterior.sample_all(key, state.posterior, knowledge, self.num_mdps)
+
         def sweeps(model, values):
             return planning.bellman_sweeps(
                 model, knowledge.reward, knowledge.succ, values, knowledge.gamma, self.redraw_sweeps

@@ -6,6 +6,9 @@ cell `c` (numbered row by row, `C = 33`) and flag set `f` (bit mask), so `S = 26
 start (S, no flags) is state 0. Entering a flag cell sets its bit. In the goal cell every
 action gives reward = number of flags held and resets to the start. The prior of `(c, f)`
 supports `(c', f | bit(c'))` for the free cells `c'` of the 3×3 block around `c` (`T = 9`).
+With `reward_on_arrival` (a reconstructed choice made otherwise, for the sensitivity table)
+the move into the goal gives that reward and lands on the start at once: a goal state is
+never entered, and every lap is one step shorter.
 
 `flagworld` has the goal G1 = (6, 0); `flagworld-moved-goal` the learner's goal G2
 (reconstructed: (3, 5)), where G1 is an ordinary cell. Both share the state indexing, so
@@ -52,14 +55,17 @@ def make_flagworld(
     slip: float = 0.05,
     gamma: float = 0.99,
     prior_strength: float = 1.0,
+    reward_on_arrival: bool = False,
 ) -> Domain:
     """FlagWorld: S = 264, A = 4, T = 9.
 
     Args:
         goal: the goal cell `(x, y)`, a free cell other than the start and the flags.
         slip: probability of each perpendicular move.
+        reward_on_arrival: reward the move into the goal, which lands on the start (default:
+            reward the action taken in the goal, which resets).
     """
-    return _flagworld("flagworld", goal, slip, gamma, prior_strength)
+    return _flagworld("flagworld", goal, slip, gamma, prior_strength, reward_on_arrival)
 
 
 def make_flagworld_moved_goal(
@@ -68,9 +74,10 @@ def make_flagworld_moved_goal(
     slip: float = 0.05,
     gamma: float = 0.99,
     prior_strength: float = 1.0,
+    reward_on_arrival: bool = False,
 ) -> Domain:
     """FlagWorld with the learner's goal moved to G2 (the mentor acts in `flagworld`)."""
-    return _flagworld("flagworld-moved-goal", goal, slip, gamma, prior_strength)
+    return _flagworld("flagworld-moved-goal", goal, slip, gamma, prior_strength, reward_on_arrival)
 
 
 def make_flagworld_diagonal(
@@ -84,7 +91,9 @@ def make_flagworld_diagonal(
     return _flagworld("flagworld-diagonal", goal, slip, gamma, prior_strength, diagonal=True)
 
 
-def _flagworld(name, goal, slip, gamma, prior_strength, diagonal=False) -> Domain:
+def _flagworld(
+    name, goal, slip, gamma, prior_strength, reward_on_arrival=False, diagonal=False
+) -> Domain:
     """FlagWorld on `MAP` with its goal at `goal`, named `name` (`diagonal`: A = 8)."""
     walls = np.array([[ch == "#" for ch in row] for row in MAP])
     cells = free_cells(walls)
@@ -102,6 +111,9 @@ def _flagworld(name, goal, slip, gamma, prior_strength, diagonal=False) -> Domai
     f, c = np.divmod(np.arange(num_subsets * num_cells), num_cells)  # [S] flags, cell
     reached_flags = f[:, None] | bit[None, :]  # [S, C] flags after entering each cell
     state_after = reached_flags * num_cells + np.arange(num_cells)[None, :]  # [S, C]
+    start = cell_of[START]  # (S, no flags)
+    if reward_on_arrival:
+        state_after[:, cell_of[goal]] = start
 
     cell_dynamics = slip_dynamics(cell_moves(walls), slip)  # [C, A, C]
     if diagonal:
@@ -113,9 +125,12 @@ def _flagworld(name, goal, slip, gamma, prior_strength, diagonal=False) -> Domai
     np.add.at(dense_probs, (s, a, state_after[:, None, :]), cell_dynamics[c])
 
     reset = c == cell_of[goal]
+    held = np.array([bin(flags).count("1") for flags in f], dtype=np.float64)  # [S]
     dense_reward = np.zeros((num_states, num_states))
-    start = cell_of[START]  # (S, no flags)
-    dense_reward[reset, start] = [bin(flags).count("1") for flags in f[reset]]
+    if reward_on_arrival:  # the move into the goal: the only way to the start holding flags
+        dense_reward[~reset, start] = held[~reset]
+    else:
+        dense_reward[reset, start] = held[reset]
     neighbours = block_neighbours(walls)
     support = [state_after[state, neighbours[c[state]]] for state in range(num_states)]
 

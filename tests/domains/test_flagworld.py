@@ -1,11 +1,13 @@
 """FlagWorld and its variants (`domains/flagworld.py`): the moved goal shares the mentor's state
-indexing, the diagonal mentor moves diagonally within the learner's slots."""
+indexing, the diagonal mentor moves diagonally within the learner's slots, the reward on
+arrival is the default's reward moved onto the move into the goal."""
 
 import numpy as np
 import pytest
 
 from ppl_imitation import domains
-from ppl_imitation.domains import DOMAIN_NAMES, make_domain, mentor_domain
+from ppl_imitation.domains import DOMAIN_NAMES, dense_transitions, make_domain, mentor_domain
+from ppl_imitation.planning import average_reward_per_step, value_iteration
 
 
 def test_moved_goal_shares_the_mentor_state_indexing():
@@ -41,3 +43,30 @@ def test_diagonal_mentor_moves_diagonally_and_shares_the_learners_slots():
         int(np.flatnonzero((flagworld.grid.cell == [3, 1]).all(-1))[0])
     )
     assert flagworld.probs[s, :, slot].max() == 0 and flagworld.prior[s, :, slot].min() > 0
+
+
+@pytest.mark.parametrize("name", ["flagworld", "flagworld-moved-goal"])
+def test_reward_on_arrival_moves_the_goals_reward_onto_the_move_into_it(name):
+    # Built from the default domain, densely: every move into a goal state goes to the start
+    # instead, with the reward the goal's action would have given; nothing else changes.
+    default, arrival = make_domain(name), make_domain(name, reward_on_arrival=True)
+    p0, p1 = dense_transitions(default), dense_transitions(arrival)
+    goal, ordinary = default.reset, ~default.reset
+    assert np.array_equal(arrival.reset, goal) and arrival.start == default.start == 0
+    expected = p0[ordinary].copy()
+    expected[..., 0] += expected[..., goal].sum(-1)
+    expected[..., goal] = 0.0
+    np.testing.assert_allclose(p1[ordinary], expected, atol=1e-12)
+    held = default.grid.flags.astype(np.int64)
+    flags = np.array([bin(f).count("1") for f in held], dtype=np.float64)
+    r1 = (arrival.probs * arrival.reward[:, None, :]).sum(-1)  # expected reward [S, A]
+    np.testing.assert_allclose(r1[ordinary], p0[ordinary][..., goal] @ flags[goal], atol=1e-12)
+    assert np.allclose(p1[ordinary][..., goal], 0.0)  # a goal state is never entered
+    # The Oracle's lap is one step shorter: a higher long-run rate than the default's.
+    rates = [200 * average_reward_per_step(d, _oracle_policy(d)) for d in (default, arrival)]
+    assert rates[1] > rates[0]
+
+
+def _oracle_policy(domain):
+    _, q = value_iteration(domain.probs, domain.reward, domain.succ, domain.gamma)
+    return np.asarray(q).argmax(axis=1)
