@@ -209,7 +209,7 @@ for _domain, _steps in (("flagworld", 5000), ("nosouth", 3000)):
 
 class Setting(NamedTuple):
     """A reconstructed choice made otherwise, for the agents it changes: one column of the
-    sensitivity table (docs/protocol.md §6). A run under a setting runs only those agents;
+    sensitivity table (docs/protocol.md §4.10). A run under a setting runs only those agents;
     the findings take the others from the run of the defaults (paired runs, the same bits).
 
     Fields:
@@ -261,7 +261,7 @@ SETTINGS: dict[str, Setting] = {
         *(
             Setting(
                 f"redraw-{k}",
-                f"PSRL and PSBI redraw every {k} steps (default 10)",
+                f"PSRL and PSBI redraw every {'step' if k == 1 else f'{k} steps'} (default 10)",
                 ("flagworld", "tutoring"),
                 ("PSRL", "PSBI"),
                 settings={"resample_every": k},
@@ -299,6 +299,14 @@ def under_setting(experiment: Experiment, name: str) -> Experiment:
     epsilons = {}
     if setting.epsilons is not None:
         epsilons = tuned_epsilons(setting.epsilons).get(experiment.name, {})
+        missing = [a for a in setting.agents if a not in epsilons]
+        if missing:
+            raise ValueError(
+                f"setting: {name!r} has no ε of {', '.join(missing)} on {experiment.name!r} "
+                f"in {setting.epsilons}; tune them (`ppl-imitation tune {experiment.name} "
+                "--grid ...`) and copy the result there (`use-epsilons FILE --setting "
+                f"{name}`)"
+            )
     settings = dict(experiment.settings)
     for agent in setting.agents:
         extra = {"epsilon": epsilons[agent]} if agent in epsilons else {}

@@ -24,7 +24,7 @@ differs, and cannot tell otherwise; its statistic is that of the comparison that
 results cannot tell; a finding beyond the paper is only judged on results that hold its
 agents.
 
-The sensitivity table (docs/protocol.md §6, `sensitivity`) judges every finding again under
+The sensitivity table (docs/protocol.md §4.10, `sensitivity`) judges every finding again under
 each `experiments.Setting`: on the results of the defaults with the agents the setting
 changes replaced by their run under it (`under_setting`; paired runs, so the other agents
 are the same bits).

@@ -281,7 +281,8 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
       rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``
         (float32 rounding passes on ``problem_set()``: the project's float32 functions stay
         within a fifth of it there; on ``"extreme"`` problems with mentor counts near 10^5 or
-        more, float32 weights can be off by a few 1e-4, which fails it: float64 passes).
+        more, float32 weights can be off by a few 1e-4, which fails it: check those in
+        float64, ``jax.enable_x64``, as docs/testing.md does).
 
     Raises:
       AssertionError: naming the problem, the entries (state, candidates), expected vs got.

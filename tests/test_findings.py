@@ -158,7 +158,8 @@ def test_findings_command(tmp_path, capsys):
     assert "BEBI and EGBI beat EGNBI" in printed and "agrees" in printed
     with out.open() as file:
         rows = list(csv.DictReader(file))
-    assert [r["finding"] for r in rows] == [f.name for f in findings.FINDINGS["tutoring"]]
+    paper = [f.name for f in findings.FINDINGS["tutoring"] if f.paper]
+    assert [r["finding"] for r in rows] == paper  # beyond the paper: only where they were run
     assert rows[0]["verdict"] == "agrees" and list(rows[0]) == list(findings.CSV_COLUMNS)
     # The other findings' agents (the Oracle) are missing: they cannot tell.
     assert {r["verdict"] for r in rows[1:]} == {"cannot tell"}

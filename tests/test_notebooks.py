@@ -17,7 +17,8 @@ Committed notebooks carry no outputs, execution counts, timings or widget state.
 
     .venv/bin/python -m tests.test_notebooks --strip [FILE.ipynb ...]   # default: all of them
 
-The README's thumbnails (`docs/figures/notebooks/`, one key figure per notebook, QUICK mode):
+The README's thumbnails (`docs/figures/notebooks/`, one key figure per notebook, from a run at
+the notebooks' full parameters, so that a figure of 50 runs shows 50 runs; about 20 minutes):
 
     .venv/bin/python -m tests.test_notebooks --thumbnails [FILE.ipynb ...]   # default: all
 """
@@ -163,14 +164,14 @@ def test_notebook_runs_full(path, jupyter_path):
 
 
 def write_thumbnails(paths=NOTEBOOKS) -> None:
-    """Run the notebooks (QUICK; default: all) and write each key figure to
+    """Run the notebooks (full parameters; default: all) and write each key figure to
     `THUMBNAIL_DIR/<name>.png`."""
     THUMBNAIL_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as root:
         jupyter = _kernel_spec(Path(root))
         for path in paths:
             print(f"running {path.relative_to(ROOT)}", flush=True)
-            nb = _execute(path, jupyter, quick=True)
+            nb = _execute(path, jupyter, quick=False)
             images = [
                 output.data["image/png"]
                 for cell in nb.cells

@@ -269,6 +269,24 @@ def test_project_weights_pass_on_hypothesis_problems(problem):
     testing.check_posterior_moments(posterior.posterior_moments, [problem])
 
 
+def test_float32_weights_fail_extreme_counts_and_pass_the_agents_counts():
+    """docs/testing.md: at about 2 x 10^5 mentor moves at a state float32 weights miss the
+    tolerance and float64 meets it; at the few thousand moves per state that agents see,
+    float32 meets it (extreme problems with each state's mentor counts scaled to 5,000)."""
+    found = testing.random_problem(31107, kind="extreme", sizes=(1, 4, 3))
+    with pytest.raises(AssertionError, match="weights"):
+        testing.check_mentor_weights(posterior.mentor_action_posterior, [found])
+    with jax.enable_x64(True):
+        testing.check_mentor_weights(posterior.mentor_action_posterior, [found])
+    scaled = []
+    for problem in testing.problem_set(12, kinds=("extreme",), seed=7):
+        totals = problem.mentor_counts.sum(-1, keepdims=True)
+        counts = np.floor(problem.mentor_counts * 5000 / np.maximum(totals, 1))
+        scaled.append(problem._replace(mentor_counts=counts))
+    assert max(p.mentor_counts.sum(-1).max() for p in scaled) > 4000
+    testing.check_mentor_weights(posterior.mentor_action_posterior, scaled)
+
+
 # ---------------------------------------------------------------- the false-alarm rate
 
 

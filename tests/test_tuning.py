@@ -46,3 +46,33 @@ def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, 
     assert cli.main(["use-epsilons", str(record)]) == 2
     assert cli.main(["use-epsilons", str(tmp_path / "missing.json")]) == 2
     assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}, "loop": chosen}
+
+
+def test_tune_grid_from_0_and_the_settings_table(monkeypatch, tmp_path):
+    """A grid other than the protocol's is recorded in the command and is installed into the
+    `epsilon-from-0` setting's own table only (ε = 0 is not on the protocol's grid)."""
+    for bad in ([], [0.1, 0.1], [-0.1, 0.2], [1.5]):
+        try:
+            tuning.check_grid(bad)
+        except ValueError as error:
+            assert str(error).startswith("grid: expected distinct ε values in [0, 1]")
+        else:
+            raise AssertionError(f"accepted {bad}")
+    shipped, own = tmp_path / "shipped.json", tmp_path / "from_0.json"
+    monkeypatch.setattr(experiments, "TUNED_EPSILONS_PATH", shipped)
+    setting = experiments.SETTINGS["epsilon-from-0"]._replace(epsilons=own)
+    monkeypatch.setitem(experiments.SETTINGS, "epsilon-from-0", setting)
+    record = tuning.tuning_record(
+        EXPERIMENTS["loop"], {"EGBS": 0.0}, runs=10, steps=2000, seed=0,
+        grid=experiments.EPSILON_GRID_FROM_0,
+    )  # fmt: skip
+    assert record["commands"]["loop"]["EGBS"].endswith(
+        "--seed 0 --grid 0 0.005 0.01 0.02 0.05 0.1 0.2"
+    )
+    path = tmp_path / "record.json"
+    path.write_text(json.dumps(record))
+    assert cli.main(["use-epsilons", str(path)]) == 2  # 0 is not on the protocol's grid
+    assert not shipped.exists()
+    assert cli.main(["use-epsilons", str(path), "--setting", "epsilon-from-0"]) == 0
+    assert experiments.tuned_epsilons(own) == {"loop": {"EGBS": 0.0}} and not shipped.exists()
+    assert cli.main(["use-epsilons", str(path), "--setting", "prior-0.1"]) == 2

@@ -1,0 +1,149 @@
+"""The sensitivity table: settings (`experiments.Setting`, `reproduce --setting`) change only
+the agents and parameters they name, and `findings.sensitivity` judges each finding on the
+defaults' results with those agents replaced, so that a setting that reverses a comparison
+turns its verdict (and one that changes none of a finding's agents leaves it as it was)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from ppl_imitation import cli, experiments, findings, reproduce, results
+from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
+
+RUNS, STEPS = 20, 400
+
+
+def test_a_setting_changes_only_its_agents_and_parameters():
+    flagworld = EXPERIMENTS["flagworld"]
+    prior = under_setting(flagworld, "prior-0.1")
+    assert prior.agents == ("EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")  # not the Oracle
+    assert prior.setting == "prior-0.1" and reproduce.experiment_id(prior) == "flagworld@prior-0.1"
+    _, learner, (mentor,) = reproduce.build(prior, "BE", {})
+    supported = learner.prior > 0
+    assert np.all(learner.prior[supported] == 0.1)
+    _, default, _ = reproduce.build(flagworld, "BE", {})
+    assert np.all(default.prior[default.prior > 0] == 1.0)
+    epsilon = under_setting(flagworld, "epsilon-0.1")
+    assert experiments.agent_settings(epsilon, "EGBI") == {"epsilon": 0.1}
+    assert experiments.agent_settings(flagworld, "EGBI") == {"epsilon": 0.01}  # the tuned one
+    # The reward on arrival is the learner's and the mentor's (the mentor's moves must be
+    # moves between the learner's slots).
+    arrival = under_setting(flagworld, "reward-on-arrival")
+    _, learner, (mentor,) = reproduce.build(arrival, "Oracle", {})
+    np.testing.assert_array_equal(learner.succ, mentor.succ)
+    assert not np.array_equal(learner.succ, default.succ)
+    redraw = under_setting(flagworld, "redraw-1")
+    assert redraw.agents == ("PSRL", "PSBI")
+    assert reproduce.resolved_settings(redraw, "PSBI")["resample_every"] == 1
+    config = reproduce.experiment_config(redraw, runs=2, steps=10, agent_names=redraw.agents)
+    assert config["setting"] == "redraw-1" and config["agents"]["PSRL"]["resample_every"] == 1
+
+
+def test_epsilon_from_0_reads_its_own_table(monkeypatch, tmp_path):
+    table = tmp_path / "from_0.json"
+    chosen = {"EGBS": 0.0, "EGPS": 0.005, "EGBI": 0.01, "EGNBI": 0.2}
+    table.write_text(json.dumps({"epsilons": {"loop": chosen, "chain": {"EGBS": 0.0}}}))
+    monkeypatch.setitem(SETTINGS, "epsilon-from-0", SETTINGS["epsilon-from-0"]._replace(
+        epsilons=table))  # fmt: skip
+    loop = under_setting(EXPERIMENTS["loop"], "epsilon-from-0")
+    assert {a: experiments.agent_settings(loop, a)["epsilon"] for a in chosen} == chosen
+    with pytest.raises(ValueError, match="has no ε of EGPS, EGBI, EGNBI on 'chain'"):
+        under_setting(EXPERIMENTS["chain"], "epsilon-from-0")
+
+
+def test_setting_errors():
+    with pytest.raises(ValueError, match="setting: unknown name 'prior'; expected one of"):
+        under_setting(EXPERIMENTS["loop"], "prior")
+    with pytest.raises(ValueError, match="'redraw-1' is run on flagworld, tutoring, not on"):
+        under_setting(EXPERIMENTS["loop"], "redraw-1")
+    twice = under_setting(EXPERIMENTS["flagworld"], "prior-0.1")
+    with pytest.raises(ValueError, match="setting"):
+        under_setting(twice, "epsilon-0.1")
+
+
+def test_reproduce_setting_errors_are_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["reproduce", "loop", "--setting", "redraw-1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not on 'loop'" in err[0] and not out.exists()
+
+
+def _dataset(rates, *, setting="", seed=0, runs=RUNS):
+    """Rewards `rate + N(0, 1)` per step for each agent of `rates` (a stream each), as
+    results of FlagWorld under `setting`."""
+    rng = np.random.default_rng(seed)
+    rewards = {a: r + rng.normal(size=(runs, STEPS)) for a, r in rates.items()}
+    return results.make_dataset(
+        rewards, experiment="flagworld", domain="flagworld", seed=0, config={"setting": setting}
+    )
+
+
+BASE = {"Oracle": 5.0, "BE": 3.0, "EGBS": 1.0, "EGPS": 1.0, "BEBI": 4.0, "EGBI": 3.0, "EGNBI": 2.0}
+
+
+def test_sensitivity_replaces_the_settings_agents():
+    base = _dataset(BASE)
+    # Under the setting BE falls below EGBS and EGPS; the imitators are not run.
+    changed = _dataset({"BE": 0.5, "EGBS": 1.0, "EGPS": 1.0}, setting="prior-0.1", seed=1)
+    combined = findings.under_setting(base, changed)
+    assert [str(a) for a in combined["agent"].values] == list(BASE)
+    np.testing.assert_array_equal(
+        combined["reward"].sel(agent="BE"), changed["reward"].sel(agent="BE")
+    )
+    np.testing.assert_array_equal(
+        combined["reward"].sel(agent="BEBI"), base["reward"].sel(agent="BEBI")
+    )
+    names, rows = findings.sensitivity([base, changed])
+    assert names == ["prior-0.1"]
+    by_name = {r.finding: r for r in rows}
+    assert [r.finding for r in rows] == [f.name for f in findings.FINDINGS["flagworld"] if f.paper]
+    be = by_name["BE beats EGBS and EGPS"]
+    assert be.default.verdict == findings.AGREES
+    verdict, touched = be.settings["prior-0.1"]
+    assert touched and verdict.verdict == findings.DIFFERS
+    verdict, touched = by_name["BEBI converges fastest"].settings["prior-0.1"]  # not rerun
+    assert not touched and verdict == by_name["BEBI converges fastest"].default
+    table = findings.format_sensitivity(names, rows)
+    assert "| flagworld | BE beats EGBS and EGPS | agrees (" in table and "| differs (" in table
+    assert "unchanged" in table
+
+
+def test_sensitivity_errors():
+    base = _dataset(BASE)
+    with pytest.raises(ValueError, match="needs that experiment's results under the defaults"):
+        findings.sensitivity([_dataset({"BE": 1.0}, setting="prior-0.1")])
+    with pytest.raises(ValueError, match="holds other runs"):
+        findings.under_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
+    with pytest.raises(ValueError, match="expected the defaults' results and a setting's"):
+        findings.under_setting(base, base)
+    with pytest.raises(ValueError, match="setting: unknown name"):
+        findings.sensitivity([base, _dataset({"BE": 1.0}, setting="prior-7")])
+
+
+def test_sensitivity_command(tmp_path, capsys):
+    paths = []
+    for i, ds in enumerate([_dataset(BASE), _dataset({"EGBS": 9.0}, setting="epsilon-0.1")]):
+        paths.append(tmp_path / f"{i}.nc")
+        ds.to_netcdf(paths[-1], engine="h5netcdf")
+    out = tmp_path / "sensitivity.csv"
+    assert cli.main(["sensitivity", *map(str, paths), "--csv", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| experiment | finding | defaults | epsilon-0.1 |" in printed
+    with out.open() as file:
+        rows = list(csv.DictReader(file))
+    assert list(rows[0]) == list(findings.SENSITIVITY_COLUMNS)
+    be = [r for r in rows if r["finding"] == "BE beats EGBS and EGPS"]
+    assert [(r["setting"], r["verdict"]) for r in be] == [
+        ("defaults", "agrees"),
+        ("epsilon-0.1", "differs"),
+    ]
+    assert cli.main(["sensitivity", str(tmp_path / "none.nc"), "--csv", str(out)]) == 2
+
+
+def test_merge_refuses_results_of_different_settings():
+    base = _dataset({"BE": 1.0})
+    other = _dataset({"BEBI": 1.0}, setting="prior-0.1")
+    with pytest.raises(ValueError, match="config 'setting' differs"):
+        results.merge([base, other])
