@@ -209,16 +209,20 @@ for _domain, _steps in (("flagworld", 5000), ("nosouth", 3000)):
 
 class Setting(NamedTuple):
     """A reconstructed choice made otherwise, for the agents it changes: one column of the
-    sensitivity table (docs/protocol.md §4.10). A run under a setting runs only those agents;
-    the findings take the others from the run of the defaults (paired runs, the same bits).
+    sensitivity table (docs/protocol.md §4.10). A run under a setting runs only agents it
+    changes; the findings take the others from the run of the defaults (paired runs, the
+    same bits).
 
     Fields:
       name: id (`ppl-imitation reproduce EXPERIMENT --setting NAME`).
       choice: what is changed, in a few words.
       experiments: the experiments it is run on.
-      agents: the registry agents it changes, in plotting order (those of `experiments`).
+      agents: the registry agents a run under it runs by default, in plotting order.
+      changes: every registry agent whose results it changes (`agents` and more: the prior's
+        strength changes PSRL and PSBI too); a finding about one of them is judged under the
+        setting only where it was run.
       domain_params: parameters of the learner's and the mentors' domains.
-      settings: keyword settings of every agent in `agents` (`agents.make_agent`).
+      settings: keyword settings of every agent in `changes` (`agents.make_agent`).
       epsilons: a table of tuned ε in the format of `tuned_epsilons.json` that replaces the
         shipped one.
     """
@@ -227,12 +231,14 @@ class Setting(NamedTuple):
     choice: str
     experiments: tuple[str, ...]
     agents: tuple[str, ...]
+    changes: tuple[str, ...]
     domain_params: dict = {}
     settings: dict = {}
     epsilons: Path | None = None
 
 
 PAPER_EXPERIMENTS = ("loop", "chain", "flagworld", "flagworld-moved-goal", "tutoring", "nosouth")
+SAMPLING_AGENTS = ("PSRL", "PSBI")
 _LEARNERS = tuple(a for a in PAPER_AGENTS if a != "Oracle")  # all but the one that knows D
 SETTINGS: dict[str, Setting] = {
     s.name: s
@@ -242,12 +248,14 @@ SETTINGS: dict[str, Setting] = {
             "ε = 0.1, untuned",
             PAPER_EXPERIMENTS,
             EPSILON_GREEDY_AGENTS,
+            EPSILON_GREEDY_AGENTS,
             settings={"epsilon": 0.1},
         ),
         Setting(
             "epsilon-from-0",
             "ε tuned on a grid from 0 (0, 0.005, 0.01, ..., 0.2)",
             PAPER_EXPERIMENTS,
+            EPSILON_GREEDY_AGENTS,
             EPSILON_GREEDY_AGENTS,
             epsilons=TUNED_EPSILONS_FROM_0_PATH,
         ),
@@ -256,6 +264,7 @@ SETTINGS: dict[str, Setting] = {
             "prior strength 0.1 (default 1)",
             PAPER_EXPERIMENTS,
             _LEARNERS,
+            _LEARNERS + SAMPLING_AGENTS,
             domain_params={"prior_strength": 0.1},
         ),
         *(
@@ -263,7 +272,8 @@ SETTINGS: dict[str, Setting] = {
                 f"redraw-{k}",
                 f"PSRL and PSBI redraw every {'step' if k == 1 else f'{k} steps'} (default 10)",
                 ("flagworld", "tutoring"),
-                ("PSRL", "PSBI"),
+                SAMPLING_AGENTS,
+                SAMPLING_AGENTS,
                 settings={"resample_every": k},
             )
             for k in (1, 50)
@@ -273,6 +283,7 @@ SETTINGS: dict[str, Setting] = {
             "FlagWorld's reward on entering the goal (default: for the action taken in it)",
             ("flagworld",),
             PAPER_AGENTS,
+            PAPER_AGENTS + SAMPLING_AGENTS,
             domain_params={"reward_on_arrival": True},
         ),
     )
@@ -299,7 +310,7 @@ def under_setting(experiment: Experiment, name: str) -> Experiment:
     epsilons = {}
     if setting.epsilons is not None:
         epsilons = tuned_epsilons(setting.epsilons).get(experiment.name, {})
-        missing = [a for a in setting.agents if a not in epsilons]
+        missing = [a for a in setting.changes if a not in epsilons]
         if missing:
             raise ValueError(
                 f"setting: {name!r} has no ε of {', '.join(missing)} on {experiment.name!r} "
@@ -308,7 +319,7 @@ def under_setting(experiment: Experiment, name: str) -> Experiment:
                 f"{name}`)"
             )
     settings = dict(experiment.settings)
-    for agent in setting.agents:
+    for agent in setting.changes:
         extra = {"epsilon": epsilons[agent]} if agent in epsilons else {}
         settings[agent] = settings.get(agent, {}) | setting.settings | extra
     return experiment._replace(

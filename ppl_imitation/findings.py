@@ -186,33 +186,38 @@ def under_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
     return joined.sel(agent=order).assign_attrs(changed.attrs)
 
 
+NOT_RUN, UNCHANGED, ELSEWHERE = "not run", "unchanged", "n/a"
+
+
 class SensitivityRow(NamedTuple):
-    """One finding's verdicts: under the defaults and under each setting run on its
-    experiment (`None` where the setting was not run; `changed` says whether the setting
-    changes any of the finding's agents)."""
+    """One finding's verdicts: under the defaults and under each setting, as a `Verdict`, or
+    `ELSEWHERE` where the setting is not one of this experiment's, `UNCHANGED` where it
+    changes none of the finding's agents (the defaults' verdict holds), or `NOT_RUN` where
+    it changes one that was not run under it."""
 
     experiment: str
     finding: str
     default: Verdict
-    settings: dict[str, tuple[Verdict, bool] | None]
+    settings: dict[str, Verdict | str]
 
 
 def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[SensitivityRow]]:
     """The settings (in the order of `experiments.SETTINGS`) and one row per finding of the
-    experiments whose defaults' results are in `datasets` (several of one experiment are
-    merged, `results.merge`), judged under each setting's results there (`under_setting`).
-    ValueError for a setting's results without the defaults' results of their experiment."""
+    experiments whose defaults' results are in `datasets`, in the order of
+    `experiments.EXPERIMENTS`, judged under each setting's results there (`under_setting`).
+    Several results of one experiment and setting (agents run apart) are merged first
+    (`results.merge`). ValueError for a setting's results without
+    the defaults' results of their experiment."""
     from ppl_imitation import experiments, results
 
-    bases: dict[str, list[xr.Dataset]] = {}
-    changed: dict[tuple[str, str], xr.Dataset] = {}
+    groups: dict[tuple[str, str], list[xr.Dataset]] = {}
     for ds in datasets:
-        setting = setting_of(ds)
-        if setting:
-            experiments.get_setting(setting)
-            changed[ds.attrs["experiment"], setting] = ds
-        else:
-            bases.setdefault(ds.attrs["experiment"], []).append(ds)
+        if setting_of(ds):
+            experiments.get_setting(setting_of(ds))
+        groups.setdefault((ds.attrs["experiment"], setting_of(ds)), []).append(ds)
+    joined = {k: results.merge(v) if len(v) > 1 else v[0] for k, v in groups.items()}
+    bases = {e: ds for (e, s), ds in joined.items() if not s}
+    changed = {k: ds for k, ds in joined.items() if k[1]}
     for experiment, setting in changed:
         if experiment not in bases:
             raise ValueError(
@@ -220,25 +225,32 @@ def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[Sensitivity
                 "results under the defaults too"
             )
     names = [s for s in experiments.SETTINGS if any(key[1] == s for key in changed)]
+    order = [e for e in experiments.EXPERIMENTS if e in bases]
+    order += [e for e in bases if e not in order]
     rows = []
-    for experiment, parts in bases.items():
-        base = results.merge(parts) if len(parts) > 1 else parts[0]
-        combined = {
-            s: under_setting(base, changed[experiment, s])
-            for s in names
-            if (experiment, s) in changed
-        }
-        by_setting = {s: {v.finding: v for v in evaluate_all(ds)} for s, ds in combined.items()}
+    for experiment in order:
+        base = bases[experiment]
+        judged = {}
+        for s in names:
+            if (experiment, s) in changed:
+                run = changed[experiment, s]
+                ds = under_setting(base, run)
+                rerun = {str(a) for a in run["agent"].values}
+                judged[s] = (rerun, {v.finding: v for v in evaluate_all(ds)})
         for verdict in evaluate_all(base):
             finding = next(f for f in FINDINGS[experiment] if f.name == verdict.finding)
             cells = {}
             for s in names:
-                if s not in combined:
-                    cells[s] = None
-                    continue
-                agents = set(experiments.SETTINGS[s].agents)
-                new = {str(a) for a in changed[experiment, s]["agent"].values} & agents
-                cells[s] = (by_setting[s][verdict.finding], bool(finding.agents & new))
+                setting = experiments.SETTINGS[s]
+                touched = finding.agents & set(setting.changes)
+                if experiment not in setting.experiments:
+                    cells[s] = ELSEWHERE
+                elif not touched:
+                    cells[s] = UNCHANGED
+                elif s not in judged or not touched <= judged[s][0]:
+                    cells[s] = NOT_RUN
+                else:
+                    cells[s] = judged[s][1][verdict.finding]
             rows.append(SensitivityRow(experiment, verdict.finding, verdict, cells))
     return names, rows
 
@@ -251,17 +263,14 @@ def _cell(verdict: Verdict) -> str:
 
 def format_sensitivity(names: list[str], rows: list[SensitivityRow]) -> str:
     """A Markdown table: experiment, finding, the verdict under the defaults and under each
-    setting, with the deciding paired difference ± SE; "not run" where a setting was not
-    run on the experiment, "unchanged" where it changes none of the finding's agents."""
+    setting, with the deciding paired difference ± SE (or `ELSEWHERE`, `UNCHANGED`,
+    `NOT_RUN`)."""
     lines = [
         "| experiment | finding | defaults | " + " | ".join(names) + " |",
         "|---|---|---|" + "---|" * len(names),
     ]
     for row in rows:
-        cells = []
-        for s in names:
-            cell = row.settings[s]
-            cells.append("not run" if cell is None else _cell(cell[0]) if cell[1] else "unchanged")
+        cells = [c if isinstance(c, str) else _cell(c) for c in row.settings.values()]
         lines.append(
             f"| {row.experiment} | {row.finding} | {_cell(row.default)} | "
             + " | ".join(cells)
@@ -271,14 +280,16 @@ def format_sensitivity(names: list[str], rows: list[SensitivityRow]) -> str:
 
 
 def sensitivity_records(names: list[str], rows: list[SensitivityRow]) -> list[dict]:
-    """The table as flat records (`SENSITIVITY_COLUMNS`), one per finding and setting run
-    ("defaults" for the defaults)."""
+    """The table as flat records (`SENSITIVITY_COLUMNS`), one per finding and setting judged
+    ("defaults" for the defaults; a setting that changes none of the finding's agents is
+    recorded with the defaults' verdict and `changed` False; one not run is left out)."""
     records = []
     for row in rows:
-        cells = [("defaults", row.default, False)] + [
-            (s, *row.settings[s]) for s in names if row.settings[s] is not None
-        ]
-        for setting, verdict, changed in cells:
+        records.append({"setting": "defaults", "changed": False} | row.default._asdict())
+        for setting, cell in row.settings.items():
+            if cell in (NOT_RUN, ELSEWHERE):
+                continue
+            verdict, changed = (row.default, False) if cell == UNCHANGED else (cell, True)
             records.append({"setting": setting, "changed": changed} | verdict._asdict())
     return records
 

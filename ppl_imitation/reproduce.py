@@ -29,6 +29,7 @@ from ppl_imitation.experiments import (
     Experiment,
     agent_settings,
     evaluation_key,
+    get_setting,
     learner_params,
     mentor_domains,
     registry_agent,
@@ -114,6 +115,14 @@ def check_agents(names: tuple[str, ...], experiment: Experiment | None = None) -
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ValueError(f"agents: {', '.join(twice)} given more than once")
+    if experiment and experiment.setting:
+        changes = get_setting(experiment.setting).changes
+        same = [n for n in names if registry_agent(experiment, n) not in changes]
+        if same:
+            raise ValueError(
+                f"agents: setting {experiment.setting!r} does not change {', '.join(same)} "
+                "(their results are those of the defaults); it changes " + ", ".join(changes)
+            )
 
 
 class RunSlice(NamedTuple):

@@ -27,7 +27,8 @@ def test_a_setting_changes_only_its_agents_and_parameters():
     assert np.all(default.prior[default.prior > 0] == 1.0)
     epsilon = under_setting(flagworld, "epsilon-0.1")
     assert experiments.agent_settings(epsilon, "EGBI") == {"epsilon": 0.1}
-    assert experiments.agent_settings(flagworld, "EGBI") == {"epsilon": 0.01}  # the tuned one
+    tuned = experiments.tuned_epsilons()["flagworld"]["EGBI"]
+    assert experiments.agent_settings(flagworld, "EGBI") == {"epsilon": tuned}
     # The reward on arrival is the learner's and the mentor's (the mentor's moves must be
     # moves between the learner's slots).
     arrival = under_setting(flagworld, "reward-on-arrival")
@@ -65,9 +66,14 @@ def test_setting_errors():
 
 def test_reproduce_setting_errors_are_one_line(tmp_path, capsys):
     out = tmp_path / "out"
-    assert cli.main(["reproduce", "loop", "--setting", "redraw-1", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "not on 'loop'" in err[0] and not out.exists()
+    for argv, message in (
+        (["loop", "--setting", "redraw-1"], "not on 'loop'"),
+        (["loop", "--setting", "prior-0.1", "--agents", "Oracle", "BE"], "does not change Oracle"),
+        (["loop", "--setting", "prior"], "unknown name 'prior'"),
+    ):
+        assert cli.main(["reproduce", *argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0] and not out.exists()
 
 
 def _dataset(rates, *, setting="", seed=0, runs=RUNS):
@@ -84,30 +90,47 @@ BASE = {"Oracle": 5.0, "BE": 3.0, "EGBS": 1.0, "EGPS": 1.0, "BEBI": 4.0, "EGBI":
 
 
 def test_sensitivity_replaces_the_settings_agents():
-    base = _dataset(BASE)
-    # Under the setting BE falls below EGBS and EGPS; the imitators are not run.
+    base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
+    # Under the prior, BE falls below EGBS and EGPS; the imitators were not run under it.
     changed = _dataset({"BE": 0.5, "EGBS": 1.0, "EGPS": 1.0}, setting="prior-0.1", seed=1)
+    redraw = _dataset({"PSRL": 3.5, "PSBI": 3.0}, setting="redraw-50", seed=2)
     combined = findings.under_setting(base, changed)
-    assert [str(a) for a in combined["agent"].values] == list(BASE)
-    np.testing.assert_array_equal(
-        combined["reward"].sel(agent="BE"), changed["reward"].sel(agent="BE")
-    )
-    np.testing.assert_array_equal(
-        combined["reward"].sel(agent="BEBI"), base["reward"].sel(agent="BEBI")
-    )
-    names, rows = findings.sensitivity([base, changed])
-    assert names == ["prior-0.1"]
+    assert [str(a) for a in combined["agent"].values] == [str(a) for a in base["agent"].values]
+    for agent, source in (("BE", changed), ("BEBI", base)):
+        np.testing.assert_array_equal(
+            combined["reward"].sel(agent=agent), source["reward"].sel(agent=agent)
+        )
+    names, rows = findings.sensitivity([redraw, changed, base])
+    assert names == ["prior-0.1", "redraw-50"]  # in the order of the registry
     by_name = {r.finding: r for r in rows}
-    assert [r.finding for r in rows] == [f.name for f in findings.FINDINGS["flagworld"] if f.paper]
+    paper = [f.name for f in findings.FINDINGS["flagworld"] if f.paper]
+    assert [r.finding for r in rows] == paper + ["PSBI beats PSRL", "BE beats PSRL"]
     be = by_name["BE beats EGBS and EGPS"]
     assert be.default.verdict == findings.AGREES
-    verdict, touched = be.settings["prior-0.1"]
-    assert touched and verdict.verdict == findings.DIFFERS
-    verdict, touched = by_name["BEBI converges fastest"].settings["prior-0.1"]  # not rerun
-    assert not touched and verdict == by_name["BEBI converges fastest"].default
+    assert be.settings["prior-0.1"].verdict == findings.DIFFERS
+    assert be.settings["redraw-50"] == findings.UNCHANGED
+    # The prior changes BEBI, EGBI and EGNBI, which were not run under it: no verdict.
+    assert by_name["BEBI converges fastest"].settings["prior-0.1"] == findings.NOT_RUN
+    # Nor PSRL: BE under the prior against PSRL under the defaults would compare two settings.
+    ps = by_name["BE beats PSRL"]
+    assert ps.settings["prior-0.1"] == findings.NOT_RUN
+    assert ps.default.verdict == findings.AGREES
+    assert ps.settings["redraw-50"].verdict == findings.DIFFERS
+    assert by_name["PSBI beats PSRL"].settings["redraw-50"].verdict == findings.DIFFERS
     table = findings.format_sensitivity(names, rows)
-    assert "| flagworld | BE beats EGBS and EGPS | agrees (" in table and "| differs (" in table
-    assert "unchanged" in table
+    assert "| flagworld | BE beats EGBS and EGPS | agrees (" in table
+    assert "| differs (" in table and "| unchanged |" in table and "| not run |" in table
+    records = findings.sensitivity_records(names, rows)
+    assert len(records) == len(rows) + sum(
+        c not in (findings.NOT_RUN, findings.ELSEWHERE) for r in rows for c in r.settings.values()
+    )
+    # A setting of other experiments only: not applicable to this one.
+    loop = results.make_dataset(
+        {"Oracle": np.ones((4, 40)), "BEBI": np.ones((4, 40))},
+        experiment="loop", domain="loop", seed=0, config={},
+    )  # fmt: skip
+    names, rows = findings.sensitivity([loop, base, redraw])
+    assert [r.settings["redraw-50"] for r in rows if r.experiment == "loop"] == [findings.ELSEWHERE]
 
 
 def test_sensitivity_errors():
@@ -124,7 +147,9 @@ def test_sensitivity_errors():
 
 def test_sensitivity_command(tmp_path, capsys):
     paths = []
-    for i, ds in enumerate([_dataset(BASE), _dataset({"EGBS": 9.0}, setting="epsilon-0.1")]):
+    for i, ds in enumerate(
+        [_dataset(BASE), _dataset({"EGBS": 9.0, "EGPS": 1.0}, setting="epsilon-0.1")]
+    ):
         paths.append(tmp_path / f"{i}.nc")
         ds.to_netcdf(paths[-1], engine="h5netcdf")
     out = tmp_path / "sensitivity.csv"
@@ -135,9 +160,9 @@ def test_sensitivity_command(tmp_path, capsys):
         rows = list(csv.DictReader(file))
     assert list(rows[0]) == list(findings.SENSITIVITY_COLUMNS)
     be = [r for r in rows if r["finding"] == "BE beats EGBS and EGPS"]
-    assert [(r["setting"], r["verdict"]) for r in be] == [
-        ("defaults", "agrees"),
-        ("epsilon-0.1", "differs"),
+    assert [(r["setting"], r["verdict"], r["changed"]) for r in be] == [
+        ("defaults", "agrees", "False"),
+        ("epsilon-0.1", "differs", "True"),
     ]
     assert cli.main(["sensitivity", str(tmp_path / "none.nc"), "--csv", str(out)]) == 2
 
