@@ -11,9 +11,12 @@ statistical test with a stated false-alarm rate). The expected values (``exact_w
 
 Shapes: ``S`` states, ``A`` actions, ``T`` successor slots, ``J`` mentors, ``A'``
 candidates for a mentor's action (``A``, or ``A + 1`` with ``⊥`` as index ``A``). The
-functions checked are called as in ``ppl_imitation.posterior``: ``mentor_counts`` is
-``[S, T]`` for one mentor and ``[J, S, T]`` for the joint weights or ``J >= 2`` mentors;
-weights are ``[S, A']`` for one mentor, ``[S, A', ..., A']`` (one axis per mentor) otherwise.
+functions checked are called as in ``ppl_imitation.posterior``. Every check has the same
+``joint`` keyword: by default (one mentor) ``mentor_counts`` is ``[S, T]``, the default
+problems are the one-mentor kinds and a problem with several mentors is a ``ValueError``;
+with ``joint=True`` ``mentor_counts`` is ``[J, S, T]`` (also for ``J = 1``) and the default
+problems include the ``"mentors"`` kind. Weights are ``[S, A']`` for one mentor,
+``[S, A', ..., A']`` (one axis per mentor) for ``J``.
 """
 
 import itertools
@@ -23,7 +26,7 @@ import jax
 import numpy as np
 from scipy.special import gammaln, softmax
 
-from ppl_imitation.problem import Problem as Record
+from ppl_imitation.problem import SUM_TOL
 
 __all__ = [
     "KINDS",
@@ -39,6 +42,7 @@ __all__ = [
 ]
 
 KINDS = ("homogeneous", "none", "mentors", "sparse", "extreme")
+_ONE_MENTOR_KINDS = tuple(k for k in KINDS if k != "mentors")
 MAX_SHOWN = 5  # entries shown in a failure message
 
 
@@ -274,10 +278,14 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
     ``none_prior [S, T]`` and ``action_prior`` (``[S, A']``, or ``[J, S, A']`` when joint)
     where the problem has them.
 
+    The weights must first be, at every state, finite and non-negative and sum to 1 (to
+    ``problem.SUM_TOL``) over the candidates; a problem where they are not fails on that alone
+    (with the sum found), before any entry is compared.
+
     Args:
       fn: the function checked.
-      problems: ``Problem``s; default ``problem_set()`` (its one-mentor kinds unless joint).
-      joint: the calling convention above.
+      problems: ``Problem``s; default ``problem_set()`` of the kinds ``joint`` takes.
+      joint: the calling convention above (the same keyword in every check).
       rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``
         (float32 rounding passes on ``problem_set()``: the project's float32 functions stay
         within a fifth of it there; on ``"extreme"`` problems with mentor counts near 10^5 or
@@ -288,14 +296,7 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
       AssertionError: naming the problem, the entries (state, candidates), expected vs got.
     """
     name = "check_mentor_weights"
-    kinds = KINDS if joint else tuple(k for k in KINDS if k != "mentors")
-    problems = _problems(problems, kinds)
-    for index, problem in enumerate(problems):
-        if not joint and len(problem.mentor_counts) > 1:
-            raise ValueError(
-                f"problems: problem {index} ({_describe(problem)}) has several mentors; "
-                "pass joint=True to check joint weights"
-            )
+    problems = _problems(problems, joint)
     failures = []
     for index, problem in enumerate(problems):
         options = {}
@@ -303,23 +304,15 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
             options["none_prior"] = problem.none_prior
         if problem.action_prior is not None:
             options["action_prior"] = problem.action_prior if joint else problem.action_prior[0]
-        mentor_counts = problem.mentor_counts if joint else problem.mentor_counts[0]
-        got = _call(
-            name,
-            fn,
-            index,
-            problem,
-            problem.prior,
-            problem.observer_counts,
-            mentor_counts,
-            **options,
-        )
+        got = _call(name, fn, index, problem, *_arguments(problem, joint), **options)
         expected = exact_weights(problem)
-        failures += _compare(index, problem, {"weights": (expected, got)}, rtol, atol)
+        failures += _not_a_distribution(index, problem, got, expected.shape) or _compare(
+            index, problem, {"weights": (expected, got)}, rtol, atol
+        )
     _report(name, problems, failures)
 
 
-def check_posterior_moments(fn, problems=None, *, rtol=1e-4, atol=1e-9):
+def check_posterior_moments(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-9):
     """Checks ``fn``'s Eq. 3 mixture moments against ``exact_moments``.
 
     ``fn(prior, observer_counts, mentor_counts, weights)`` is called like
@@ -328,7 +321,9 @@ def check_posterior_moments(fn, problems=None, *, rtol=1e-4, atol=1e-9):
 
     Args:
       fn: the function checked.
-      problems: ``Problem``s; default ``problem_set()``.
+      problems: ``Problem``s; default ``problem_set()`` of the kinds ``joint`` takes.
+      joint: as in ``check_mentor_weights``: ``mentor_counts [S, T]`` and weights ``[S, A']``
+        (one mentor), or ``[J, S, T]`` and joint weights.
       rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``; the
         small ``atol`` keeps the variances of large counts (about 10^-7) meaningful.
 
@@ -336,11 +331,11 @@ def check_posterior_moments(fn, problems=None, *, rtol=1e-4, atol=1e-9):
       AssertionError: naming the problem, the entries (state, action, slot), expected vs got.
     """
     name = "check_posterior_moments"
-    problems = _problems(problems, KINDS)
+    problems = _problems(problems, joint)
     failures = []
     for index, problem in enumerate(problems):
         weights = exact_weights(problem)
-        got = _call(name, fn, index, problem, *_arguments(problem), weights)
+        got = _call(name, fn, index, problem, *_arguments(problem, joint), weights)
         if not (isinstance(got, tuple | list) and len(got) == 2):
             got = (got, None)  # reported as a wrong shape
         expected = exact_moments(problem, weights)
@@ -350,7 +345,14 @@ def check_posterior_moments(fn, problems=None, *, rtol=1e-4, atol=1e-9):
 
 
 def check_transition_draws(
-    sample_fn, problems=None, *, key, num_draws=20_000, coupled=True, false_alarm_rate=1e-3
+    sample_fn,
+    problems=None,
+    *,
+    key,
+    joint=False,
+    num_draws=20_000,
+    coupled=True,
+    false_alarm_rate=1e-3,
 ):
     """Checks ``sample_fn``'s transition draws against the exact posterior, statistically.
 
@@ -381,8 +383,10 @@ def check_transition_draws(
 
     Args:
       sample_fn: the sampler checked.
-      problems: ``Problem``s; default ``problem_set(10)``.
+      problems: ``Problem``s; default ``problem_set(10)`` of the kinds ``joint`` takes.
       key: JAX PRNG key.
+      joint: as in ``check_mentor_weights``: ``mentor_counts [S, T]`` and weights ``[S, A']``
+        (one mentor), or ``[J, S, T]`` and joint weights.
       num_draws: ``N``.
       coupled: the joint expected: coupled (``posterior.sample_dynamics``'s default) or
         factored.
@@ -396,7 +400,7 @@ def check_transition_draws(
         raise ValueError(f"false_alarm_rate: expected a number in (0, 1), got {false_alarm_rate}")
     if isinstance(num_draws, bool) or not isinstance(num_draws, int) or num_draws < 1:
         raise ValueError(f"num_draws: expected an integer >= 1, got {num_draws!r}")
-    problems = _problems(problems, KINDS, num=10)
+    problems = _problems(problems, joint, num=10)
     failures, statistics = [], []
     for index, problem in enumerate(problems):
         weights = exact_weights(problem)
@@ -406,7 +410,7 @@ def check_transition_draws(
             index,
             problem,
             jax.random.fold_in(key, index),
-            *_arguments(problem),
+            *_arguments(problem, joint),
             weights,
             num_samples=num_draws,
         )
@@ -424,11 +428,13 @@ def check_transition_draws(
         for entry in np.argwhere(off):
             i = tuple(entry)
             se = np.sqrt(s.variance[i] / num_draws)
-            z = f"{abs(s.got[i] - s.expected[i]) / se:.1f} standard errors; " if se > 0 else ""
+            error = abs(s.got[i] - s.expected[i])
+            z = f"{error / se:.1f} standard errors; " if se > 0 else ""
             failures.append(
                 _Failure(
                     s.index,
-                    abs(s.got[i] - s.expected[i]) / bound[i],
+                    error / bound[i],
+                    error,
                     f"mean of {s.label(i)} over {num_draws} draws: expected "
                     f"{s.expected[i]:.6g}, got {s.got[i]:.6g} ({z}alarm beyond ±{bound[i]:.3g}, "
                     f"false-alarm rate {false_alarm_rate:g} over {num_statistics} statistics)",
@@ -440,7 +446,8 @@ def check_transition_draws(
 
 class _Failure(NamedTuple):
     problem: int  # index into the problems
-    badness: float  # how far beyond its tolerance (entries are shown worst first)
+    badness: float  # |got - expected| / tolerance (entries are shown worst first); inf: no value
+    error: float  # |got - expected|; nan where there is no one value (a wrong shape, a sum)
     line: str
 
 
@@ -452,19 +459,28 @@ class _Statistic(NamedTuple):
     label: object  # entry index -> text
 
 
-def _problems(problems, kinds, num=20):
+def _problems(problems, joint, num=20):
+    """The problems of a check: ``problems``, or ``problem_set(num)`` of the kinds ``joint``
+    takes (one mentor unless ``joint``)."""
     if problems is None:
-        return problem_set(num, kinds=kinds)
+        return problem_set(num, kinds=KINDS if joint else _ONE_MENTOR_KINDS)
     problems = list(problems)
     if not problems or not all(isinstance(p, Problem) for p in problems):
         raise ValueError("problems: expected a non-empty sequence of testing.Problem")
+    for index, problem in enumerate(problems):
+        if not joint and len(problem.mentor_counts) > 1:
+            raise ValueError(
+                f"problems: problem {index} ({_describe(problem)}) has several mentors; "
+                "pass joint=True to call the function with mentor_counts [J, S, T]"
+            )
     return problems
 
 
-def _arguments(problem):
-    """``prior, observer_counts, mentor_counts`` as the posterior functions take them (the
-    project's ``problem.Problem`` record says how; the arrays stay float64 NumPy)."""
-    return Record(*problem[:5]).arguments()
+def _arguments(problem, joint):
+    """``prior, observer_counts, mentor_counts`` (``[J, S, T]`` if ``joint``, else ``[S, T]``),
+    float64 NumPy."""
+    mentor_counts = problem.mentor_counts if joint else problem.mentor_counts[0]
+    return problem.prior, problem.observer_counts, mentor_counts
 
 
 def _describe(problem):
@@ -511,25 +527,51 @@ def _compare(index, problem, pairs, rtol, atol):
         got = None if got is None else np.asarray(got, float)
         if got is None or got.shape != expected.shape:
             shape = None if got is None else got.shape
-            failures.append(
-                _Failure(index, np.inf, f"{name}: expected shape {expected.shape}, got {shape}")
-            )
+            line = f"{name}: expected shape {expected.shape}, got {shape}"
+            failures.append(_Failure(index, np.inf, np.nan, line))
             continue
         tolerance = atol + rtol * np.abs(expected)
         with np.errstate(invalid="ignore"):
-            badness = np.abs(got - expected) / tolerance
-        badness = np.where(np.isnan(badness), np.inf, badness)
+            error = np.abs(got - expected)
+        badness = np.where(np.isnan(error), np.inf, error / tolerance)
         for entry in np.argwhere(badness > 1):
             i = tuple(entry)
             failures.append(
                 _Failure(
                     index,
                     badness[i],
+                    error[i],
                     f"{_entry(problem, name, i)}: expected {expected[i]:.6g}, got {got[i]:.6g} "
-                    f"(off by {abs(got[i] - expected[i]):.2g} > tolerance {tolerance[i]:.2g})",
+                    f"(off by {error[i]:.2g} > tolerance {tolerance[i]:.2g})",
                 )
             )
     return failures
+
+
+def _not_a_distribution(index, problem, weights, shape):
+    """``[failure]`` if ``weights`` of ``shape`` are not, at some state, finite, non-negative
+    and summing to 1 over the candidates (to ``SUM_TOL``); ``[]`` otherwise (also for another
+    shape, which ``_compare`` reports)."""
+    weights = np.asarray(weights, float)
+    if weights.shape != shape:
+        return []
+    flat = weights.reshape(len(weights), -1)
+    bad_entries = ~(np.isfinite(flat) & (flat >= 0))
+    with np.errstate(invalid="ignore"):
+        sums = flat.sum(-1)
+    bad = bad_entries.any(-1) | ~(np.abs(sums - 1) <= SUM_TOL)
+    if not bad.any():
+        return []
+    s = int(np.argmax(bad))
+    line = (
+        "weights: expected finite, non-negative entries summing to 1 over the candidates at "
+        f"every state (to {SUM_TOL:g}); {np.count_nonzero(bad)} of {len(bad)} states are not, "
+        f"first state {s}: they sum to {sums[s]:.6g}"
+    )
+    if bad_entries[s].any():
+        i = (s, *np.unravel_index(np.argmax(bad_entries[s]), weights.shape[1:]))
+        line += f", with {_entry(problem, 'weights', i)} = {weights[i]:.6g}"
+    return [_Failure(index, np.inf, np.nan, line)]
 
 
 def _check_rows(index, problem, draws, num_draws):
@@ -537,7 +579,7 @@ def _check_rows(index, problem, draws, num_draws):
     expected_shape = (num_draws,) + problem.prior.shape
     if draws.shape != expected_shape:
         line = f"draws: expected shape {expected_shape}, got {draws.shape}"
-        return [_Failure(index, np.inf, line)]
+        return [_Failure(index, np.inf, np.nan, line)]
     row_sums = np.broadcast_to(draws.sum(-1, keepdims=True), draws.shape)
     tests = [
         ("entries finite and in [0, 1]", draws, ~(np.abs(draws - 0.5) <= 0.5 + 1e-6)),
@@ -553,7 +595,7 @@ def _check_rows(index, problem, draws, num_draws):
                 f"draws: expected {what}; draw {n} at {where} is {values[n, s, a, t]:.6g} "
                 f"({np.count_nonzero(np.any(bad, 0))} entries fail in some draw)"
             )
-            failures.append(_Failure(index, np.inf, line))
+            failures.append(_Failure(index, np.inf, np.nan, line))
     return failures
 
 
@@ -610,9 +652,12 @@ def _report(name, problems, failures):
     worst = max(failures, key=lambda f: f.badness).problem
     problem = problems[worst]
     mine = sorted((f for f in failures if f.problem == worst), key=lambda f: -f.badness)
+    errors = [f.error for f in mine if np.isfinite(f.error)]
+    largest = f", the largest absolute error {max(errors):.2g}" if errors else ""
     lines = [
         f"{name}: {len(failed)} of {len(problems)} problems fail; problem {worst} "
-        f"({_describe(problem)}), {len(mine)} entries off, worst first:",
+        f"({_describe(problem)}), {len(mine)} {'entry' if len(mine) == 1 else 'entries'} off"
+        f"{largest}; worst first by |got - expected| / tolerance:",
         *(f"  {f.line}" for f in mine[:MAX_SHOWN]),
     ]
     if len(mine) > MAX_SHOWN:

@@ -9,6 +9,8 @@ Problems are small and mostly of fixed sizes, so each jitted function compiles a
 
 import functools
 import itertools
+import re
+import subprocess
 import sys
 import types
 from pathlib import Path
@@ -99,10 +101,12 @@ def test_bad_arguments_raise():
         testing.random_problem(0, sizes=(2, 0, 3))
     with pytest.raises(ValueError, match="^kinds:"):
         testing.problems(kinds=("nothing",))
-    with pytest.raises(ValueError, match="^problems:.*joint=True"):
-        testing.check_mentor_weights(
-            posterior.mentor_action_posterior, [testing.random_problem(0, "mentors")]
-        )
+    several = [testing.random_problem(0, "mentors")]
+    for check in (testing.check_mentor_weights, testing.check_posterior_moments):
+        with pytest.raises(ValueError, match="^problems: problem 0 .* several mentors.*joint=True"):
+            check(posterior.mentor_action_posterior, several)
+    with pytest.raises(ValueError, match="^problems: problem 0 .* several mentors.*joint=True"):
+        testing.check_transition_draws(posterior.sample_dynamics, several, key=jax.random.key(0))
     with pytest.raises(ValueError, match="^false_alarm_rate:"):
         testing.check_transition_draws(
             posterior.sample_dynamics, key=jax.random.key(0), false_alarm_rate=1.0
@@ -236,28 +240,31 @@ def test_a_numpy_sampler_passes_and_fails_the_other_joint(several, coupled):
     problems = [testing.random_problem(11, "homogeneous", sizes=SIZES)]
     problems += [testing.random_problem(seed, "mentors") for seed in (1, 11)]
     sampler = functools.partial(numpy_sampler, coupled=coupled)
-    key = jax.random.key(1)
-    testing.check_transition_draws(sampler, problems, key=key, num_draws=3000, coupled=coupled)
+    check = functools.partial(
+        testing.check_transition_draws, sampler, problems, key=jax.random.key(1), joint=True
+    )
+    check(num_draws=3000, coupled=coupled)
     with pytest.raises(AssertionError, match=r"D\[state \d, action \d, slot \d\]·D\["):
-        testing.check_transition_draws(
-            sampler, problems, key=key, num_draws=3000, coupled=not coupled
-        )
+        check(num_draws=3000, coupled=not coupled)
 
 
 # ---------------------------------------------------------------- the project's functions pass
 
 
 def test_project_weights_and_moments_pass(one_mentor, several):
+    # One mentor by default ([S, T] counts); joint=True passes [J, S, T] counts, J = 1 too.
     testing.check_mentor_weights(posterior.mentor_action_posterior, one_mentor)
-    testing.check_mentor_weights(posterior.joint_mentor_posterior, several, joint=True)
-    testing.check_posterior_moments(posterior.posterior_moments, one_mentor + several)
+    testing.check_mentor_weights(posterior.joint_mentor_posterior, one_mentor + several, joint=True)
+    testing.check_posterior_moments(posterior.posterior_moments, one_mentor)
+    testing.check_posterior_moments(posterior.posterior_moments, one_mentor + several, joint=True)
 
 
 @pytest.mark.parametrize("coupled", [True, False])
 def test_project_draws_pass(one_mentor, several, coupled):
     sampler = functools.partial(posterior.sample_dynamics, coupled=coupled)
-    problems = one_mentor + several
-    testing.check_transition_draws(sampler, problems, key=jax.random.key(2), coupled=coupled)
+    testing.check_transition_draws(
+        sampler, one_mentor + several, key=jax.random.key(2), joint=True, coupled=coupled
+    )
 
 
 @settings(
@@ -413,21 +420,152 @@ def test_errors_and_shapes_of_the_function_are_reported(one_mentor):
         )
 
 
+def normalised_over_the_states(prior, observer_counts, mentor_counts, **options):
+    """Eq. 4 weights normalised over the wrong axis (the states, not the candidates)."""
+    weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts, **options)
+    return weights / weights.sum(0, keepdims=True)
+
+
+def test_weights_that_are_not_a_distribution_are_reported_first():
+    # On one state, every weight normalised over the states is 1 (the sum is the number of
+    # candidates, 3 here) or 0 / 0 where the candidate cannot have produced the counts.
+    one_state = testing.random_problem(0, "homogeneous", sizes=(1, 3, 4))
+    with pytest.raises(AssertionError) as error:
+        testing.check_mentor_weights(normalised_over_the_states, [one_state])
+    lines = str(error.value).splitlines()
+    assert lines[0].startswith("check_mentor_weights: 1 of 1 problems fail; problem 0 (kind=")
+    assert lines[1] == (
+        "  weights: expected finite, non-negative entries summing to 1 over the candidates at "
+        "every state (to 1e-05); 1 of 1 states are not, first state 0: they sum to 3"
+    )
+    sparse = testing.problem_set(40, kinds=("sparse",), sizes=(1, 3, 4))
+    impossible = next(  # a candidate that does not support the mentor's counts
+        p for p in sparse if np.any((p.mentor_counts[0][:, None] > 0) & ~candidate_support(p))
+    )
+    with pytest.raises(AssertionError) as error:
+        testing.check_mentor_weights(normalised_over_the_states, [impossible])
+    assert "they sum to nan, with weights[state 0, action " in str(error.value)
+    assert "] = nan" in str(error.value)
+    with pytest.raises(
+        AssertionError, match=r"they sum to 1, with weights\[state 0, action 0\] = -0.5\n"
+    ):
+        testing.check_mentor_weights(lambda *_, **__: np.array([[-0.5, 1.0, 0.5]]), [one_state])
+
+
+def test_the_message_says_how_entries_are_ordered_and_shows_the_largest_error():
+    # Two moments off: the mean by more, the variance by more tolerances; the variance comes
+    # first and the header gives the mean's error as the largest.
+    problem = testing.random_problem(0, "homogeneous", sizes=SIZES)
+    mean, var = testing.exact_moments(problem)
+    rtol, atol = 1e-4, 1e-9  # the check's defaults
+    m, v = (0, 0, 0), (1, 2, 3)
+    mean_error, var_error = 10 * (atol + rtol * mean[m]), 100 * (atol + rtol * var[v])
+    assert var_error < mean_error  # a precondition of the test
+
+    def off(prior, observer_counts, mentor_counts, weights):
+        got_mean, got_var = mean.copy(), var.copy()
+        got_mean[m] += mean_error
+        got_var[v] += var_error
+        return got_mean, got_var
+
+    with pytest.raises(AssertionError) as error:
+        testing.check_posterior_moments(off, [problem])
+    lines = str(error.value).splitlines()
+    assert lines[0].endswith(
+        f", 2 entries off, the largest absolute error {mean_error:.2g}; "
+        "worst first by |got - expected| / tolerance:"
+    )
+    assert lines[1].startswith("  var[state 1, action 2, slot 3]: expected ")
+    assert lines[2].startswith("  mean[state 0, action 0, slot 0]: expected ")
+
+
 # ---------------------------------------------------------------- the docs example
+
+MY_POSTERIOR = '''"""One mentor's Eq. 3-4 in plain NumPy, as an outsider writes them (no code of the
+kit or of ppl_imitation.posterior)."""
+
+import jax
+import numpy as np
+from scipy.special import gammaln, logsumexp
+
+
+def weights(prior, observer_counts, mentor_counts, *, none_prior=None, action_prior=None):
+    alpha = prior + observer_counts  # [S, A, T]
+    if none_prior is not None:
+        alpha = np.concatenate([alpha, none_prior[:, None]], 1)
+    c, on = mentor_counts[:, None], alpha > 0
+    a = np.where(on, alpha, 1.0)
+    log_l = np.sum(np.where(on, gammaln(a + c) - gammaln(a), 0.0), -1)
+    log_l -= gammaln(alpha.sum(-1) + c.sum(-1)) - gammaln(alpha.sum(-1))
+    log_l = np.where(np.any((c > 0) & ~on, -1), -np.inf, log_l)
+    if action_prior is not None:
+        log_l = log_l + np.log(action_prior)
+    return np.exp(log_l - logsumexp(log_l, -1, keepdims=True))
+
+
+def _dirichlet_moments(concentration):
+    total = concentration.sum(-1, keepdims=True)
+    mean = concentration / total
+    return mean, mean * (1 - mean) / (total + 1)
+
+
+def moments(prior, observer_counts, mentor_counts, weights):
+    alpha = prior + observer_counts
+    w = weights[:, : alpha.shape[1], None]  # the ⊥ column gives no row the counts
+    m1, v1 = _dirichlet_moments(np.where(alpha > 0, alpha + mentor_counts[:, None], 0.0))
+    m0, v0 = _dirichlet_moments(alpha)
+    mean = w * m1 + (1 - w) * m0
+    return mean, w * v1 + (1 - w) * v0 + w * (1 - w) * (m1 - m0) ** 2
+
+
+def sample(key, prior, observer_counts, mentor_counts, weights, *, num_samples):
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(key)))
+    alpha = prior + observer_counts
+    draws = np.zeros((num_samples,) + alpha.shape)
+    for s, a in np.ndindex(alpha.shape[:2]):
+        if a == 0:  # one mentor action per state, shared by its rows
+            k = rng.choice(weights.shape[-1], num_samples, p=weights[s] / weights[s].sum())
+        on = alpha[s, a] > 0
+        if on.sum() == 1:
+            draws[:, s, a, on] = 1.0
+            continue
+        given = rng.dirichlet(alpha[s, a, on] + mentor_counts[s, on], num_samples)
+        alone = rng.dirichlet(alpha[s, a, on], num_samples)
+        draws[:, s, a, on] = np.where((k == a)[:, None], given, alone)
+    return draws
+'''
+
+
+def docs_test_file():
+    """The fenced python block after "This is the whole test file:" in docs/testing.md."""
+    text = (Path(__file__).parents[1] / "docs" / "testing.md").read_text()
+    found = re.search(r"This is the whole test file:\n\n```python\n(.*?)```", text, re.S)
+    assert found, "docs/testing.md: no python block after 'This is the whole test file:'"
+    return found.group(1)
+
+
+def test_the_docs_test_file_passes_a_numpy_one_mentor_implementation(tmp_path):
+    # The docs' file as a user runs it (pytest, from their folder), on the plain NumPy
+    # one-mentor functions above; the hypothesis examples are seeded.
+    (tmp_path / "my_posterior.py").write_text(MY_POSTERIOR)
+    (tmp_path / "test_my_posterior.py").write_text(docs_test_file())
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-W", "error"]
+    command += ["--hypothesis-seed=0", "test_my_posterior.py"]
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
+    assert "2 passed" in result.stdout
 
 
 @pytest.mark.slow
 def test_the_docs_example_passes_the_project_functions(monkeypatch):
     # docs/testing.md's pytest file, run on the project's functions as `my_posterior`.
-    text = (Path(__file__).parents[1] / "docs" / "testing.md").read_text()
-    code = text.split("```python\n", 1)[1].split("```", 1)[0]
     module = types.ModuleType("my_posterior")
     module.weights = posterior.mentor_action_posterior
     module.moments = posterior.posterior_moments
     module.sample = posterior.sample_dynamics
     monkeypatch.setitem(sys.modules, "my_posterior", module)
     namespace = {}
-    exec(code, namespace)
+    exec(docs_test_file(), namespace)
     tests = [f for name, f in namespace.items() if name.startswith("test_")]
     assert len(tests) == 2
     for test in tests:
