@@ -1,24 +1,28 @@
 """Drawing of grid domains: a text map (`render`, what `ppl-imitation render` prints) and
 matplotlib pictures (the notebooks' maps, values over a state's successor slots, policies,
-routes; `cell_map` and `plot_cell_map`, the per-cell maps `reproduce` writes).
+routes; `cell_map` and `plot_cell_map`, the per-cell maps `reproduce` writes). Text in the
+cells is sized to the cells (`cell_fontsize`) and coloured against them (`text_colour`).
 
 Pictures only: nothing here computes a posterior (that is `ppl_imitation.posterior`). Cells are
 `(x, y)` with `y = 0` the top row, as in `ppl_imitation.domains`; slot `j` of state `s` is the
 state `domain.succ[s, j]`. Actions N, E, S, W are `0, 1, 2, 3` (`domains.grid.MOVES`).
 """
 
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.patches import Rectangle
+from matplotlib.colors import ListedColormap, to_rgb
+from matplotlib.patches import Patch, Rectangle
 
 from ppl_imitation.domains import Domain
 from ppl_imitation.domains.grid import MOVES
 
 ACTIONS = "NESW"  # action indices 0..3 of the grid domains, as letters
 ARROWS = "^>v<"  # and as the arrows of `render`
+WALL_COLOUR = "0.45"  # the walls of `plot_cell_map`
 
 
 # ---------------------------------------------------------------- text
@@ -90,6 +94,30 @@ def slot_label(domain, s, j):
     return f"({x},{y}){flags}"
 
 
+def text_colour(background) -> str:
+    """`'white'` or `'black'`, whichever contrasts more with the colour `background` (any
+    matplotlib colour): by its relative luminance (WCAG 2), light text on dark, dark on light."""
+    rgb = np.array(to_rgb(background))
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    luminance = float(linear @ [0.2126, 0.7152, 0.0722])
+    # Contrast ratios (L1 + 0.05) / (L2 + 0.05) with white (L = 1) and black (L = 0).
+    return "white" if 1.05 / (luminance + 0.05) > (luminance + 0.05) / 0.05 else "black"
+
+
+def cell_fontsize(ax, chars: int, fill: float = 0.7) -> float:
+    """A font size (points) at which a label of `chars` characters spans about `fill` of the
+    width of one cell of `ax` (a cell: one data unit, square, at the axes' present size) and
+    at most a third of its height: labels that grow with the cells instead of a fixed size."""
+    fig = ax.figure
+    box = ax.get_position()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    cell = 72 * min(
+        box.width * fig.get_figwidth() / abs(x1 - x0),
+        box.height * fig.get_figheight() / abs(y1 - y0),
+    )
+    return min(fill * cell / (0.62 * max(chars, 1)), cell / 3)  # a digit is about 0.62 em wide
+
+
 def draw_map(ax, domain, title=None, crop=None):
     """The map of a grid domain: walls dark, named cells (start, goal, flags) in blue.
 
@@ -98,10 +126,6 @@ def draw_map(ax, domain, title=None, crop=None):
     """
     grid = domain.grid
     ax.imshow(grid.walls, cmap="Greys", vmin=0, vmax=1.3)
-    for name, (x, y) in grid.marks.items():
-        ax.text(
-            x, y - 0.32, name, ha="center", va="center", fontsize=7, color="tab:blue", clip_on=True
-        )
     ax.set_xticks(np.arange(grid.width))
     ax.set_yticks(np.arange(grid.height))
     ax.set_xticks(np.arange(grid.width + 1) - 0.5, minor=True)
@@ -111,6 +135,9 @@ def draw_map(ax, domain, title=None, crop=None):
     if crop is not None:
         ax.set_xlim(crop[0] - 0.5, crop[1] + 0.5)
         ax.set_ylim(crop[3] + 0.5, crop[2] - 0.5)
+    mark = dict(ha="center", va="center", fontsize=cell_fontsize(ax, 3, fill=0.6), clip_on=True)
+    for name, (x, y) in grid.marks.items():
+        ax.text(x, y - 0.32, name, color="tab:blue", **mark)
     if title:
         ax.set_title(title, fontsize=9)
 
@@ -122,15 +149,18 @@ def paint_slots(ax, domain, s, row, fmt="{:.2f}", vmax=1.0, cmap="Oranges"):
     """
     grid = domain.grid
     colours = plt.get_cmap(cmap)
-    for j in supported_slots(domain, s):
+    slots = supported_slots(domain, s)
+    size = cell_fontsize(ax, max(len(fmt.format(row[j])) for j in slots))
+    for j in slots:
         x, y = grid.cell[domain.succ[s, j]]
         shade = colours(min(float(row[j]) / vmax, 1.0))
         ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, color=shade, alpha=0.8))
-        ax.text(x, y + 0.12, fmt.format(row[j]), ha="center", va="center", fontsize=7)
+        text = dict(ha="center", va="center", fontsize=size, color=text_colour(shade))
+        ax.text(x, y + 0.12, fmt.format(row[j]), **text)
         label = slot_label(domain, s, j)
         if "+" in label:
             flag = label.split(")", 1)[1]
-            ax.text(x, y + 0.36, flag, ha="center", fontsize=6, color="tab:red")
+            ax.text(x, y + 0.36, flag, ha="center", fontsize=0.8 * size, color="tab:red")
     x, y = grid.cell[s]
     ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor="black", linewidth=2))
 
@@ -223,12 +253,11 @@ def paint_cells(
     picture[y, x] = np.asarray(values)[np.asarray(states)]
     image = ax.imshow(picture, cmap=cmap, vmin=vmin, vmax=vmax, norm=norm)
     if fmt is not None:
-        for xi, yi in zip(x, y, strict=True):
-            red, green, blue, _ = image.cmap(image.norm(picture[yi, xi]))
-            dark = 0.299 * red + 0.587 * green + 0.114 * blue < 0.5  # white text on dark cells
-            colour = "white" if dark else "black"
-            label = fmt.format(picture[yi, xi])
-            ax.text(xi, yi, label, ha="center", va="center", fontsize=6, color=colour)
+        labels = [fmt.format(picture[yi, xi]) for xi, yi in zip(x, y, strict=True)]
+        size = cell_fontsize(ax, max(map(len, labels)))
+        for xi, yi, label in zip(x, y, labels, strict=True):
+            colour = text_colour(image.cmap(image.norm(picture[yi, xi])))
+            ax.text(xi, yi, label, ha="center", va="center", fontsize=size, color=colour)
     return image
 
 
@@ -248,24 +277,44 @@ def cell_map(domain: Domain, per_state: np.ndarray, weight: np.ndarray) -> np.nd
 
 
 def plot_cell_map(
-    domain: Domain, values: np.ndarray, path: str | Path | None = None, *, title: str, label: str
+    domain: Domain,
+    values: np.ndarray,
+    path: str | Path | None = None,
+    *,
+    title: str,
+    label: str,
+    blank: str = "no visits",
 ):
     """Heat map of `values [height, width]` (from `cell_map`) with walls and marks drawn.
 
+    A legend tells the walls (grey) from the blank cells, where `values` is NaN (white; `blank`
+    says why: for `cell_map`, the cells whose weights sum to 0). Marks (`S`, `G`, `F1`..) are
+    written light on dark cells and dark on light ones (`text_colour`).
     Returns the matplotlib Figure; saved as PNG when `path` is given.
     """
     grid = domain.grid
     fig, ax = plt.subplots(
-        figsize=(1.0 * grid.width + 1.5, 1.0 * grid.height), layout="constrained"
+        figsize=(1.0 * grid.width + 1.5, 1.0 * grid.height + 0.8), layout="constrained"
     )
     image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0)
-    ax.imshow(np.where(grid.walls, 1.0, np.nan), cmap="Greys", vmin=0.0, vmax=1.5)
+    walls = np.where(grid.walls, 1.0, np.nan)
+    ax.imshow(walls, cmap=ListedColormap([WALL_COLOUR]), vmin=0.0, vmax=1.0)
     for name, (x, y) in grid.marks.items():
-        ax.text(x, y, name, ha="center", va="center", color="red", fontsize=9, weight="bold")
+        value = values[y, x]
+        background = "white" if np.isnan(value) else image.cmap(image.norm(value))
+        colour = text_colour(background)
+        ax.text(x, y, name, ha="center", va="center", color=colour, fontsize=9, weight="bold")
     ax.set_xticks(range(grid.width))
     ax.set_yticks(range(grid.height))
-    ax.set_title(title, fontsize="small")
+    ax.set_xlabel("x (column)")
+    ax.set_ylabel("y (row, 0 at the top)")
+    ax.set_title(textwrap.fill(title, int(12 * fig.get_figwidth())), fontsize="small")
     fig.colorbar(image, ax=ax, label=label)
+    key = [
+        Patch(facecolor=WALL_COLOUR, edgecolor="0.3", label="wall"),
+        Patch(facecolor="white", edgecolor="0.3", label=blank),
+    ]
+    fig.legend(handles=key, loc="outside lower center", ncols=2, fontsize="small")
     if path is not None:
         fig.savefig(path, dpi=120)
         plt.close(fig)
