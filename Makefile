@@ -1,5 +1,12 @@
 # Two commands for a fresh machine: `make main` (the main job) and `make test`.
-PYTHON ?= $(shell test -x /root/.pyenv/versions/3.12.1/bin/python3.12 && echo /root/.pyenv/versions/3.12.1/bin/python3.12 || command -v python3.12)
+# The Python that makes the venv: the first of PYTHON_TRIED that is 3.12 or newer (pyproject's
+# requires-python), 3.12 (the tested one) first; or PYTHON=/path/to/python on the command line.
+PYENV_PYTHONS = $(sort $(wildcard $(HOME)/.pyenv/versions/$(1)*/bin/python3))
+PYTHON_TRIED := python3.12 $(call PYENV_PYTHONS,3.12) python3.13 python3.14 python3 \
+	$(call PYENV_PYTHONS,3.1[3-9])
+PYTHON ?= $(shell for p in $(PYTHON_TRIED); do \
+	v=$$($$p -c 'import sys; print(sys.executable if sys.version_info >= (3, 12) else "")' \
+	2>/dev/null) && test -n "$$v" && echo "$$v" && break; done)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
@@ -8,7 +15,9 @@ LAB_STAMP := $(VENV)/.installed-lab
 .PHONY: main test test-slow validate benchmark venv docs lab strip
 
 $(STAMP): pyproject.toml
-	@test -n "$(PYTHON)" || { echo "error: Python 3.12 not found (looked for /root/.pyenv/versions/3.12.1/bin/python3.12 and python3.12 on PATH)"; exit 1; }
+	@test -n "$(PYTHON)" || { echo "error: no Python 3.12 or newer found (tried python3.12, \
+	python3.13, python3.14 and python3 on PATH, and $(HOME)/.pyenv/versions/3.1[2-9]*/bin/python3); \
+	install one, or name it: make PYTHON=/path/to/python3.12"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
