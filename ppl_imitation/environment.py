@@ -14,6 +14,17 @@ The task is continuing (docs/domains.md): acting in a reset state moves to `star
 the dynamics, so `done` is always False and `info["valid"]` is False for that step (a move
 back to the start is not a transition of the domain's model). Episodes end only by a time
 limit the caller imposes.
+
+`step` and `transition` do not check their arguments (the harness runs `transition` in its
+`lax.scan` at no extra cost): an action outside `[0, A)` indexes as JAX does, clamped (`5` on
+FlagWorld's 4 actions steps as action 3) or counted from the end (`-1` as action 3).
+`Environment` is the same environment as an object, gymnax's interface (`default_params`,
+`num_actions`, `action_space`, `observation_space`, `reset`, `step`), whose `step` checks the
+action and the state: eagerly it raises `ValueError`, under `jax.jit` it adds
+`checkify.check`s, raised as `ValueError` by `raising` (`posterior.raising`):
+
+    env = Environment("flagworld")
+    step = raising(jax.jit(env.step))                   # ValueError for action 5 or -1
 """
 
 from typing import NamedTuple
@@ -21,8 +32,22 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import checkify
 
-from ppl_imitation.domains import Domain
+from ppl_imitation.domains import Domain, make_domain
+from ppl_imitation.posterior import raising
+
+__all__ = [
+    "Discrete",
+    "EnvParams",
+    "EnvState",
+    "Environment",
+    "make_params",
+    "raising",
+    "reset",
+    "step",
+    "transition",
+]
 
 
 class EnvParams(NamedTuple):
@@ -87,5 +112,121 @@ def transition(u: jax.Array, state: EnvState, action: jax.Array, params: EnvPara
 
 
 def step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams):
-    """One step with a fresh draw `u = uniform(key, [])`: see `transition` for the returns."""
+    """One step with a fresh draw `u = uniform(key, [])`: see `transition` for the returns.
+
+    Unchecked, as `transition`: `Environment.step` is the checked step.
+    """
     return transition(jax.random.uniform(key, (), params.cdf.dtype), state, action, params)
+
+
+class Discrete(NamedTuple):
+    """gymnax's discrete space `{0, ..., n - 1}`, sampled with a JAX key (so under `jax.jit`
+    and `jax.vmap`, which `gymnasium.spaces.Discrete`'s NumPy generator is not).
+
+    Fields: n: int, the number of elements.
+    """
+
+    n: int
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return ()
+
+    @property
+    def dtype(self):
+        return jnp.int32
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        """One element, int32 [], uniformly."""
+        return jax.random.randint(key, (), 0, self.n, jnp.int32)
+
+    def contains(self, x) -> jax.Array:
+        """bool []: whether `x` is an integer in `[0, n)` (False for other dtypes)."""
+        x = jnp.asarray(x)
+        if not jnp.issubdtype(x.dtype, jnp.integer):
+            return jnp.zeros((), bool)
+        return (x >= 0) & (x < self.n)
+
+
+def _check(name: str, x: jax.Array, n: int) -> None:
+    """Check that `x` is a scalar integer in `[0, n)`: the dtype and shape now (`ValueError`),
+    the value now when concrete (`ValueError`), else by `checkify.check` (for `raising`)."""
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.integer) or x.shape != ():
+        raise ValueError(f"step: {name} must be a scalar integer, got {x.dtype}{list(x.shape)}")
+    message = f"step: {name} must be in [0, {n}), got {{}}"
+    if isinstance(x, jax.core.Tracer):
+        checkify.check((x >= 0) & (x < n), message, x)
+    elif not 0 <= int(x) < n:
+        raise ValueError(message.format(int(x)))
+
+
+class Environment:
+    """A domain as a gymnax-style environment: methods over the module's functions.
+
+    Args:
+        domain: a `Domain`, or a name of `domains.DOMAIN_NAMES`.
+        **domain_params: with a name, the domain's parameters (`domains.make_domain`).
+
+    `params` of every method defaults to `default_params`, `make_params(domain)`. `step`
+    checks that `action` is an integer in `[0, num_actions)` and `state.s` one in `[0, S)`:
+    on concrete arguments it raises `ValueError`; traced (`jax.jit`, `jax.vmap`, `lax.scan`)
+    it adds `checkify.check`s, so wrap the outermost function in `raising` (or
+    `checkify.checkify`), as with `posterior.checked`; without it JAX refuses to stage the
+    checks. `done` is always False (a continuing task), so there is no automatic reset.
+
+    >>> env = Environment("flagworld")
+    >>> env.num_actions, env.observation_space(env.default_params).n
+    (4, 264)
+    >>> obs, state = env.reset(jax.random.key(0))
+    >>> step = raising(jax.jit(env.step))
+    >>> obs, state, reward, done, info = step(jax.random.key(1), state, 1)
+    >>> step(jax.random.key(1), state, 5)
+    Traceback (most recent call last):
+    ValueError: step: action must be in [0, 4), got 5
+    """
+
+    def __init__(self, domain: Domain | str, **domain_params):
+        if isinstance(domain, str):
+            domain = make_domain(domain, **domain_params)
+        elif domain_params:
+            raise ValueError(f"domain_params: only with a domain name, got {domain_params}")
+        self.domain = domain
+        self._default_params = make_params(domain)
+
+    def __repr__(self) -> str:
+        return f"Environment({self.domain.name!r})"
+
+    @property
+    def name(self) -> str:
+        """The domain's name."""
+        return self.domain.name
+
+    @property
+    def default_params(self) -> EnvParams:
+        """The domain's true dynamics, `make_params(domain)`."""
+        return self._default_params
+
+    @property
+    def num_actions(self) -> int:
+        """A, the number of actions."""
+        return self.domain.probs.shape[1]
+
+    def action_space(self, params: EnvParams | None = None) -> Discrete:
+        """`Discrete(A)`."""
+        return Discrete((self.default_params if params is None else params).cdf.shape[1])
+
+    def observation_space(self, params: EnvParams | None = None) -> Discrete:
+        """`Discrete(S)`: observations are state indices."""
+        return Discrete((self.default_params if params is None else params).succ.shape[0])
+
+    def reset(self, key: jax.Array, params: EnvParams | None = None):
+        """`(obs, state)` at the start state: the module's `reset`."""
+        return reset(key, self.default_params if params is None else params)
+
+    def step(self, key: jax.Array, state: EnvState, action, params: EnvParams | None = None):
+        """The module's `step`, with the checks of the class docstring."""
+        params = self.default_params if params is None else params
+        _check("action", action, params.cdf.shape[1])
+        _check("state.s", state.s, params.succ.shape[0])
+        return step(key, state, action, params)

@@ -1,6 +1,8 @@
 """The Gymnasium environments: the API checker, the harness's trajectories, the Oracle's figures."""
 
+import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -10,9 +12,11 @@ import jax
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scipy import stats
 
 import ppl_imitation.gym
 from ppl_imitation import agents, domains, environment, harness, planning
+from ppl_imitation.agents import base
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs" / "environments.md"
@@ -33,6 +37,147 @@ def test_import_registers_every_domain_without_importing_jax():
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
     )
     assert sorted(out.stdout.split()) == sorted(map(env_id, domains.DOMAIN_NAMES))
+
+
+def test_the_environment_runs_without_jax():
+    code = (
+        "import sys, gymnasium, ppl_imitation\n"
+        "env = gymnasium.make('ppl_imitation/flagworld-v0', mentor=True)\n"
+        "env.reset(seed=0)\n"
+        "for a in range(8):\n"
+        "    env.step(a % 4)\n"
+        "assert 'jax' not in sys.modules, 'jax was imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
+
+
+ASYNC = """
+import gymnasium, numpy as np
+import ppl_imitation
+envs = gymnasium.make_vec(
+    "ppl_imitation/chain-v0", num_envs=2, vectorization_mode="async", mentor=True
+)
+obs, info = envs.reset(seed=0)
+assert obs.tolist() == [0, 0] and info["mentor_s"].tolist() == [[0], [0]], (obs, info)
+for _ in range(5):
+    obs, reward, terminated, truncated, info = envs.step(np.array([0, 1]))
+assert obs.shape == reward.shape == (2,) and info["mentor_t"].shape == (2, 1), info
+assert not terminated.any() and not truncated.any()
+envs.close()
+print("ok")
+"""
+
+
+def test_async_vector_envs_work_with_the_default_start_method():
+    # The default start method (fork on Linux before Python 3.14): JAX deadlocks in a forked
+    # child once the parent has run it, so this hung when the environment stepped in JAX.
+    process = subprocess.Popen(
+        [sys.executable, "-c", ASYNC],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        out, err = process.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)  # the script and its workers: its own session
+        process.communicate()
+        pytest.fail("make_vec(..., vectorization_mode='async') hung for 120 s")
+    assert process.returncode == 0 and out.split() == ["ok"], err
+
+
+def test_reset_info_holds_the_mentors_start_states():
+    mentors = ("flagworld", "flagworld-moved-goal")
+    env = gymnasium.make(env_id("flagworld"), mentor=mentors)
+    _, info = env.reset(seed=0)
+    starts = [domains.make_domain(name).start for name in mentors]
+    assert list(info) == ["mentor_s"]
+    np.testing.assert_array_equal(info["mentor_s"], starts)
+    np.testing.assert_array_equal(env.step(0)[-1]["mentor_s"], starts)
+    assert gymnasium.make(env_id("flagworld")).reset(seed=0)[1] == {}
+
+
+@pytest.mark.parametrize("name", domains.DOMAIN_NAMES)
+def test_the_mentors_choose_among_the_oracles_actions(name):
+    # The JAX Oracle (`agents.Oracle`, as the harness runs it) picks uniformly among the
+    # actions within TIE_RTOL of its best Q value; the NumPy mentor among `oracle_actions`.
+    domain = domains.make_domain(name)
+    knowledge = agents.make_knowledge(domain)
+    q = np.asarray(agents.make_agent("Oracle", domain).init(jax.random.key(0), knowledge).q)
+    best = q.max(axis=1, keepdims=True)
+    assert ppl_imitation.gym.TIE_RTOL == base.TIE_RTOL
+    np.testing.assert_array_equal(
+        ppl_imitation.gym.oracle_actions(domain), q >= best - base.TIE_RTOL * np.abs(best)
+    )
+
+
+def _chi_square_rows(counts: np.ndarray, probs: np.ndarray) -> tuple[float, int]:
+    """Pearson's statistic and its degrees of freedom over the rows [..., T] of `counts`.
+
+    No draw may land where `probs` is 0. In each row, the possible cells expected to hold
+    fewer than 5 draws are pooled into one bin, itself joined to the row's smallest other bin
+    when the pool expects fewer than 5; rows without a cell expecting 5 are left out.
+    """
+    assert counts[probs == 0].sum() == 0
+    counts, probs = counts.reshape(-1, counts.shape[-1]), probs.reshape(-1, probs.shape[-1])
+    statistic, dof = 0.0, 0
+    for observed, p in zip(counts, probs, strict=True):
+        expected = observed.sum() * p
+        big = expected >= 5
+        if not big.any():
+            continue
+        bins_observed, bins_expected = list(observed[big]), list(expected[big])
+        small = (p > 0) & ~big
+        if small.any():
+            pool_observed, pool_expected = observed[small].sum(), expected[small].sum()
+            if pool_expected >= 5:
+                bins_observed.append(pool_observed)
+                bins_expected.append(pool_expected)
+            else:
+                smallest = int(np.argmin(bins_expected))
+                bins_observed[smallest] += pool_observed
+                bins_expected[smallest] += pool_expected
+        bins_observed, bins_expected = np.array(bins_observed), np.array(bins_expected)
+        statistic += ((bins_observed - bins_expected) ** 2 / bins_expected).sum()
+        dof += len(bins_expected) - 1
+    return statistic, dof
+
+
+@pytest.mark.parametrize("name", ["flagworld", "tutoring"])
+def test_transitions_are_drawn_with_the_true_probabilities(name):
+    # Random actions for 30,000 steps; the learner's slots against `domain.probs`, the
+    # mentor's against the Oracle's: the mean of its domain's rows over its tied best actions
+    # (the JAX Oracle's Q values, as in the harness; Tutoring's mentor meets ties that lead
+    # apart in thousands of steps).
+    env = gymnasium.make(env_id(name), mentor=True)
+    domain, (mentor,) = env.unwrapped.domain, env.unwrapped.mentor_domains
+    q = agents.make_agent("Oracle", mentor).init(jax.random.key(0), agents.make_knowledge(mentor))
+    q = np.asarray(q.q)
+    best = q.max(axis=1, keepdims=True)
+    tied = q >= best - base.TIE_RTOL * np.abs(best)  # [S, A]
+    mentor_probs = np.einsum("sa,sat->st", tied / tied.sum(axis=1, keepdims=True), mentor.probs)
+    np.testing.assert_array_equal(mentor.succ, domain.succ)  # slots of the mentor = learner's
+    num_states, num_actions, num_slots = domain.probs.shape
+    own = np.zeros(domain.probs.shape)
+    seen = np.zeros((num_states, num_slots))
+    rng = np.random.default_rng(1)
+    s, _ = env.reset(seed=2)
+    for a in rng.integers(num_actions, size=30_000):
+        t, _, _, _, info = env.step(int(a))
+        own[s, a, info["slot"]] += 1
+        assert t == domain.succ[s, info["slot"]]
+        m_s, m_slot = info["mentor_s"][0], info["mentor_slot"][0]
+        if info["mentor_valid"][0]:
+            seen[m_s, m_slot] += 1
+        s = t
+    for counts, probs in ((own, domain.probs), (seen, mentor_probs)):
+        statistic, dof = _chi_square_rows(counts, probs)
+        print(name, statistic, dof)
+        assert dof >= 50
+        # Fails by chance with p = 1e-4.
+        assert statistic < stats.chi2.ppf(1 - 1e-4, dof), (statistic, dof)
 
 
 @pytest.mark.parametrize("mentor", [False, True])
@@ -190,7 +335,14 @@ def test_oracle_long_run_reward_matches_the_exact_figure(name):
 @pytest.mark.parametrize(
     "index", [pytest.param(0, marks=pytest.mark.slow), *range(1, len(DOC_EXAMPLES))]
 )
-def test_the_examples_of_the_docs_run(index, capsys):
-    assert len(DOC_EXAMPLES) == 3  # the agent (slow: two runs of 3,000 steps), keys, the API
-    exec(compile(DOC_EXAMPLES[index], f"{DOCS}, example {index}", "exec"), {"__name__": "doc"})
-    assert capsys.readouterr().out
+def test_the_examples_of_the_docs_run(index):
+    # Each in a fresh Python, as a user runs it (the async example forks its workers).
+    assert len(DOC_EXAMPLES) == 4  # the agent (slow: two runs of 3,000 steps), async, keys, API
+    out = subprocess.run(
+        [sys.executable, "-c", DOC_EXAMPLES[index]],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0 and out.stdout, f"example {index} of {DOCS}:\n{out.stderr}"

@@ -7,7 +7,7 @@ every reconstructed value is a keyword parameter with the documented value as de
 import inspect
 from collections.abc import Callable
 
-from ppl_imitation.domains.base import Domain, GridLayout, dense_transitions
+from ppl_imitation.domains.base import Domain, GridLayout, check_mentor, dense_transitions
 from ppl_imitation.domains.chain import make_chain
 from ppl_imitation.domains.flagworld import (
     make_flagworld,
@@ -22,6 +22,7 @@ __all__ = [
     "DOMAIN_NAMES",
     "Domain",
     "GridLayout",
+    "check_mentor",
     "dense_transitions",
     "make_domain",
     "mentor_domain",

@@ -145,3 +145,20 @@ def dense_transitions(domain: Domain) -> np.ndarray:
     a = np.arange(num_actions)[None, :, None]
     np.add.at(dense, (s, a, domain.succ[:, None, :]), domain.probs)
     return dense
+
+
+def check_mentor(learner: Domain, mentor: Domain) -> None:
+    """Raise `ValueError` unless `mentor` can be watched from `learner`: the same states, and
+    every successor the mentor can reach from a state where its transitions count (not a
+    reset state of either domain) a successor slot of the learner's row there."""
+    if mentor.succ.shape[0] != learner.succ.shape[0]:
+        raise ValueError(f"mentor domain {mentor.name!r} does not share the learner's states")
+    reachable = (mentor.probs.max(axis=1) > 0) & ~(mentor.reset | learner.reset)[:, None]
+    in_row = (mentor.succ[:, :, None] == learner.succ[:, None, :]).any(axis=-1)  # [S, T_m]
+    missing = np.argwhere(reachable & ~in_row)
+    if len(missing):
+        s, j = missing[0]
+        raise ValueError(
+            f"mentor domain {mentor.name!r}: its successor {mentor.succ[s, j]} of state {s} is "
+            f"not a successor slot of the learner's domain {learner.name!r} there"
+        )
