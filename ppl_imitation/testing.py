@@ -652,12 +652,14 @@ def _report(name, problems, failures):
     worst = max(failures, key=lambda f: f.badness).problem
     problem = problems[worst]
     mine = sorted((f for f in failures if f.problem == worst), key=lambda f: -f.badness)
-    errors = [f.error for f in mine if np.isfinite(f.error)]
-    largest = f", the largest absolute error {max(errors):.2g}" if errors else ""
+    summary = "1 failure"
+    if len(mine) > 1:
+        errors = [f.error for f in mine if np.isfinite(f.error)]
+        largest = f", the largest absolute error {max(errors):.2g}" if errors else ""
+        summary = f"{len(mine)} entries off{largest}; worst first by |got - expected| / tolerance"
     lines = [
         f"{name}: {len(failed)} of {len(problems)} problems fail; problem {worst} "
-        f"({_describe(problem)}), {len(mine)} {'entry' if len(mine) == 1 else 'entries'} off"
-        f"{largest}; worst first by |got - expected| / tolerance:",
+        f"({_describe(problem)}), {summary}:",
         *(f"  {f.line}" for f in mine[:MAX_SHOWN]),
     ]
     if len(mine) > MAX_SHOWN:
