@@ -5,12 +5,14 @@ Every failure a user can cause (bad names or values, paths that cannot be read o
 damaged result files, a run that will not fit in memory) prints one line
 (`ppl-imitation: error: ...`) and exits with status 2. Ctrl-C stops within a second or two
 (the work runs in a worker thread that checks for a stop between chunks), prints one line
-saying what was kept, and exits with status 130.
+saying what was kept, and exits with status 130; SIGTERM (what batch schedulers send) does
+the same with status 143.
 """
 
 import argparse
 import json
 import os
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -26,6 +28,19 @@ from ppl_imitation.experiments import (
 )
 
 GRACE_S = 1.5  # how long Ctrl-C waits for the worker to stop cleanly before leaving
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread and handled as Ctrl-C is (exit status 143)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
+def _exit_status(interrupt: KeyboardInterrupt) -> int:
+    """128 + the signal's number, as a shell reports a process ended by it."""
+    return 128 + (signal.SIGTERM if isinstance(interrupt, _Terminated) else signal.SIGINT)
 
 
 def _positive(text: str) -> int:
@@ -72,7 +87,9 @@ def _parser() -> argparse.ArgumentParser:
         "--agents", nargs="+", help="agents to run (default: the experiment's; any of `list`)"
     )
     rep.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    rep.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    rep.add_argument(
+        "--out", type=Path, default=Path("results"), help="output folder (default results)"
+    )
     rep.add_argument("--testing", action="store_true", help="use the tiny testing preset")
     rep.add_argument(
         "--setting",
@@ -96,11 +113,16 @@ def _parser() -> argparse.ArgumentParser:
         "tune",
         help="tune ε of the ε-greedy agents (docs/protocol.md); writes a file, changes nothing",
     )
-    tune.add_argument("experiment")
+    tune.add_argument("experiment", help="experiment id (see `ppl-imitation list`)")
     tune.add_argument("--runs", type=_positive, default=10, help="tuning runs (default 10)")
     tune.add_argument("--steps", type=_positive, help="steps per run (default: the horizon)")
     tune.add_argument("--agents", nargs="+", help="agents to tune (default: the ε-greedy ones)")
-    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="base seed (default 0); tuning runs use their own keys, disjoint from reproduce's",
+    )
     tune.add_argument(
         "--grid",
         type=float,
@@ -127,6 +149,11 @@ def _parser() -> argparse.ArgumentParser:
     use.add_argument(
         "--setting", help="copy into the table of this setting (epsilon-from-0) instead"
     )
+    use.add_argument(
+        "--force",
+        action="store_true",
+        help="adopt a tuning of the testing preset (`tune --testing`) too",
+    )
 
     for command in (rep, tune):
         command.add_argument(
@@ -138,7 +165,9 @@ def _parser() -> argparse.ArgumentParser:
         "write all outputs",
     )
     merge.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
-    merge.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    merge.add_argument(
+        "--out", type=Path, default=Path("results"), help="output folder (default results)"
+    )
     merge.add_argument(
         "--agents", nargs="+", help="agents to keep, in this order (default: all, experiment order)"
     )
@@ -155,7 +184,9 @@ def _parser() -> argparse.ArgumentParser:
         "findings", help="the paper's findings against results.nc files: verdicts, CSV"
     )
     find.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
-    find.add_argument("--csv", type=Path, default=Path("results/findings.csv"), help="CSV to write")
+    find.add_argument(
+        "--csv", type=Path, metavar="PATH", help="also write the verdicts as CSV to PATH"
+    )
 
     sens = sub.add_parser(
         "sensitivity",
@@ -165,11 +196,11 @@ def _parser() -> argparse.ArgumentParser:
         "results", nargs="+", type=Path, help="results.nc of the defaults and of settings"
     )
     sens.add_argument(
-        "--csv", type=Path, default=Path("results/sensitivity.csv"), help="CSV to write"
+        "--csv", type=Path, metavar="PATH", help="also write the table as CSV to PATH"
     )
 
     ren = sub.add_parser("render", help="print a text map of a grid domain")
-    ren.add_argument("domain")
+    ren.add_argument("domain", help="a grid domain (see `ppl-imitation list`)")
     return parser
 
 
@@ -181,28 +212,37 @@ def _grid_domains() -> list[str]:
 
 
 def _list() -> None:
+    """Experiments, agents, ε and settings, in columns as wide as their longest entry."""
     from ppl_imitation import agents
 
+    width = max(map(len, [*EXPERIMENTS, *experiments.SETTINGS]))  # the first column
+    domain_width = max(len(e.domain) for e in EXPERIMENTS.values())
     print("experiments (ppl-imitation reproduce NAME):")
     for e in EXPERIMENTS.values():
         print(
-            f"  {e.name:<22} domain {e.domain:<22} default {e.default.runs} runs x "
-            f"{e.default.steps} steps; testing {e.testing.runs} x {e.testing.steps}"
+            f"  {e.name:<{width}}  domain {e.domain:<{domain_width}}  default {e.default.runs} "
+            f"runs x {e.default.steps} steps; testing {e.testing.runs} x {e.testing.steps}"
         )
-        print(f"  {'':<22} paper: {e.finding}")
+        print(f"  {'':<{width}}  paper: {e.finding}")
     print("agents:")
+    agent_width = max(map(len, agents.AGENT_NAMES))
     for name in agents.AGENT_NAMES:
-        print(f"  {name:<8} {agents.describe_agent(name)}")
+        print(f"  {name:<{agent_width}}  {agents.describe_agent(name)}")
     tuned = tuned_epsilons()
     print(f"ε of the ε-greedy agents (tuned by `ppl-imitation tune`; else {DEFAULT_EPSILON}):")
     for e in EXPERIMENTS.values():
-        shown = {n: agent_settings(e, n)["epsilon"] for n in e.agents if n in EPSILON_GREEDY_AGENTS}
-        status = "tuned" if e.name in tuned else "default, not tuned"
-        print(f"  {e.name:<22} " + ", ".join(f"{n}={v}" for n, v in shown.items()) + f" ({status})")
+        shown = [
+            f"{n}={agent_settings(e, n)['epsilon']}" for n in e.agents if n in EPSILON_GREEDY_AGENTS
+        ]
+        status = "(tuned)" if e.name in tuned else "(default, not tuned)"
+        print(f"  {e.name:<{width}}  " + ", ".join(shown) + (" " if shown else "") + status)
     print("settings (ppl-imitation reproduce EXPERIMENT --setting NAME; the sensitivity table):")
     for setting in experiments.SETTINGS.values():
-        print(f"  {setting.name:<22} {setting.choice}")
-        print(f"  {'':<22} agents {', '.join(setting.agents)} on {', '.join(setting.experiments)}")
+        print(f"  {setting.name:<{width}}  {setting.choice}")
+        print(
+            f"  {'':<{width}}  agents {', '.join(setting.agents)} on "
+            + ", ".join(setting.experiments)
+        )
     print("grid domains (ppl-imitation render NAME): " + ", ".join(_grid_domains()))
 
 
@@ -233,6 +273,21 @@ def _merge(args: argparse.Namespace, progress) -> None:
         print(f"{what}: {path}")
 
 
+def _csv_path(path: Path | None) -> Path | None:
+    """`--csv PATH`, checked before any work: PATH is not a folder, and its folder exists (or
+    is made) and can be written. ValueError naming PATH."""
+    from ppl_imitation import outputs
+
+    if path is not None:
+        if path.is_dir():
+            raise ValueError(f"csv: {str(path)!r} is a folder")
+        try:
+            outputs.prepare_folder(path.parent)
+        except ValueError as error:
+            raise ValueError(f"csv: {str(path)!r}: {str(error).removeprefix('out: ')}") from None
+    return path
+
+
 def _run(args: argparse.Namespace, progress) -> None:
     from ppl_imitation import outputs, reproduce, results, tuning
 
@@ -253,27 +308,37 @@ def _run(args: argparse.Namespace, progress) -> None:
             grid = experiments.EPSILON_GRID_FROM_0
         else:
             table, grid = experiments.TUNED_EPSILONS_PATH, experiments.EPSILON_GRID
-        record = tuning.install_tuned_epsilons(args.file, table, grid)
+        record = tuning.install_tuned_epsilons(args.file, table, grid, force=args.force)
+        if record.get("testing"):
+            print(
+                f"ppl-imitation: warning: {str(args.file)!r} is a tuning of the testing preset "
+                "(`tune --testing`), adopted because of --force",
+                file=sys.stderr,
+            )
         print(f"{table}: now uses {record['epsilons']}")
     elif args.command == "findings":
         from ppl_imitation import findings
 
+        csv_path = _csv_path(args.csv)
         verdicts = [v for path in args.results for v in findings.evaluate_all(results.load(path))]
         if not verdicts:
             raise ValueError("results: no paper findings for these experiments")
         print(findings.format_table(verdicts))
-        findings.write_csv([v._asdict() for v in verdicts], args.csv)
-        print(f"csv: {args.csv}")
+        if csv_path:
+            findings.write_csv([v._asdict() for v in verdicts], csv_path)
+            print(f"csv: {csv_path}")
     elif args.command == "sensitivity":
         from ppl_imitation import findings
 
+        csv_path = _csv_path(args.csv)
         names, rows = findings.sensitivity([results.load(path) for path in args.results])
         if not rows:
             raise ValueError("results: none of the defaults' results of a paper experiment")
         print(findings.format_sensitivity(names, rows))
-        records = findings.sensitivity_records(names, rows)
-        findings.write_csv(records, args.csv, findings.SENSITIVITY_COLUMNS)
-        print(f"csv: {args.csv}")
+        if csv_path:
+            records = findings.sensitivity_records(names, rows)
+            findings.write_csv(records, csv_path, findings.SENSITIVITY_COLUMNS)
+            print(f"csv: {csv_path}")
     else:
         experiment = get_experiment(args.experiment)
         if getattr(args, "setting", None):
@@ -310,6 +375,7 @@ def _run(args: argparse.Namespace, progress) -> None:
         else:
             runs = preset.runs if args.testing else args.runs
             agent_names = tuning.tune_agents(experiment, args.agents and tuple(args.agents))
+            grid = tuning.check_grid(args.grid)  # every argument checked before the folder
             folder = outputs.prepare_folder(Path(args.out) / experiment.name)
             chosen = tuning.tune(
                 experiment,
@@ -317,12 +383,18 @@ def _run(args: argparse.Namespace, progress) -> None:
                 steps=steps,
                 agent_names=agent_names,
                 seed=args.seed,
-                grid=args.grid,
+                grid=grid,
                 shard=not args.no_shard,
                 progress=progress,
             )
             record = tuning.tuning_record(
-                experiment, chosen, runs=runs, steps=steps, seed=args.seed, grid=args.grid
+                experiment,
+                chosen,
+                runs=runs,
+                steps=steps,
+                seed=args.seed,
+                grid=grid,
+                testing=args.testing,
             )
             text = json.dumps(record, indent=2, sort_keys=True) + "\n"
             paths = outputs.write_files(
@@ -366,10 +438,11 @@ def _use_every_core() -> None:
 
 
 def _interruptible(work, progress) -> None:
-    """Run `work()` in a worker thread. On Ctrl-C ask it to stop (`progress.stop`), give it
-    `GRACE_S` to end cleanly, print what was kept and leave at once with exit status 130:
-    an XLA computation may still be in flight, and finalizing the interpreter under it can
-    crash. Outputs are renamed into place under `COMMIT_LOCK`, so none is half-written."""
+    """Run `work()` in a worker thread. On Ctrl-C (or SIGTERM) ask it to stop
+    (`progress.stop`), give it `GRACE_S` to end cleanly, print what was kept and leave at once
+    with exit status 130 (143): an XLA computation may still be in flight, and finalizing the
+    interpreter under it can crash. Outputs are renamed into place under `COMMIT_LOCK`, so
+    none is half-written."""
     from ppl_imitation import outputs, reproduce
 
     outcome = {}
@@ -385,19 +458,20 @@ def _interruptible(work, progress) -> None:
     try:
         while worker.is_alive():
             worker.join(0.1)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         progress.stop.set()
         try:
             worker.join(GRACE_S)
         except KeyboardInterrupt:
             pass
         with outputs.COMMIT_LOCK:
+            outputs.release_locks()  # the worker may never reach its own `finally`
             error = outcome.get("error")
             message = str(error) if isinstance(error, reproduce.Interrupted) else None
             print(f"\nppl-imitation: {message or progress.on_interrupt}", file=sys.stderr)
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(130)
+            os._exit(_exit_status(interrupt))
     if "error" in outcome:
         raise outcome["error"]
 
@@ -419,6 +493,7 @@ def main(argv: list[str] | None = None) -> int:
     from ppl_imitation import reproduce
 
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         _enable_compile_cache()
         _use_every_core()
@@ -426,11 +501,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as interrupt:
         message = str(interrupt) or progress.on_interrupt
         print(f"\nppl-imitation: {message}", file=sys.stderr)
-        return 130
+        return _exit_status(interrupt)
     except (ValueError, OSError) as error:
         message = " ".join(str(error).split()) or type(error).__name__
         print(f"ppl-imitation: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

@@ -32,8 +32,6 @@ are the same bits).
 
 import csv
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -265,18 +263,11 @@ def format_sensitivity(names: list[str], rows: list[SensitivityRow]) -> str:
     """A Markdown table: experiment, finding, the verdict under the defaults and under each
     setting, with the deciding paired difference ± SE (or `ELSEWHERE`, `UNCHANGED`,
     `NOT_RUN`)."""
-    lines = [
-        "| experiment | finding | defaults | " + " | ".join(names) + " |",
-        "|---|---|---|" + "---|" * len(names),
-    ]
+    table = [["experiment", "finding", "defaults", *names], ["---"] * (3 + len(names))]
     for row in rows:
         cells = [c if isinstance(c, str) else _cell(c) for c in row.settings.values()]
-        lines.append(
-            f"| {row.experiment} | {row.finding} | {_cell(row.default)} | "
-            + " | ".join(cells)
-            + " |"
-        )
-    return "\n".join(lines)
+        table.append([row.experiment, row.finding, _cell(row.default), *cells])
+    return "\n".join("| " + " | ".join(cells) + " |" for cells in table)
 
 
 def sensitivity_records(names: list[str], rows: list[SensitivityRow]) -> list[dict]:
@@ -310,20 +301,17 @@ SENSITIVITY_COLUMNS = ("setting", "changed", *CSV_COLUMNS)
 
 def write_csv(records: list[dict], path: Path, columns: tuple[str, ...] = CSV_COLUMNS) -> None:
     """Write `records` (verdicts as `Verdict._asdict()`, or `sensitivity_records`) as CSV
-    with `columns`, atomically: a temporary file, renamed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", newline="") as file:
+    with `columns` to `path`, whose folder exists, atomically (`outputs.write_files`)."""
+    from ppl_imitation import outputs
+
+    def write(temporary: Path) -> None:
+        with temporary.open("w", newline="") as file:
             writer = csv.writer(file)
             writer.writerow(columns)
-            for record in records:
-                writer.writerow([record[c] for c in columns])
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
+            writer.writerows([record[c] for c in columns] for record in records)
+
+    path = Path(path)
+    outputs.write_files(path.parent, {path.name: write})
 
 
 def _beats(a, others, what):

@@ -37,7 +37,7 @@ from ppl_imitation.agents import (
     make_agent,
     make_knowledge,
 )
-from ppl_imitation.domains import Domain
+from ppl_imitation.domains import Domain, check_mentor
 from ppl_imitation.environment import EnvParams, EnvState, make_params, transition
 
 
@@ -92,19 +92,7 @@ def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> Wor
     """
     mentor_domains = [mentor] if isinstance(mentor, Domain) else list(mentor or [])
     for m in mentor_domains:
-        if m.succ.shape[0] != learner.succ.shape[0]:
-            raise ValueError(f"mentor domain {m.name!r} does not share the learner's states")
-        # Every successor the mentor can reach from a state where its transitions count (not
-        # a reset state of either domain) must be a slot of the learner's row there.
-        reachable = (m.probs.max(axis=1) > 0) & ~(m.reset | learner.reset)[:, None]  # [S, T_m]
-        in_row = (m.succ[:, :, None] == learner.succ[:, None, :]).any(-1)  # [S, T_m]
-        missing = np.argwhere(reachable & ~in_row)
-        if len(missing):
-            s, j = missing[0]
-            raise ValueError(
-                f"mentor domain {m.name!r}: its successor {m.succ[s, j]} of state {s} is not "
-                f"a successor slot of the learner's domain {learner.name!r} there"
-            )
+        check_mentor(learner, m)
     mentors = None
     if mentor_domains:
         per_mentor = [
@@ -319,6 +307,82 @@ def run(
 CHUNK_STEPS = 100
 
 
+class _Plan(NamedTuple):
+    """What `run_many` calls, from its arguments: the run keys (padded to a multiple of the
+    devices, placed on them), the mesh, the world and the chunks' step ranges."""
+
+    keys: jax.Array
+    mesh: jax.sharding.Mesh
+    world: World
+    chunks: tuple[range, ...]
+
+
+def _plan(key, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps) -> _Plan:
+    for name, value in (("num_runs", num_runs), ("num_steps", num_steps)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    if not isinstance(runs, range) or runs.step != 1 or not 0 <= runs.start < runs.stop <= num_runs:
+        raise ValueError(f"runs: expected a non-empty range within [0, {num_runs}), got {runs!r}")
+    chunk_steps = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, num_steps)
+    if chunk_steps < 1:
+        raise ValueError(f"chunk_steps: expected a positive integer, got {chunk_steps}")
+    keys = run_keys(key, num_runs)[runs.start : runs.stop]
+    devices = jax.local_devices() if shard else jax.local_devices()[:1]
+    # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
+    padding = -len(runs) % len(devices)
+    keys = jnp.concatenate([keys, jnp.repeat(keys[:1], padding, axis=0)])
+    mesh = _mesh(devices)
+    keys = jax.device_put(keys, jax.sharding.NamedSharding(mesh, _RUNS))
+    chunks = tuple(
+        range(start, min(start + chunk_steps, num_steps))
+        for start in range(0, num_steps, chunk_steps)
+    )
+    return _Plan(keys, mesh, make_world(learner, mentor), chunks)
+
+
+def compile_many(
+    agent: Agent,
+    learner: Domain,
+    mentor: Domain | Sequence[Domain] | None,
+    *,
+    num_runs: int,
+    num_steps: int,
+    runs: range | None = None,
+    shard: bool = True,
+    chunk_steps: int | None = None,
+) -> None:
+    """Compile the programs of `run_many` with the same arguments, computing nothing.
+
+    JAX keeps them in its caches, so the `run_many` call that follows starts at once: call
+    this in a thread to compile an agent's programs while another agent runs. (The keys do
+    not change the programs: compiled for one key, they serve every key.)
+    """
+    runs = range(num_runs) if runs is None else runs
+    plan = _plan(jax.random.key(0), learner, mentor, num_runs, num_steps, runs, shard, chunk_steps)
+    _start_many.lower(plan.keys, agent, plan.world, num_steps, plan.mesh).compile()
+    carry, inputs = jax.eval_shape(
+        lambda: _start_many(plan.keys, agent, plan.world, num_steps, plan.mesh)
+    )
+    runs_sharding = jax.sharding.NamedSharding(plan.mesh, _RUNS)
+    # Every chunk but a shorter last one has one length: at most two programs.
+    for length in sorted({len(chunk) for chunk in plan.chunks}):
+        _scan_many.lower(
+            agent,
+            plan.world,
+            jax.tree.map(
+                lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=runs_sharding), carry
+            ),
+            jax.tree.map(
+                lambda x, n=length: jax.ShapeDtypeStruct(
+                    (x.shape[0], n, *x.shape[2:]), x.dtype, sharding=runs_sharding
+                ),
+                inputs,
+            ),
+            jax.ShapeDtypeStruct((length,), jnp.int32),
+            plan.mesh,
+        ).compile()
+
+
 def run_many(
     key: jax.Array,
     agent: Agent,
@@ -349,37 +413,20 @@ def run_many(
             [len(runs), ...]: the opt-in way to see inside the agents of a run.
 
     The compiled programs are cached per agent structure, domain shapes, number of runs and
-    chunk length (not per ε or domain values).
+    chunk length (not per ε or domain values); `compile_many` compiles them ahead.
     """
     runs = range(num_runs) if runs is None else runs
-    for name, value in (("num_runs", num_runs), ("num_steps", num_steps)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    if not isinstance(runs, range) or runs.step != 1 or not 0 <= runs.start < runs.stop <= num_runs:
-        raise ValueError(f"runs: expected a non-empty range within [0, {num_runs}), got {runs!r}")
-    chunk_steps = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, num_steps)
-    if chunk_steps < 1:
-        raise ValueError(f"chunk_steps: expected a positive integer, got {chunk_steps}")
-    keys = run_keys(key, num_runs)[runs.start : runs.stop]
-    devices = jax.local_devices() if shard else jax.local_devices()[:1]
-    # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
-    padding = -len(runs) % len(devices)
-    keys = jnp.concatenate([keys, jnp.repeat(keys[:1], padding, axis=0)])
-    mesh = _mesh(devices)
-    keys = jax.device_put(keys, jax.sharding.NamedSharding(mesh, _RUNS))
-    world = make_world(learner, mentor)
-    carry, inputs = _wait(_start_many(keys, agent, world, num_steps, mesh))
+    plan = _plan(key, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps)
+    carry, inputs = _wait(_start_many(plan.keys, agent, plan.world, num_steps, plan.mesh))
 
     def internals() -> dict[str, np.ndarray]:
         return {k: np.asarray(v)[: len(runs)] for k, v in _internals(agent, carry).items()}
 
     rewards = []
-    for start in range(0, num_steps, chunk_steps):
-        # Every chunk but a shorter last one has one length: one compiled program.
-        steps = slice(start, min(start + chunk_steps, num_steps))
-        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
+    for steps in plan.chunks:
+        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps.start : steps.stop], inputs)
         indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
-        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices, mesh))
+        carry, r = _wait(_scan_many(agent, plan.world, carry, chunk, indices, plan.mesh))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
             on_chunk(steps.stop, internals)

@@ -1,17 +1,20 @@
 """Running an experiment of the registry (`ppl-imitation reproduce`): its agents on paired
 seeds, checked before any compute and each saved as it finishes, then its outputs.
 
-Reruns are safe (docs/protocol.md): the names, the folder, the parts to resume and the memory
-are checked first; each agent's results are saved as it finishes (`parts/<agent>.nc`, the
-format `merge` reads), so an interrupted run continues with `resume=True`; the outputs are
-written all or none (`ppl_imitation.outputs`). For a ⊥-enabled agent, the final record of
-its first run (`agent.internals`: the mentor counts and weights, kept in
-`parts/<agent>.none.npz`) is drawn by `none_weight_map`: where its ⊥ weight goes.
+Reruns are safe (docs/protocol.md): the names, the memory, the folder (held by this run alone,
+`outputs.folder_lock`) and the parts to resume are checked first; each agent's results are
+saved as it finishes (`parts/<agent>.nc`, the format `merge` reads, recording every option
+that can change them), so an interrupted run continues with `resume=True`; the outputs are
+written all or none (`ppl_imitation.outputs`); parts of agents not in this run are kept. For
+a ⊥-enabled agent, the final record of its first run (`agent.internals`: the mentor counts and
+weights, kept in `parts/<agent>.none.npz`) is drawn by `none_weight_map`: where its ⊥ weight
+goes.
 """
 
 import contextlib
+import functools
+import json
 import os
-import shutil
 import sys
 import threading
 import time
@@ -34,7 +37,7 @@ from ppl_imitation.experiments import (
     mentor_domains,
     registry_agent,
 )
-from ppl_imitation.outputs import output_writers, prepare_folder, write_files
+from ppl_imitation.outputs import folder_lock, output_writers, prepare_folder, write_files
 
 PARTS = "parts"  # the folder of finished agents' results, inside the output folder
 
@@ -43,7 +46,8 @@ class Progress:
     """How a run reports: lines (one per agent as it ends, also one as it starts on a
     terminal; the table), a progress bar with rate and ETA while an agent runs on a terminal,
     or, when stdout is not one (a log file, a batch job), a line at most every `every_s`
-    seconds with the steps done and the time left; none of these when `quiet`; and a stop
+    seconds with the steps done and the time left (at the rate after the first chunk, which
+    includes the compile time); none of these when `quiet`; and a stop
     request (`stop`, set from another thread) honoured between chunks of a run."""
 
     def __init__(
@@ -83,17 +87,20 @@ class Progress:
             mininterval=0,  # chunks come about once a second
         ) as bar:
             start = last = self.clock()
+            first = None  # (time, steps done) at the end of the first chunk
 
             def on_chunk(done: int, internals: Callable | None = None) -> None:
-                nonlocal last
+                nonlocal last, first
                 bar.update(done - bar.n)
                 now = self.clock()
+                first = first or (now, done)
                 if not (self.quiet or self.interactive) and now - last >= self.every_s:
-                    last, spent = now, now - start
-                    left = spent * (steps - done) / done
-                    self.line(
-                        f"  {label}: {done}/{steps} steps, {spent:.0f} s, about {left:.0f} s left"
-                    )
+                    last = now
+                    text = f"  {label}: {done}/{steps} steps, {now - start:.0f} s"
+                    if done > first[1]:
+                        left = (steps - done) * (now - first[0]) / (done - first[1])
+                        text += f", about {left:.0f} s left"
+                    self.line(text)
                 self.check()
 
             yield on_chunk
@@ -232,11 +239,13 @@ def run_agent(
     progress: Progress | None = None,
     label: str = "",
     on_end: Callable[[dict[str, np.ndarray]], None] | None = None,
+    compiled: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Rewards `[len(selected), steps]` of agent `name` (its experiment settings, updated
     with `settings`) on runs `selected` (default all `runs`) keyed `run_keys(key, runs)`.
     `on_end(internals)`: given the agent's record after the last step (`agent.internals`,
-    arrays `[len(selected), ...]`)."""
+    arrays `[len(selected), ...]`). `compiled()`: returns once a `compile_agent` of the same
+    arguments, begun elsewhere, has ended (its time counts as the agent's)."""
     progress = progress or Progress()
     selected = range(runs) if selected is None else selected
     settings = agent_settings(experiment, name) | (settings or {})
@@ -246,6 +255,8 @@ def run_agent(
     if progress.interactive:
         progress.line(what)
     start = time.perf_counter()
+    if compiled is not None:
+        compiled()
     with progress.bar(f"{label}{name}", steps) as on_bar:
 
         def on_chunk(done: int, internals: Callable[[], dict]) -> None:
@@ -266,6 +277,58 @@ def run_agent(
         )
     progress.line(f"{what} in {time.perf_counter() - start:.1f} s")
     return rewards
+
+
+def compile_agent(
+    experiment: Experiment,
+    name: str,
+    *,
+    runs: int,
+    steps: int,
+    selected: range | None = None,
+    shard: bool = True,
+) -> None:
+    """Compile the programs that `run_agent` with the same arguments runs, computing nothing
+    (`harness.compile_many`)."""
+    agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
+    harness.compile_many(
+        agent, learner, mentor, num_runs=runs, num_steps=steps, runs=selected, shard=shard
+    )
+
+
+@contextlib.contextmanager
+def compiling_ahead(tasks: dict[str, Callable[[], None]]) -> Iterator[Callable[[str], None]]:
+    """Run `tasks` one after another in a background thread, in order; yields `wait(name)`,
+    which returns once task `name` has ended (checking for Ctrl-C every 0.05 s).
+
+    The tasks are compiles (`compile_agent`): XLA compiles a program on one core, so the
+    next agent's programs compile while an agent runs. A task that raises is passed over: the
+    agent's own run compiles again and raises the same error in the caller's thread. Leaving
+    the context stops the thread after its current task (a daemon: it never delays an exit).
+    """
+    ended = {name: threading.Event() for name in tasks}
+    stop = threading.Event()
+
+    def work() -> None:
+        for name, task in tasks.items():
+            if stop.is_set():
+                return
+            try:
+                task()
+            except Exception:  # noqa: BLE001 (raised again by the agent's run, see above)
+                pass
+            finally:
+                ended[name].set()
+
+    def wait(name: str) -> None:
+        while not ended[name].wait(0.05):
+            pass
+
+    threading.Thread(target=work, name="compile-ahead", daemon=True).start()
+    try:
+        yield wait
+    finally:
+        stop.set()
 
 
 def run_agents(
@@ -298,10 +361,16 @@ def run_agents(
 
 
 def experiment_config(
-    experiment: Experiment, *, runs: int, steps: int, agent_names: tuple[str, ...]
+    experiment: Experiment,
+    *,
+    runs: int,
+    steps: int,
+    agent_names: tuple[str, ...],
+    shard: bool = True,
 ) -> dict:
-    """The configuration a results file records: sizes, domains and, per agent, its full
-    resolved settings, registry name and learner-domain parameters."""
+    """The configuration a results file records: sizes, domains, the setting, whether the runs
+    were sharded over the devices (`shard`) and, per agent, its full resolved settings,
+    registry name and learner-domain parameters."""
     return {
         "experiment": experiment.name,
         "domain": experiment.domain,
@@ -310,6 +379,7 @@ def experiment_config(
         "domain_params": dict(experiment.domain_params),
         "runs": runs,
         "steps": steps,
+        "shard": shard,
         "agents": {name: resolved_settings(experiment, name) for name in agent_names},
         "registry_agents": {name: registry_agent(experiment, name) for name in agent_names},
         "learner_params": {name: learner_params(experiment, name) for name in agent_names},
@@ -321,35 +391,62 @@ def _part_config(config: dict, name: str) -> dict:
     return config | {key: {name: config[key][name]} for key in results.MERGED_CONFIG_KEYS}
 
 
+def _flat(value, key: str = "") -> dict:
+    """Nested dicts as one dict with dotted keys (`agents.EGBI.epsilon`)."""
+    if not isinstance(value, dict):
+        return {key: value}
+    return {
+        flat_key: item
+        for name, inner in value.items()
+        for flat_key, item in _flat(inner, f"{key}.{name}" if key else name).items()
+    }
+
+
+def _made_with(attrs: dict, runs) -> dict:
+    """What a part was made with (or one made now would be), flat (`_flat`): its
+    configuration, the attributes that must match (`results.MATCHING_ATTRS`, the package
+    `versions` one by one) and its run indices."""
+    made = json.loads(attrs["config"]) | {
+        what: results._plain(attrs.get(what)) for what in results.MATCHING_ATTRS
+    }
+    made["versions"] = json.loads(made["versions"])
+    made["run indices"] = results._ranges(np.asarray(runs))
+    return _flat(made)
+
+
 def _load_parts(
-    parts: Path, expected: dict[str, dict], runs: range, steps: int, resume: bool
+    parts: Path, expected: dict[str, dict], runs: range, resume: bool
 ) -> dict[str, xr.Dataset]:
-    """The finished agents' parts in folder `parts` that a run continues from (`resume`),
-    each checked against the attributes `expected[agent]` of a part made now, its `runs` and
-    `steps`. ValueError if parts are there without `resume`, or do not belong to this run."""
-    found = sorted(parts.glob("*.nc")) if parts.is_dir() else []
+    """The finished parts in folder `parts` of this run's agents (the keys of `expected`)
+    that a run continues from (`resume`), each checked against the attributes
+    `expected[agent]` of a part made now and `runs`; parts of other agents are left alone.
+    ValueError if parts of this run's agents are there without `resume`, or one was made with
+    other options (naming them, with both values)."""
+    found = [parts / f"{name}.nc" for name in expected if (parts / f"{name}.nc").is_file()]
     if not resume:
         if found:
             raise ValueError(
-                f"out: {str(parts)!r} holds the finished agents of an interrupted run; "
-                "continue it with --resume, or delete that folder to start again"
+                f"out: {str(parts)!r} holds finished agents of an interrupted run "
+                f"({', '.join(path.stem for path in found)}); continue it with --resume, or "
+                "delete those files to start again"
             )
         return {}
     kept = {}
     for path in found:
-        if path.stem not in expected:
-            continue
         part = results.load(path)
-        for what in ("config", *results.MATCHING_ATTRS):
-            if part.attrs.get(what) != expected[path.stem].get(what):
-                raise ValueError(
-                    f"resume: {str(path)!r} was made with another {what} than this run; "
-                    "rerun it as it was, or delete that file to recompute it"
-                )
-        if not np.array_equal(part["run"].values, np.asarray(runs)):
-            raise ValueError(f"resume: {str(path)!r} holds other runs than this run")
-        if part.sizes["step"] != steps:
-            raise ValueError(f"resume: {str(path)!r} holds another number of steps")
+        was = _made_with(part.attrs, part["run"].values)
+        now = _made_with(expected[path.stem], runs)
+        differ = [key for key in sorted(was.keys() | now.keys()) if was.get(key) != now.get(key)]
+        if differ:
+            shown = differ[:3]
+            more = f" (and {len(differ) - 3} more)" if len(differ) > 3 else ""
+            raise ValueError(
+                f"resume: {str(path)!r} was made with "
+                + " and ".join(f"{key}={was.get(key)!r}" for key in shown)
+                + ", this run has "
+                + " and ".join(f"{key}={now.get(key)!r}" for key in shown)
+                + f"{more}; resume with the same options, or delete that file to recompute it"
+            )
         kept[path.stem] = part
     return kept
 
@@ -371,103 +468,131 @@ def reproduce(
     `curves.png`, `summary.txt`, `summary.csv` (and `none_map_<agent>.png` for ⊥ agents)
     under `output_folder(out, ...)`.
 
-    Everything is checked before any compute (names, the folder, parts to resume, memory).
-    Each agent's results are saved in `parts/` as it finishes; with `resume`, agents found
-    there are not run again. On Ctrl-C, raises `Interrupted` saying what was kept."""
+    Everything is checked before any compute (names, memory, the folder, parts to resume);
+    the folder is held by this run alone (`outputs.folder_lock`) until it ends. Each agent's
+    results are saved in `parts/` as it finishes; with `resume`, agents found there are not
+    run again. Parts of agents not in this run are kept (and named). On Ctrl-C, raises
+    `Interrupted` saying what was kept."""
     progress = progress or Progress()
     check_agents(agent_names, experiment)
     selected = (run_slice or RunSlice(1, 1)).runs(runs)
     check_memory(experiment, agent_names, selected, steps, num_runs=runs)
-    folder = prepare_folder(output_folder(out, experiment_id(experiment), run_slice))
-    parts = folder / PARTS
-    config = experiment_config(experiment, runs=runs, steps=steps, agent_names=agent_names)
-
-    def dataset(name: str, rewards: np.ndarray) -> xr.Dataset:
-        return results.make_dataset(
-            {name: rewards},
-            experiment=experiment.name,
-            domain=experiment.domain,
-            seed=seed,
-            config=_part_config(config, name),
-            runs=selected,
+    with folder_lock(output_folder(out, experiment_id(experiment), run_slice)) as folder:
+        parts = folder / PARTS
+        config = experiment_config(
+            experiment, runs=runs, steps=steps, agent_names=agent_names, shard=shard
         )
 
-    expected = {
-        name: results.dataset_attrs(
-            experiment=experiment.name,
-            domain=experiment.domain,
-            seed=seed,
-            config=_part_config(config, name),
-        )
-        for name in agent_names
-    }
-    none_agents = [
-        n for n in agent_names if resolved_settings(experiment, n).get("none_of_the_above")
-    ]
-    kept = _load_parts(parts, expected, selected, steps, resume)
-    for name in set(kept) & set(none_agents):
-        if not (parts / f"{name}{NONE_MAP_SUFFIX}").is_file():
-            raise ValueError(
-                f"resume: {str(parts / name)!r}.nc has no {NONE_MAP_SUFFIX} beside it; "
-                "delete it to recompute that agent"
+        def dataset(name: str, rewards: np.ndarray) -> xr.Dataset:
+            return results.make_dataset(
+                {name: rewards},
+                experiment=experiment.name,
+                domain=experiment.domain,
+                seed=seed,
+                config=_part_config(config, name),
+                runs=selected,
             )
-    prepare_folder(parts)
-    key = evaluation_key(seed)
-    finished = []
-    for i, name in enumerate(agent_names, 1):
-        label = f"[{i}/{len(agent_names)}] "
-        done = [str(ds["agent"].values[0]) for ds in finished]
-        progress.on_interrupt = (
-            f"interrupted during {name}; "
-            + (f"kept {', '.join(done)} in {parts}; " if done else "nothing was finished; ")
-            + "rerun the same command with --resume to continue"
-        )
-        if name in kept:
-            progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
-            finished.append(kept[name])
-            continue
-        final = {}
-        try:
-            rewards = run_agent(
+
+        expected = {
+            name: results.dataset_attrs(
+                experiment=experiment.name,
+                domain=experiment.domain,
+                seed=seed,
+                config=_part_config(config, name),
+            )
+            for name in agent_names
+        }
+        none_agents = [
+            n for n in agent_names if resolved_settings(experiment, n).get("none_of_the_above")
+        ]
+        kept = _load_parts(parts, expected, selected, resume)
+        for name in set(kept) & set(none_agents):
+            if not (parts / f"{name}{NONE_MAP_SUFFIX}").is_file():
+                raise ValueError(
+                    f"resume: {str(parts / name)!r}.nc has no {NONE_MAP_SUFFIX} beside it; "
+                    "delete it to recompute that agent"
+                )
+        prepare_folder(parts)
+        key = evaluation_key(seed)
+        finished = []
+        compiles = {
+            name: functools.partial(
+                compile_agent,
                 experiment,
-                key,
                 name,
                 runs=runs,
                 steps=steps,
                 selected=selected,
                 shard=shard,
-                progress=progress,
-                label=label,
-                on_end=final.update if name in none_agents else None,
             )
+            for name in agent_names
+            if name not in kept
+        }
+        with compiling_ahead(compiles) as wait:
+            for i, name in enumerate(agent_names, 1):
+                label = f"[{i}/{len(agent_names)}] "
+                done = [str(ds["agent"].values[0]) for ds in finished]
+                progress.on_interrupt = (
+                    f"interrupted during {name}; "
+                    + (f"kept {', '.join(done)} in {parts}; " if done else "nothing was finished; ")
+                    + "rerun the same command with --resume to continue"
+                )
+                if name in kept:
+                    progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
+                    finished.append(kept[name])
+                    continue
+                final = {}
+                try:
+                    rewards = run_agent(
+                        experiment,
+                        key,
+                        name,
+                        runs=runs,
+                        steps=steps,
+                        selected=selected,
+                        shard=shard,
+                        progress=progress,
+                        label=label,
+                        on_end=final.update if name in none_agents else None,
+                        compiled=functools.partial(wait, name),
+                    )
+                except KeyboardInterrupt:
+                    raise Interrupted(progress.on_interrupt) from None
+                part = dataset(name, rewards)
+                files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
+                if name in none_agents:
+                    first = {k: final[k][0] for k in NONE_MAP_RECORD}
+                    files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: _save_arrays(
+                        p, first
+                    )
+                write_files(parts, files)
+                finished.append(part)
+        progress.on_interrupt = (
+            f"interrupted while writing the outputs; the previous ones in {folder} are intact "
+            f"and the finished agents are kept in {parts}; rerun with --resume to write them"
+        )
+        merged = results.merge(finished, whole=False) if len(finished) > 1 else finished[0]
+        writers = output_writers(merged, progress=progress)
+        for name in none_agents:
+            with np.load(parts / f"{name}{NONE_MAP_SUFFIX}") as record:
+                first = dict(record)
+            writers[f"none_map_{name}.png"] = lambda path, name=name, first=first: none_weight_map(
+                experiment, name, first, run=selected[0], steps=steps, path=path
+            )
+        try:
+            paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")
         except KeyboardInterrupt:
             raise Interrupted(progress.on_interrupt) from None
-        part = dataset(name, rewards)
-        files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
-        if name in none_agents:
-            first = {k: final[k][0] for k in NONE_MAP_RECORD}
-            files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: _save_arrays(p, first)
-        write_files(parts, files)
-        finished.append(part)
-    progress.on_interrupt = (
-        f"interrupted while writing the outputs; the previous ones in {folder} are intact "
-        f"and the finished agents are kept in {parts}; rerun with --resume to write them"
-    )
-    merged = results.merge(finished, whole=False) if len(finished) > 1 else finished[0]
-    writers = output_writers(merged, progress=progress)
-    for name in none_agents:
-        with np.load(parts / f"{name}{NONE_MAP_SUFFIX}") as record:
-            first = dict(record)
-        writers[f"none_map_{name}.png"] = lambda path, name=name, first=first: none_weight_map(
-            experiment, name, first, run=selected[0], steps=steps, path=path
-        )
-    try:
-        paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")
-    except KeyboardInterrupt:
-        raise Interrupted(progress.on_interrupt) from None
-    shutil.rmtree(parts)
-    progress.on_interrupt = "interrupted after the outputs were written"
-    return paths
+        progress.on_interrupt = "interrupted after the outputs were written"
+        for name in agent_names:
+            (parts / f"{name}.nc").unlink(missing_ok=True)
+            (parts / f"{name}{NONE_MAP_SUFFIX}").unlink(missing_ok=True)
+        unused = sorted(path.name for path in parts.iterdir())
+        if unused:
+            progress.line(f"kept {', '.join(unused)} in {parts} (agents not in this run)")
+        else:
+            parts.rmdir()
+        return paths
 
 
 NONE_MAP_RECORD = ("mentor_counts", "weights")  # of `agent.internals`, for the ⊥ map

@@ -92,12 +92,15 @@ def tuning_record(
     steps: int,
     seed: int,
     grid: tuple[float, ...] = EPSILON_GRID,
+    testing: bool = False,
 ) -> dict:
     """`tune`'s result in the format of the shipped table (`tuned_epsilons.json`): the
-    chosen ε and the command that reproduces each."""
+    chosen ε and the command that reproduces each; and whether it was tuned with the testing
+    preset (`testing`, which `install_tuned_epsilons` refuses unless forced)."""
     grid = check_grid(grid)
     shown = "" if grid == EPSILON_GRID else " --grid " + " ".join(f"{e:g}" for e in grid)
     return {
+        "testing": testing,
         "epsilons": {experiment.name: dict(chosen)},
         "commands": {
             experiment.name: {
@@ -110,12 +113,17 @@ def tuning_record(
 
 
 def install_tuned_epsilons(
-    record_path: Path, table: Path | None = None, grid: tuple[float, ...] = EPSILON_GRID
+    record_path: Path,
+    table: Path | None = None,
+    grid: tuple[float, ...] = EPSILON_GRID,
+    *,
+    force: bool = False,
 ) -> dict:
     """Copy the ε of a `tune` output file into the table `table` (default the shipped
     `experiments.TUNED_EPSILONS_PATH`; the entries of the file replace those of the table,
     the others are kept); every ε must be one of `grid`. Returns the record. ValueError when
-    the file is not a `tune` output."""
+    the file is not a `tune` output, or is a tuning of the testing preset (`tune --testing`)
+    and not `force`."""
     record_path = Path(record_path)
     table = Path(table or experiments.TUNED_EPSILONS_PATH)
     try:
@@ -138,6 +146,11 @@ def install_tuned_epsilons(
             raise ValueError(
                 f"epsilons: {str(record_path)!r} has an unknown entry {experiment}/{name}={epsilon}"
             )
+    if record.get("testing") and not force:
+        raise ValueError(
+            f"epsilons: {str(record_path)!r} is a tuning of the testing preset (`tune --testing`: "
+            "too few runs and steps to choose ε); tune without --testing, or adopt it with --force"
+        )
     stored = json.loads(table.read_text()) if table.exists() else {}
     stored = {"epsilons": {}, "commands": {}} | stored
     for experiment, name, epsilon, command in entries:

@@ -1,8 +1,11 @@
 """The command line: listing, rendering, bad input (one line, exit 2), reproduce end to end."""
 
 import json
+import re
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -50,6 +53,47 @@ def test_list_names_every_experiment(capsys):
     out = capsys.readouterr().out
     for name in EXPERIMENTS:
         assert name in out
+
+
+def test_list_columns_align(capsys):
+    """In each section of `list` the second column starts at one place, past the longest name
+    (the experiments' domain and horizon columns too)."""
+    assert cli.main(["list"]) == 0
+    sections, lines = [], capsys.readouterr().out.splitlines()
+    for line in lines:
+        if line.startswith("  "):
+            sections[-1].append(line)
+        else:
+            sections.append([])
+    assert len([s for s in sections if s]) == 4  # experiments, agents, ε, settings
+    for section in sections:
+        starts = {re.match(r"  \S*\s+", line).end() for line in section}
+        assert len(starts) <= 1, section
+        names = [line.split()[0] for line in section if not line.startswith("   ")]
+        assert all(start > 2 + max(map(len, names)) for start in starts)
+    experiments = [line for line in sections[0] if " domain " in line]
+    assert len(experiments) == len(EXPERIMENTS)
+    for column in (" domain ", " default "):
+        assert len({line.index(column) for line in experiments}) == 1
+
+
+def _help(capsys, *command):
+    assert cli.main([*command, "--help"]) == 0
+    return capsys.readouterr().out
+
+
+def test_help_describes_every_argument_and_the_defaults_of_out(capsys):
+    """Every argument of every command has a help text, and `--out` shows its default."""
+    parser = cli._parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    for name, command in commands.items():
+        for action in command._actions:
+            assert action.help, f"{name} {action.dest}"
+        if any(a.dest == "out" for a in command._actions):
+            assert "(default results)" in " ".join(_help(capsys, name).split()), name
+    assert "experiment id" in _help(capsys, "tune")
+    assert "base seed" in _help(capsys, "tune")
+    assert "grid domain" in _help(capsys, "render")
 
 
 def test_render_flagworld_shows_the_map(capsys):
@@ -132,6 +176,40 @@ def test_tune_testing_preset_picks_the_best_epsilon_and_changes_no_tracked_file(
         assert scores[chosen] == max(scores.values())
         assert written["epsilons"]["loop"][name] == chosen
     assert "use-epsilons" in out  # the explicit step is printed
+    assert written["testing"] is True  # which `use-epsilons` refuses unless forced
+
+
+def test_tune_checks_every_argument_before_making_its_folder(tmp_path, capsys):
+    assert cli.main(["tune", "chain", "--grid", "-1", "--out", str(tmp_path / "out")]) == 2
+    assert "grid: expected distinct ε values" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_sigterm_stops_as_ctrl_c_does_with_status_143(tmp_path):
+    """SIGTERM (what batch schedulers send) while an agent runs: one line saying what was
+    kept, exit status 143 (128 + 15), and the finished agent kept for `--resume`."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "ppl_imitation.cli", "reproduce", "chain", "--testing"]
+        + ["--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    part = tmp_path / "chain" / "parts" / "Oracle.nc"
+    try:
+        assert process.stdout.readline().startswith("chain: 7 agents")
+        while not part.exists():  # the first agent is kept, the second is running
+            assert process.poll() is None, process.stderr.read()
+            time.sleep(0.05)
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 143, err
+    err = err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ppl-imitation: interrupted during EGBS"), err
+    assert f"kept Oracle in {part.parent}" in err[0] and "Traceback" not in out
+    assert part.exists() and not (tmp_path / "chain" / "results.nc").exists()
 
 
 def test_reproduce_runs_variants_with_their_settings_and_domain_parameters(tmp_path):

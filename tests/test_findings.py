@@ -178,3 +178,31 @@ def test_findings_command_errors(tmp_path, capsys):
     assert cli.main(["findings", str(text), "--csv", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a readable netCDF file" in err[0] and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["findings", "sensitivity"])
+def test_a_csv_only_with_csv_path_checked_first(command, tmp_path, monkeypatch, capsys):
+    """Without `--csv` nothing is written (not even under the current folder); with it the
+    CSV has the mode `open` gives (as other outputs); a path that cannot be written is one
+    line naming it, exit 2, before any table is printed."""
+    path = tmp_path / "results.nc"
+    ds = _dataset("tutoring", _rates(findings.FINDINGS["tutoring"][0], True))
+    ds.to_netcdf(path, engine="h5netcdf")
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert cli.main([command, str(path)]) == 0
+    assert "BEBI and EGBI beat EGNBI" in capsys.readouterr().out
+    assert list(work.iterdir()) == []
+    out = tmp_path / "new" / "table.csv"
+    assert cli.main([command, str(path), "--csv", str(out)]) == 0
+    assert f"csv: {out}" in capsys.readouterr().out
+    (tmp_path / "new" / "plain.txt").write_text("")  # what `open` gives, as other outputs
+    assert out.stat().st_mode == (tmp_path / "new" / "plain.txt").stat().st_mode
+    (tmp_path / "a-file").write_text("")
+    for bad in ("/proc/x.csv", str(tmp_path / "a-file" / "x.csv"), str(tmp_path)):
+        assert cli.main([command, str(path), "--csv", bad]) == 2
+        captured = capsys.readouterr()
+        err = captured.err.strip().splitlines()
+        assert captured.out == "" and len(err) == 1, captured
+        assert err[0].startswith(f"ppl-imitation: error: csv: {bad!r}")

@@ -142,6 +142,40 @@ def test_egps_learns_chain_better_than_acting_at_random(chain):
     assert gain.mean() > 4 * gain.std(ddof=1) / np.sqrt(CHAIN_RUNS)
 
 
+def _backend_compiles(function) -> list[str]:
+    """The names of the functions XLA compiled while `function()` ran."""
+    names = []
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            names.append(kwargs.get("fun_name", ""))
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        function()
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    return names
+
+
+def test_compile_many_compiles_what_run_many_runs(chain):
+    # 3 runs, 130 steps in chunks of 60: the start, a chunk of 60 and the last one of 10.
+    agent = agents.make_agent("EGBS", chain, epsilon=0.1)
+    sizes = dict(num_runs=3, num_steps=130, chunk_steps=60, shard=False)
+    key = jax.random.key(0)
+    ahead = _backend_compiles(lambda: harness.compile_many(agent, chain, chain, **sizes))
+    assert sorted(n for n in ahead if n.endswith("_many)")) == sorted(
+        ["jit(_start_many)", "jit(_scan_many)", "jit(_scan_many)"]
+    ), ahead
+    after = _backend_compiles(lambda: harness.run_many(key, agent, chain, chain, **sizes))
+    assert not [n for n in after if n.endswith("_many)")], after
+    # The control: a size not compiled ahead compiles its programs in run_many.
+    other = _backend_compiles(
+        lambda: harness.run_many(key, agent, chain, chain, **(sizes | dict(num_runs=5)))
+    )
+    assert {"jit(_scan_many)", "jit(_start_many)"} <= set(other), other
+
+
 def test_bad_run_sizes_are_rejected(chain):
     agent = agents.make_agent("Oracle", chain)
     key = jax.random.key(0)

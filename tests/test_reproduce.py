@@ -8,6 +8,7 @@ import hashlib
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -300,17 +301,20 @@ def test_the_bar_shows_steps_rate_and_eta(capsys):
 
 
 def test_without_a_terminal_a_line_reports_the_steps_at_most_every_interval(capsys):
-    times = iter([0.0, 10.0, 70.0, 100.0, 140.0])  # the bar's start, then one per chunk
+    # The bar starts at 0 s; the first chunk of 100 steps ends at 60 s (it compiles), each of
+    # the 99 others takes 1 s (chunk j ends at 60 + j s).
+    times = iter([0.0] + [60.0 + j for j in range(100)])
     progress = reproduce.Progress(every_s=60, clock=lambda: next(times))
     progress.interactive = False  # stdout is a file
-    with progress.bar("BE", 400) as on_chunk:
-        for done in (100, 200, 300, 400):
+    with progress.bar("BEBI", 10_000) as on_chunk:
+        for done in range(100, 10_001, 100):
             on_chunk(done)
     lines = capsys.readouterr().out.splitlines()
-    # 70 s after the start (200 steps: 70 s left), then 140 s (400 steps); not at 10 or 100 s.
+    # At 60 s no rate is known yet; at 120 s (chunk 60: 6100 steps) 39 chunks of 1 s are left;
+    # no line between, nor at the end (159 s).
     assert lines == [
-        "  BE: 200/400 steps, 70 s, about 70 s left",
-        "  BE: 400/400 steps, 140 s, about 0 s left",
+        "  BEBI: 100/10000 steps, 60 s",
+        "  BEBI: 6100/10000 steps, 120 s, about 39 s left",
     ]
 
 
@@ -331,14 +335,10 @@ def test_version_and_usage():
     assert "reproduce" in result.stderr
 
 
-@pytest.mark.parametrize(
-    "args",
-    [
-        REPRODUCE + ["--agents", "Oracle", "EGPS"],
-        ["tune", "chain", "--testing", "--agents", "EGPS"],
-    ],
-)
-def test_no_shard_reaches_the_harness(args, tmp_path, monkeypatch):
+@pytest.fixture
+def no_compute(monkeypatch):
+    """`harness.run_many` as rewards 0 (nothing compiled or run); returns the `shard` of each
+    call."""
     from ppl_imitation import harness
 
     seen = []
@@ -348,7 +348,146 @@ def test_no_shard_reaches_the_harness(args, tmp_path, monkeypatch):
         return np.zeros((len(runs), num_steps), np.float32)
 
     monkeypatch.setattr(harness, "run_many", fake_run_many)
+    return seen
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        REPRODUCE + ["--agents", "Oracle", "EGPS"],
+        ["tune", "chain", "--testing", "--agents", "EGPS"],
+    ],
+)
+def test_no_shard_reaches_the_harness(args, tmp_path, no_compute):
     for flags, want in (([], True), (["--no-shard"], False)):
-        seen.clear()
+        no_compute.clear()
         assert cli.main(args + flags + ["--quiet", "--out", str(tmp_path / str(want))]) == 0
-        assert seen and set(seen) == {want}
+        assert no_compute and set(no_compute) == {want}
+
+
+def _interrupted(out: Path, *agents: str, monkeypatch) -> Path:
+    """The parts of `reproduce chain --testing --agents *agents` that failed writing its
+    outputs (all agents finished); returns the parts folder."""
+
+    def full_disk(ds, path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    with monkeypatch.context() as patch:
+        patch.setattr(plots, "plot_learning_curves", full_disk)
+        assert cli.main(REPRODUCE + ["--agents", *agents, "--out", str(out), "--quiet"]) == 2
+    parts = out / "chain" / reproduce.PARTS
+    assert sorted(p.name for p in parts.iterdir()) == sorted(f"{a}.nc" for a in agents)
+    return parts
+
+
+def test_a_run_keeps_the_parts_of_agents_it_does_not_run(tmp_path, no_compute, monkeypatch, capsys):
+    parts = _interrupted(tmp_path, "Oracle", "EGBS", "EGPS", "BE", monkeypatch=monkeypatch)
+    unused = {name: _checksums(parts)[name] for name in ("EGBS.nc", "EGPS.nc")}
+    capsys.readouterr()
+    out = ["--out", str(tmp_path)]
+    assert cli.main(REPRODUCE + ["--agents", "Oracle", "BE", "--resume"] + out) == 0
+    printed = capsys.readouterr().out
+    assert "[1/2] Oracle: kept from" in printed and "[2/2] BE: kept from" in printed
+    assert f"kept EGBS.nc, EGPS.nc in {parts} (agents not in this run)" in printed.splitlines()
+    assert _checksums(parts) == unused  # the used parts are gone, the others intact
+    ds = results.load(tmp_path / "chain" / "results.nc")
+    assert list(ds["agent"].values) == ["Oracle", "BE"]
+    # A new run of other agents is not refused for them, and keeps them too.
+    assert cli.main(REPRODUCE + ["--agents", "Oracle", "--quiet"] + out) == 0
+    assert _checksums(parts) == unused
+
+
+@pytest.mark.parametrize(
+    "flags, was, now",
+    [
+        (["--no-shard"], "shard=True", "shard=False"),
+        (["--seed", "3"], "seed=0", "seed=3"),
+        (["--steps", "300"], "steps=400", "steps=300"),  # the testing preset's 400 steps
+        (["--runs", "2"], "run indices='0-3' and runs=4", "run indices='0-1' and runs=2"),
+    ],
+)
+def test_resume_names_the_option_that_differs(
+    flags, was, now, tmp_path, no_compute, monkeypatch, capsys
+):
+    parts = _interrupted(tmp_path, "Oracle", "EGPS", monkeypatch=monkeypatch)
+    capsys.readouterr()
+    before = _checksums(tmp_path)
+    args = REPRODUCE + ["--agents", "Oracle", "EGPS", "--out", str(tmp_path), "--resume"]
+    assert cli.main(args + flags) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"ppl-imitation: error: resume: {str(parts / 'Oracle.nc')!r} was made with {was}, this "
+        f"run has {now}; resume with the same options, or delete that file to recompute it"
+    ]
+    assert _checksums(tmp_path) == before
+
+
+def test_resume_names_an_agent_setting_that_differs(tmp_path, no_compute, monkeypatch, capsys):
+    from ppl_imitation import experiments
+
+    parts = _interrupted(tmp_path, "EGPS", monkeypatch=monkeypatch)
+    tuned = experiments.agent_settings(experiments.EXPERIMENTS["chain"], "EGPS")["epsilon"]
+    assert tuned != 0.5
+    shipped = reproduce.agent_settings
+    monkeypatch.setattr(
+        reproduce, "agent_settings", lambda e, name: shipped(e, name) | {"epsilon": 0.5}
+    )
+    capsys.readouterr()
+    assert cli.main(REPRODUCE + ["--agents", "EGPS", "--out", str(tmp_path), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert f"made with agents.EGPS.epsilon={tuned!r}, this run has agents.EGPS.epsilon=0.5;" in err
+    assert (parts / "EGPS.nc").is_file()
+
+
+def _lock_holder(folder: Path) -> subprocess.Popen:
+    """A child process holding `folder` (`outputs.folder_lock`) until its stdin closes."""
+    child = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from ppl_imitation import outputs\n"
+         f"with outputs.folder_lock({str(folder)!r}):\n"
+         "    print('held', flush=True); sys.stdin.read()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert child.stdout.readline() == "held\n"
+    return child
+
+
+def test_a_second_command_into_a_held_folder_refuses_at_once(tmp_path, no_compute, capsys):
+    folder = tmp_path / "chain"
+    _previous_outputs(folder)
+    holder = _lock_holder(folder)
+    try:
+        before = _checksums(tmp_path)
+        for args in (REPRODUCE + ["--agents", "Oracle"], ["tune", "chain", "--testing"]):
+            assert cli.main(args + ["--out", str(tmp_path)]) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert err == [
+                f"ppl-imitation: error: out: {str(folder)!r} is in use by another "
+                f"ppl-imitation command (pid {holder.pid} on {socket.gethostname()}); wait for "
+                "it to end, or write elsewhere (--out)"
+            ]
+            assert _checksums(tmp_path) == before
+        assert no_compute == []  # refused before any compute
+    finally:
+        holder.communicate("", timeout=60)
+    assert holder.returncode == 0
+    assert not (folder / outputs.LOCK_NAME).exists()  # released as the holder ends
+    assert cli.main(REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]) == 0
+
+
+def test_a_stale_lock_is_taken_over_and_another_hosts_lock_is_obeyed(tmp_path, no_compute, capsys):
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                           capture_output=True, text=True, check=True)  # fmt: skip
+    lock = tmp_path / "chain" / outputs.LOCK_NAME
+    lock.parent.mkdir()
+    args = REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]
+    lock.write_text(json.dumps({"pid": int(ended.stdout), "host": socket.gethostname()}))
+    assert cli.main(args) == 0
+    assert no_compute and not lock.exists()
+    assert (lock.parent / "results.nc").is_file()
+    lock.write_text(json.dumps({"pid": int(ended.stdout), "host": "elsewhere"}))
+    no_compute.clear()
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    pid = ended.stdout.strip()
+    assert f"(pid {pid} on elsewhere) (if it has ended, delete {str(lock)!r})" in err
+    assert no_compute == [] and lock.exists()

@@ -172,3 +172,15 @@ def test_merge_refuses_results_of_different_settings():
     other = _dataset({"BEBI": 1.0}, setting="prior-0.1")
     with pytest.raises(ValueError, match="config 'setting' differs"):
         results.merge([base, other])
+
+
+def test_sensitivity_table_rows_have_the_headers_cells():
+    """A Markdown table whatever the settings (none: the defaults column only)."""
+    base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
+    redraw = _dataset({"PSRL": 3.5, "PSBI": 3.0}, setting="redraw-50", seed=2)
+    for datasets, columns in (([base], 3), ([base, redraw], 4)):
+        lines = findings.format_sensitivity(*findings.sensitivity(datasets)).splitlines()
+        cells = [line.split("|") for line in lines]
+        assert all(c[0] == c[-1] == "" for c in cells)  # starts and ends with `|`
+        assert {len(c) - 2 for c in cells} == {columns}
+        assert {c.strip() for c in cells[1][1:-1]} == {"---"}

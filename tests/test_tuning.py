@@ -76,3 +76,24 @@ def test_tune_grid_from_0_and_the_settings_table(monkeypatch, tmp_path):
     assert cli.main(["use-epsilons", str(path), "--setting", "epsilon-from-0"]) == 0
     assert experiments.tuned_epsilons(own) == {"loop": {"EGBS": 0.0}} and not shipped.exists()
     assert cli.main(["use-epsilons", str(path), "--setting", "prior-0.1"]) == 2
+
+
+def test_use_epsilons_refuses_a_testing_tuning_unless_forced(monkeypatch, tmp_path, capsys):
+    """A tuning with the testing preset (4 runs x 400 steps) is one line and exit 2, the
+    table unchanged; with `--force` it is adopted, with a warning line."""
+    table = tmp_path / "tuned_epsilons.json"
+    monkeypatch.setattr(experiments, "TUNED_EPSILONS_PATH", table)
+    record = tuning.tuning_record(
+        EXPERIMENTS["loop"], {"EGBS": 0.05}, runs=4, steps=400, seed=0, testing=True
+    )
+    path = tmp_path / "record.json"
+    path.write_text(json.dumps(record))
+    assert cli.main(["use-epsilons", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ppl-imitation: error: epsilons: ")
+    assert "testing preset" in err[0] and "--force" in err[0] and not table.exists()
+    assert cli.main(["use-epsilons", str(path), "--force"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ppl-imitation: warning: ")
+    assert "testing preset" in err[0]
+    assert experiments.tuned_epsilons() == {"loop": {"EGBS": 0.05}}
