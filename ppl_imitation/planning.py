@@ -156,6 +156,24 @@ def _backup_and_push(backup, probs, preds, state: SweepState, s, active=True) ->
     return SweepState(values=values, priority=priority)
 
 
+_SAME_WIDTH_INT = {2: jnp.int16, 4: jnp.int32, 8: jnp.int64}  # by itemsize, for bitcasts
+
+
+def highest_priority(priority: jax.Array) -> jax.Array:
+    """The index of the largest entry of `priority [S]` (entries >= 0), the lowest among
+    ties: `jnp.argmax(priority)` for such queues, computed as two plain reductions.
+
+    XLA on CPU lowers `argmax` to a reduction over (value, index) pairs that is several
+    times slower than a `max`; priorities are non-negative floats, whose bit patterns read
+    as signed integers are ordered as the values, so the max runs over integers, and the
+    index is the smallest position holding it.
+    """
+    bits = lax.bitcast_convert_type(priority, _SAME_WIDTH_INT[priority.dtype.itemsize])
+    top = jnp.max(bits)
+    positions = lax.iota(jnp.int32, priority.shape[0])
+    return jnp.min(jnp.where(bits == top, positions, priority.shape[0]))
+
+
 def prioritized_sweeping(
     backup: Callable[[jax.Array, jax.Array], jax.Array],
     probs,
@@ -195,7 +213,7 @@ def prioritized_sweeping(
 
     def body(_, carry):
         state, num_done = carry
-        top = jnp.argmax(state.priority)
+        top = highest_priority(state.priority)
         active = state.priority[top] > threshold
         state = _backup_and_push(backup, probs, preds, state, top, active)
         return state, num_done + active.astype(jnp.int32)

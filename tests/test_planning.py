@@ -12,6 +12,7 @@ from ppl_imitation.planning import (
     average_reward_per_step,
     bellman_sweep,
     greedy_backup,
+    highest_priority,
     predecessors,
     prioritized_sweeping,
     q_values,
@@ -254,3 +255,18 @@ def test_prioritized_sweeping_vmaps_over_sampled_models():
         np.testing.assert_allclose(batched.values[i], single.values, atol=1e-6)
         np.testing.assert_allclose(batched.priority[i], single.priority, atol=1e-6)
         assert batched_done[i] == done
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_highest_priority_is_the_first_maximum(dtype):
+    """NumPy's `argmax` (the first maximum) on non-negative queues with many ties, zeros,
+    a single entry, and the float extremes, in both widths."""
+    rng = np.random.default_rng(4)
+    queues = [rng.choice([0.0, 1e-3, 0.5, 2.0], size=n) for n in (1, 2, 7, 100, 300)]
+    queues += [rng.exponential(size=50), np.zeros(9), np.array([0.0, np.finfo(dtype).max, 0.0])]
+    queues += [np.array([np.finfo(dtype).tiny, 0.0, np.finfo(dtype).tiny]), np.full(4, np.inf)]
+    with jax.enable_x64(dtype == np.float64):
+        top = jax.jit(highest_priority)
+        for queue in queues:
+            queue = queue.astype(dtype)
+            assert int(top(jnp.asarray(queue))) == int(np.argmax(queue)), queue
