@@ -28,8 +28,10 @@ nav:
   - Using your own code:
       - The testing kit: testing.md
       - Gymnasium environments: environments.md
+  - Results: results.md
   - Notebooks:
       - notebooks/README.md
+      - Gallery: gallery.md
       - notebooks/01_dirichlet_updates.ipynb
       - notebooks/02_imitation_by_hand.ipynb
       - notebooks/03_numpyro_joint_model.ipynb
@@ -70,11 +72,16 @@ markdown_extensions:
       generic: true
   - pymdownx.highlight
   - pymdownx.superfences
+  - pymdownx.snippets:  # the summary tables of the figures, `--8<-- "NAME_summary.txt"`
+      base_path: [docs/figures]
+      check_paths: true  # a missing file fails the build
 
-# MathJax is loaded from a CDN when a page is viewed (the build itself needs no network).
+# MathJax ships with the site (javascripts/vendor/mathjax/: MathJax 3.2.2's single-file
+# tex-svg.js, fonts included), so the equations render offline; no page loads a script from
+# elsewhere.
 extra_javascript:
   - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3.2.2/es5/tex-mml-chtml.js
+  - javascripts/vendor/mathjax/tex-svg.js
 
 plugins:
   - search
@@ -95,11 +102,17 @@ plugins:
             show_signature_annotations: true
             separate_signature: true
             heading_level: 2
-  - mkdocs-jupyter:  # the notebooks are committed without outputs and rendered as they are
+  # The notebooks are committed without outputs and rendered without running them (a fast
+  # build): their pages show code and text, and the key figure of each, a committed thumbnail
+  # (docs/figures/notebooks/) that the first Markdown cell shows by a path relative to the
+  # notebook (the plugin resolves it against the notebook's real folder); all of them are on
+  # the Gallery page.
+  - mkdocs-jupyter:
       notebook_dirs: {notebooks: notebooks, validation: validation}
       include: ["*.ipynb"]
       execute: false
       cache: false
       mathjax_version: 3  # it finds and reuses the MathJax of extra_javascript
+      custom_mathjax_url: ../javascripts/vendor/mathjax/tex-svg.js  # (pages one folder deep)
       include_source: true
       ignore_h1_titles: false

@@ -1,24 +1,35 @@
 """Every notebook in `notebooks/` and `validation/` runs top to bottom, and is committed clean.
 
-The switch: the environment variable `PPL_IMITATION_QUICK=1` (read by the first code cell of
-every notebook as `QUICK = os.environ.get("PPL_IMITATION_QUICK") == "1"`) selects small
-parameters. The default test runs each notebook in QUICK mode; the `slow` test
-(`make test-slow`) runs them with their full parameters.
+The switch: the first code cell of every notebook sets `QUICK`, which selects small parameters,
+in two lines (`test_notebook_has_the_switch`):
+
+    QUICK = False  # True: small parameters, a run of about ... (notebooks/README.md)
+    QUICK = QUICK or os.environ.get("PPL_IMITATION_QUICK") == "1"  # the tests set it
+
+so a student flips the first line by hand, and the environment variable `PPL_IMITATION_QUICK=1`
+turns it on without editing. The default test runs each notebook in QUICK mode; the `slow` test
+(`make test-slow`) runs them with their full parameters. The first Markdown cell of every
+notebook states its run time in both modes and shows its key figure, the thumbnail below
+(`test_notebook_states_its_run_time_and_figure`), so that the site's page of a notebook
+committed without outputs shows a figure.
 
 The kernel is the Python running pytest (`sys.executable`, i.e. the project's venv), through a
 kernel spec written to a temporary directory put first on `JUPYTER_PATH`, so nothing is
 installed into `~/.local` and a user's own `python3` kernel spec cannot shadow it.
 
 A notebook fails if a cell raises or writes to stderr (where the kernel's warnings go: pytest's
-`filterwarnings = error` does not reach the kernel process); the one warning ignored is tqdm's
-"IProgress not found" (see `_execute`).
+`filterwarnings = error` does not reach the kernel process). No warning is ignored here: the
+notebooks that import NumPyro filter tqdm's "IProgress not found" themselves (their first code
+cell: NumPyro imports `tqdm.auto`, which warns in a Jupyter kernel without ipywidgets, not a
+dependency), so a student's plain install prints nothing either.
 
 Committed notebooks carry no outputs, execution counts, timings or widget state. To strip them:
 
     .venv/bin/python -m tests.test_notebooks --strip [FILE.ipynb ...]   # default: all of them
 
-The README's thumbnails (`docs/figures/notebooks/`, one key figure per notebook, from a run at
-the notebooks' full parameters, so that a figure of 50 runs shows 50 runs; about 20 minutes):
+The thumbnails (`docs/figures/notebooks/`, one key figure per notebook, shown by the notebooks'
+first cells and the gallery, docs/gallery.md; from a run at the notebooks' full parameters, so
+that a figure of 50 runs shows 50 runs; about 20 minutes):
 
     .venv/bin/python -m tests.test_notebooks --thumbnails [FILE.ipynb ...]   # default: all
 """
@@ -108,8 +119,6 @@ def _execute(path: Path, jupyter_path: Path, *, quick: bool):
     env = dict(os.environ, **{QUICK_SWITCH: "1" if quick else "0"})
     env.setdefault("JAX_PLATFORMS", "cpu")
     env.pop("MPLBACKEND", None)  # let the kernel use the inline backend
-    # numpyro imports tqdm.auto, which warns in a kernel without ipywidgets (not a dependency).
-    env["PYTHONWARNINGS"] = "ignore:IProgress not found"
     client = NotebookClient(
         nb,
         kernel_name=KERNEL_NAME,
@@ -144,12 +153,38 @@ def test_notebook_committed_clean(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
-def test_notebook_reads_the_switch(path):
+def test_notebook_has_the_switch(path):
+    """The first code cell sets `QUICK = False  # ...` (flipped by hand), then ORs in the
+    environment variable (set by the tests), as this module's doc says."""
     nb = nbformat.read(path, as_version=4)
     first_code = next(cell.source for cell in nb.cells if cell.cell_type == "code")
-    assert f'os.environ.get("{QUICK_SWITCH}") == "1"' in first_code, (
-        f"{path.name}: its first code cell must set QUICK from {QUICK_SWITCH}"
+    lines = first_code.splitlines()
+    assert any(line.startswith("QUICK = False  # True: ") for line in lines), (
+        f"{path.name}: its first code cell must set `QUICK = False  # True: ...` on a line"
     )
+    switch = f'QUICK = QUICK or os.environ.get("{QUICK_SWITCH}") == "1"'
+    assert any(line.startswith(switch) for line in lines), (
+        f"{path.name}: its first code cell must read {QUICK_SWITCH} as `{switch}`"
+    )
+    flip = next(i for i, line in enumerate(lines) if line.startswith("QUICK = False"))
+    assert lines[flip + 1].startswith(switch), f"{path.name}: the two QUICK lines go together"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+def test_notebook_states_its_run_time_and_figure(path):
+    """The first Markdown cell: a run-time line for both modes, and the key figure (a
+    committed thumbnail, by a path relative to the notebook that resolves)."""
+    nb = nbformat.read(path, as_version=4)
+    first_md = next(cell.source for cell in nb.cells if cell.cell_type == "markdown")
+    assert "Run time: " in first_md and "`QUICK = True`" in first_md, (
+        f"{path.name}: its first Markdown cell must state its run time, full and QUICK"
+    )
+    thumbnail = THUMBNAIL_DIR / f"{path.stem}.png"
+    link = Path(os.path.relpath(thumbnail, path.parent)).as_posix()
+    assert f"![key figure]({link})" in first_md, (
+        f"{path.name}: its first Markdown cell must show its key figure, ![key figure]({link})"
+    )
+    assert thumbnail.is_file(), f"{path.name}: no thumbnail {thumbnail} (see `--thumbnails`)"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
