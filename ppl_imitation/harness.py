@@ -315,6 +315,7 @@ class _Plan(NamedTuple):
     mesh: jax.sharding.Mesh
     world: World
     chunks: tuple[range, ...]
+    steps_sharding: jax.sharding.NamedSharding  # of a chunk's step indices: on every device
 
 
 def _plan(key, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps) -> _Plan:
@@ -337,7 +338,8 @@ def _plan(key, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps) -
         range(start, min(start + chunk_steps, num_steps))
         for start in range(0, num_steps, chunk_steps)
     )
-    return _Plan(keys, mesh, make_world(learner, mentor), chunks)
+    same = jax.sharding.NamedSharding(mesh, _SAME)
+    return _Plan(keys, mesh, make_world(learner, mentor), chunks, same)
 
 
 def compile_many(
@@ -359,26 +361,21 @@ def compile_many(
     """
     runs = range(num_runs) if runs is None else runs
     plan = _plan(jax.random.key(0), learner, mentor, num_runs, num_steps, runs, shard, chunk_steps)
-    _start_many.lower(plan.keys, agent, plan.world, num_steps, plan.mesh).compile()
-    carry, inputs = jax.eval_shape(
-        lambda: _start_many(plan.keys, agent, plan.world, num_steps, plan.mesh)
-    )
-    runs_sharding = jax.sharding.NamedSharding(plan.mesh, _RUNS)
+    start = _start_many.lower(plan.keys, agent, plan.world, num_steps, plan.mesh).compile()
+    carry, inputs = start.out_info  # shapes, dtypes and shardings of the outputs
+
+    def spec(x, length=None):  # the chunk of `length` steps of an input
+        shape = x.shape if length is None else (x.shape[0], length, *x.shape[2:])
+        return jax.ShapeDtypeStruct(shape, x.dtype, sharding=x.sharding)
+
     # Every chunk but a shorter last one has one length: at most two programs.
     for length in sorted({len(chunk) for chunk in plan.chunks}):
         _scan_many.lower(
             agent,
             plan.world,
-            jax.tree.map(
-                lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=runs_sharding), carry
-            ),
-            jax.tree.map(
-                lambda x, n=length: jax.ShapeDtypeStruct(
-                    (x.shape[0], n, *x.shape[2:]), x.dtype, sharding=runs_sharding
-                ),
-                inputs,
-            ),
-            jax.ShapeDtypeStruct((length,), jnp.int32),
+            jax.tree.map(spec, carry),
+            jax.tree.map(functools.partial(spec, length=length), inputs),
+            jax.ShapeDtypeStruct((length,), jnp.int32, sharding=plan.steps_sharding),
             plan.mesh,
         ).compile()
 
@@ -425,7 +422,9 @@ def run_many(
     rewards = []
     for steps in plan.chunks:
         chunk = jax.tree.map(lambda x, steps=steps: x[:, steps.start : steps.stop], inputs)
-        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
+        indices = jax.device_put(
+            np.arange(steps.start, steps.stop, dtype=np.int32), plan.steps_sharding
+        )
         carry, r = _wait(_scan_many(agent, plan.world, carry, chunk, indices, plan.mesh))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
