@@ -307,79 +307,6 @@ def run(
 CHUNK_STEPS = 100
 
 
-class _Plan(NamedTuple):
-    """What `run_many` calls, from its arguments: the run keys (padded to a multiple of the
-    devices, placed on them), the mesh, the world and the chunks' step ranges."""
-
-    keys: jax.Array
-    mesh: jax.sharding.Mesh
-    world: World
-    chunks: tuple[range, ...]
-    steps_sharding: jax.sharding.NamedSharding  # of a chunk's step indices: on every device
-
-
-def _plan(key, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps) -> _Plan:
-    for name, value in (("num_runs", num_runs), ("num_steps", num_steps)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    if not isinstance(runs, range) or runs.step != 1 or not 0 <= runs.start < runs.stop <= num_runs:
-        raise ValueError(f"runs: expected a non-empty range within [0, {num_runs}), got {runs!r}")
-    chunk_steps = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, num_steps)
-    if chunk_steps < 1:
-        raise ValueError(f"chunk_steps: expected a positive integer, got {chunk_steps}")
-    keys = run_keys(key, num_runs)[runs.start : runs.stop]
-    devices = jax.local_devices() if shard else jax.local_devices()[:1]
-    # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
-    padding = -len(runs) % len(devices)
-    keys = jnp.concatenate([keys, jnp.repeat(keys[:1], padding, axis=0)])
-    mesh = _mesh(devices)
-    keys = jax.device_put(keys, jax.sharding.NamedSharding(mesh, _RUNS))
-    chunks = tuple(
-        range(start, min(start + chunk_steps, num_steps))
-        for start in range(0, num_steps, chunk_steps)
-    )
-    same = jax.sharding.NamedSharding(mesh, _SAME)
-    return _Plan(keys, mesh, make_world(learner, mentor), chunks, same)
-
-
-def compile_many(
-    agent: Agent,
-    learner: Domain,
-    mentor: Domain | Sequence[Domain] | None,
-    *,
-    num_runs: int,
-    num_steps: int,
-    runs: range | None = None,
-    shard: bool = True,
-    chunk_steps: int | None = None,
-) -> None:
-    """Compile the programs of `run_many` with the same arguments, computing nothing.
-
-    JAX keeps them in its caches, so the `run_many` call that follows starts at once: call
-    this in a thread to compile an agent's programs while another agent runs. (The keys do
-    not change the programs: compiled for one key, they serve every key.)
-    """
-    runs = range(num_runs) if runs is None else runs
-    plan = _plan(jax.random.key(0), learner, mentor, num_runs, num_steps, runs, shard, chunk_steps)
-    start = _start_many.lower(plan.keys, agent, plan.world, num_steps, plan.mesh).compile()
-    carry, inputs = start.out_info  # shapes, dtypes and shardings of the outputs
-
-    def spec(x, length=None):  # the chunk of `length` steps of an input
-        shape = x.shape if length is None else (x.shape[0], length, *x.shape[2:])
-        return jax.ShapeDtypeStruct(shape, x.dtype, sharding=x.sharding)
-
-    # Every chunk but a shorter last one has one length: at most two programs.
-    for length in sorted({len(chunk) for chunk in plan.chunks}):
-        _scan_many.lower(
-            agent,
-            plan.world,
-            jax.tree.map(spec, carry),
-            jax.tree.map(functools.partial(spec, length=length), inputs),
-            jax.ShapeDtypeStruct((length,), jnp.int32, sharding=plan.steps_sharding),
-            plan.mesh,
-        ).compile()
-
-
 def run_many(
     key: jax.Array,
     agent: Agent,
@@ -410,22 +337,37 @@ def run_many(
             [len(runs), ...]: the opt-in way to see inside the agents of a run.
 
     The compiled programs are cached per agent structure, domain shapes, number of runs and
-    chunk length (not per ε or domain values); `compile_many` compiles them ahead.
+    chunk length (not per ε or domain values).
     """
     runs = range(num_runs) if runs is None else runs
-    plan = _plan(key, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps)
-    carry, inputs = _wait(_start_many(plan.keys, agent, plan.world, num_steps, plan.mesh))
+    for name, value in (("num_runs", num_runs), ("num_steps", num_steps)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    if not isinstance(runs, range) or runs.step != 1 or not 0 <= runs.start < runs.stop <= num_runs:
+        raise ValueError(f"runs: expected a non-empty range within [0, {num_runs}), got {runs!r}")
+    chunk_steps = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, num_steps)
+    if chunk_steps < 1:
+        raise ValueError(f"chunk_steps: expected a positive integer, got {chunk_steps}")
+    keys = run_keys(key, num_runs)[runs.start : runs.stop]
+    devices = jax.local_devices() if shard else jax.local_devices()[:1]
+    # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
+    padding = -len(runs) % len(devices)
+    keys = jnp.concatenate([keys, jnp.repeat(keys[:1], padding, axis=0)])
+    mesh = _mesh(devices)
+    keys = jax.device_put(keys, jax.sharding.NamedSharding(mesh, _RUNS))
+    world = make_world(learner, mentor)
+    carry, inputs = _wait(_start_many(keys, agent, world, num_steps, mesh))
 
     def internals() -> dict[str, np.ndarray]:
         return {k: np.asarray(v)[: len(runs)] for k, v in _internals(agent, carry).items()}
 
     rewards = []
-    for steps in plan.chunks:
-        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps.start : steps.stop], inputs)
-        indices = jax.device_put(
-            np.arange(steps.start, steps.stop, dtype=np.int32), plan.steps_sharding
-        )
-        carry, r = _wait(_scan_many(agent, plan.world, carry, chunk, indices, plan.mesh))
+    for start in range(0, num_steps, chunk_steps):
+        # Every chunk but a shorter last one has one length: one compiled program.
+        steps = slice(start, min(start + chunk_steps, num_steps))
+        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
+        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
+        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices, mesh))
         rewards.append(np.asarray(r))
         if on_chunk is not None:
             on_chunk(steps.stop, internals)

@@ -12,7 +12,6 @@ goes.
 """
 
 import contextlib
-import functools
 import json
 import os
 import sys
@@ -239,13 +238,11 @@ def run_agent(
     progress: Progress | None = None,
     label: str = "",
     on_end: Callable[[dict[str, np.ndarray]], None] | None = None,
-    compiled: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Rewards `[len(selected), steps]` of agent `name` (its experiment settings, updated
     with `settings`) on runs `selected` (default all `runs`) keyed `run_keys(key, runs)`.
     `on_end(internals)`: given the agent's record after the last step (`agent.internals`,
-    arrays `[len(selected), ...]`). `compiled()`: returns once a `compile_agent` of the same
-    arguments, begun elsewhere, has ended (its time counts as the agent's)."""
+    arrays `[len(selected), ...]`)."""
     progress = progress or Progress()
     selected = range(runs) if selected is None else selected
     settings = agent_settings(experiment, name) | (settings or {})
@@ -255,8 +252,6 @@ def run_agent(
     if progress.interactive:
         progress.line(what)
     start = time.perf_counter()
-    if compiled is not None:
-        compiled()
     with progress.bar(f"{label}{name}", steps) as on_bar:
 
         def on_chunk(done: int, internals: Callable[[], dict]) -> None:
@@ -277,58 +272,6 @@ def run_agent(
         )
     progress.line(f"{what} in {time.perf_counter() - start:.1f} s")
     return rewards
-
-
-def compile_agent(
-    experiment: Experiment,
-    name: str,
-    *,
-    runs: int,
-    steps: int,
-    selected: range | None = None,
-    shard: bool = True,
-) -> None:
-    """Compile the programs that `run_agent` with the same arguments runs, computing nothing
-    (`harness.compile_many`)."""
-    agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
-    harness.compile_many(
-        agent, learner, mentor, num_runs=runs, num_steps=steps, runs=selected, shard=shard
-    )
-
-
-@contextlib.contextmanager
-def compiling_ahead(tasks: dict[str, Callable[[], None]]) -> Iterator[Callable[[str], None]]:
-    """Run `tasks` one after another in a background thread, in order; yields `wait(name)`,
-    which returns once task `name` has ended (checking for Ctrl-C every 0.05 s).
-
-    The tasks are compiles (`compile_agent`): XLA compiles a program on one core, so the
-    next agent's programs compile while an agent runs. A task that raises is passed over: the
-    agent's own run compiles again and raises the same error in the caller's thread. Leaving
-    the context stops the thread after its current task (a daemon: it never delays an exit).
-    """
-    ended = {name: threading.Event() for name in tasks}
-    stop = threading.Event()
-
-    def work() -> None:
-        for name, task in tasks.items():
-            if stop.is_set():
-                return
-            try:
-                task()
-            except Exception:  # noqa: BLE001 (raised again by the agent's run, see above)
-                pass
-            finally:
-                ended[name].set()
-
-    def wait(name: str) -> None:
-        while not ended[name].wait(0.05):
-            pass
-
-    threading.Thread(target=work, name="compile-ahead", daemon=True).start()
-    try:
-        yield wait
-    finally:
-        stop.set()
 
 
 def run_agents(
@@ -515,58 +458,41 @@ def reproduce(
         prepare_folder(parts)
         key = evaluation_key(seed)
         finished = []
-        compiles = {
-            name: functools.partial(
-                compile_agent,
-                experiment,
-                name,
-                runs=runs,
-                steps=steps,
-                selected=selected,
-                shard=shard,
+        for i, name in enumerate(agent_names, 1):
+            label = f"[{i}/{len(agent_names)}] "
+            done = [str(ds["agent"].values[0]) for ds in finished]
+            progress.on_interrupt = (
+                f"interrupted during {name}; "
+                + (f"kept {', '.join(done)} in {parts}; " if done else "nothing was finished; ")
+                + "rerun the same command with --resume to continue"
             )
-            for name in agent_names
-            if name not in kept
-        }
-        with compiling_ahead(compiles) as wait:
-            for i, name in enumerate(agent_names, 1):
-                label = f"[{i}/{len(agent_names)}] "
-                done = [str(ds["agent"].values[0]) for ds in finished]
-                progress.on_interrupt = (
-                    f"interrupted during {name}; "
-                    + (f"kept {', '.join(done)} in {parts}; " if done else "nothing was finished; ")
-                    + "rerun the same command with --resume to continue"
+            if name in kept:
+                progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
+                finished.append(kept[name])
+                continue
+            final = {}
+            try:
+                rewards = run_agent(
+                    experiment,
+                    key,
+                    name,
+                    runs=runs,
+                    steps=steps,
+                    selected=selected,
+                    shard=shard,
+                    progress=progress,
+                    label=label,
+                    on_end=final.update if name in none_agents else None,
                 )
-                if name in kept:
-                    progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
-                    finished.append(kept[name])
-                    continue
-                final = {}
-                try:
-                    rewards = run_agent(
-                        experiment,
-                        key,
-                        name,
-                        runs=runs,
-                        steps=steps,
-                        selected=selected,
-                        shard=shard,
-                        progress=progress,
-                        label=label,
-                        on_end=final.update if name in none_agents else None,
-                        compiled=functools.partial(wait, name),
-                    )
-                except KeyboardInterrupt:
-                    raise Interrupted(progress.on_interrupt) from None
-                part = dataset(name, rewards)
-                files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
-                if name in none_agents:
-                    first = {k: final[k][0] for k in NONE_MAP_RECORD}
-                    files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: _save_arrays(
-                        p, first
-                    )
-                write_files(parts, files)
-                finished.append(part)
+            except KeyboardInterrupt:
+                raise Interrupted(progress.on_interrupt) from None
+            part = dataset(name, rewards)
+            files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
+            if name in none_agents:
+                first = {k: final[k][0] for k in NONE_MAP_RECORD}
+                files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: _save_arrays(p, first)
+            write_files(parts, files)
+            finished.append(part)
         progress.on_interrupt = (
             f"interrupted while writing the outputs; the previous ones in {folder} are intact "
             f"and the finished agents are kept in {parts}; rerun with --resume to write them"

@@ -142,50 +142,6 @@ def test_egps_learns_chain_better_than_acting_at_random(chain):
     assert gain.mean() > 4 * gain.std(ddof=1) / np.sqrt(CHAIN_RUNS)
 
 
-COMPILE_AHEAD = """
-import jax
-from ppl_imitation import agents, domains, harness
-
-def backend_compiles(function):  # the functions XLA compiled while function() ran
-    names = []
-    def listener(event, duration, **kwargs):
-        if event == "/jax/core/compile/backend_compile_duration":
-            names.append(kwargs.get("fun_name", ""))
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    function()
-    jax.monitoring.unregister_event_duration_listener(listener)
-    return [name for name in names if name.endswith("_many)")]
-
-assert len(jax.local_devices()) == 2
-chain = domains.make_domain("chain")
-agent = agents.make_agent("EGBS", chain, epsilon=0.1)
-key = jax.random.key(0)
-for shard in (True, False):
-    # 3 runs, 130 steps in chunks of 60: the start, a chunk of 60 and the last one of 10.
-    sizes = dict(num_runs=3, num_steps=130, chunk_steps=60, shard=shard)
-    ahead = backend_compiles(lambda: harness.compile_many(agent, chain, chain, **sizes))
-    assert sorted(ahead) == ["jit(_scan_many)", "jit(_scan_many)", "jit(_start_many)"], ahead
-    after = backend_compiles(lambda: harness.run_many(key, agent, chain, chain, **sizes))
-    assert after == [], (shard, after)
-    # The control: a size not compiled ahead compiles its programs in run_many.
-    other = backend_compiles(
-        lambda: harness.run_many(key, agent, chain, chain, **(sizes | dict(num_runs=5)))
-    )
-    assert sorted(set(other)) == ["jit(_scan_many)", "jit(_start_many)"], (shard, other)
-print("ok")
-"""
-
-
-def test_compile_many_compiles_what_run_many_runs():
-    # Sharded over two host devices (the command line's default on a 2-core machine) and on
-    # one; the flag must be set before JAX starts, hence a subprocess.
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    done = subprocess.run(
-        [sys.executable, "-c", COMPILE_AHEAD], env=env, capture_output=True, text=True, timeout=600
-    )
-    assert done.returncode == 0 and done.stdout.split() == ["ok"], done.stderr
-
-
 def test_bad_run_sizes_are_rejected(chain):
     agent = agents.make_agent("Oracle", chain)
     key = jax.random.key(0)
