@@ -57,3 +57,16 @@ def test_notebooks_are_stripped_as_nbstripout_strips_them():
         text=True,
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_site_loads_no_script_from_elsewhere():
+    # MathJax ships with the site (docs/javascripts/vendor/), so equations render offline.
+    config = (ROOT / "mkdocs.yml").read_text()
+    block = config.split("extra_javascript:\n", 1)[1].split("\n\n", 1)[0]
+    scripts = [line.strip()[2:] for line in block.splitlines() if line.strip().startswith("- ")]
+    assert scripts and all("://" not in s and (ROOT / "docs" / s).is_file() for s in scripts)
+    (url,) = [line for line in config.splitlines() if "custom_mathjax_url:" in line]
+    url = url.split("custom_mathjax_url:", 1)[1].split("#", 1)[0].strip()
+    # Relative to a notebook's page, one folder below the site's root (site/notebooks/NAME.html).
+    assert url.startswith("../") and (ROOT / "docs" / url.removeprefix("../")).is_file(), url
+    assert url.removeprefix("../") in scripts
