@@ -350,10 +350,10 @@ def _made_with(attrs: dict, runs) -> dict:
     configuration, the attributes that must match (`results.MATCHING_ATTRS`, the package
     `versions` one by one) and its run indices."""
     made = json.loads(attrs["config"]) | {
-        what: results._plain(attrs.get(what)) for what in results.MATCHING_ATTRS
+        what: results.plain_attr(attrs.get(what)) for what in results.MATCHING_ATTRS
     }
     made["versions"] = json.loads(made["versions"])
-    made["run indices"] = results._ranges(np.asarray(runs))
+    made["run indices"] = results.format_ranges(np.asarray(runs))
     return _flat(made)
 
 

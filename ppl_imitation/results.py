@@ -198,12 +198,12 @@ MERGED_CONFIG_KEYS = ("agents", "registry_agents", "learner_params")  # per-agen
 MATCHING_ATTRS = ("experiment", "domain", "seed", "window", "versions", "commit")
 
 
-def _plain(value):
+def plain_attr(value):
     """An attribute as plain Python (numpy scalars as int, float, str), for messages."""
     return value.item() if isinstance(value, np.generic) else value
 
 
-def _ranges(indices: np.ndarray) -> str:
+def format_ranges(indices: np.ndarray) -> str:
     """Sorted integers as ranges, e.g. `0-3, 7`."""
     spans = []
     for i in np.asarray(indices, int):
@@ -229,7 +229,7 @@ def merge(datasets: list[xr.Dataset], *, whole: bool = True) -> xr.Dataset:
     config = json.loads(first.attrs["config"])
     for ds in datasets[1:]:
         for what in MATCHING_ATTRS:
-            mine, theirs = _plain(first.attrs.get(what)), _plain(ds.attrs.get(what))
+            mine, theirs = plain_attr(first.attrs.get(what)), plain_attr(ds.attrs.get(what))
             if mine != theirs:
                 raise ValueError(f"datasets: {what} differs ({mine!r} vs {theirs!r})")
         if ds.sizes["step"] != first.sizes["step"]:
@@ -263,17 +263,19 @@ def merge(datasets: list[xr.Dataset], *, whole: bool = True) -> xr.Dataset:
         )
         if (counts > 1).any():
             raise ValueError(
-                f"datasets: runs {_ranges(runs[counts > 1])} of {agent} appear in more than "
+                f"datasets: runs {format_ranges(runs[counts > 1])} of {agent} appear in more than "
                 "one dataset"
             )
         expected = runs if expected is None else expected
         outside, missing = np.setdiff1d(runs, expected), np.setdiff1d(expected, runs)
         if len(outside) or len(missing):
             problem = (
-                f"extra: {_ranges(outside)}" if len(outside) else f"missing: {_ranges(missing)}"
+                f"extra: {format_ranges(outside)}"
+                if len(outside)
+                else f"missing: {format_ranges(missing)}"
             )
             raise ValueError(
-                f"datasets: runs of {agent} do not make runs {_ranges(expected)} ({problem})"
+                f"datasets: runs of {agent} do not make runs {format_ranges(expected)} ({problem})"
             )
         whole = parts[0] if len(parts) == 1 else xr.concat(parts, "run", combine_attrs="override")
         joined.append(whole.sortby("run"))
