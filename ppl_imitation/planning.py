@@ -3,8 +3,8 @@
 Conventions: `probs [S, A, T]` dynamics over slots, `reward [S, T]` the reward
 `r(s, succ[s, j])`, `succ [S, T]` the state of each slot, `values [S]`. The JAX functions are
 pure and jittable and compute in the dtype of their inputs (float32 unless
-`JAX_ENABLE_X64=1`). `predecessors` and `average_reward_per_step` are NumPy, run once per
-domain or in checks. Greedy ties go to the lowest action index (`argmax`).
+`JAX_ENABLE_X64=1`). `predecessors`, `expected_rewards` and `average_reward_per_step` are NumPy,
+run once per domain or in checks. Greedy ties go to the lowest action index (`argmax`).
 """
 
 import functools
@@ -221,16 +221,45 @@ def prioritized_sweeping(
     return lax.fori_loop(0, num_backups, body, (sweep_state, jnp.zeros((), jnp.int32)))
 
 
+def _policy_chain(domain: Domain, policy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The chain `[S, S]` and expected reward per step `[S]` of `policy`: actions `[S]`, or
+    action probabilities `[S, A]` (rows summing to 1)."""
+    policy = np.asarray(policy)
+    num_states, num_actions, _ = domain.probs.shape
+    if policy.ndim == 1:
+        policy = np.eye(num_actions)[policy]
+    if policy.shape != (num_states, num_actions) or not np.allclose(policy.sum(-1), 1.0):
+        raise ValueError(
+            f"policy: expected actions [{num_states}] or probabilities [{num_states}, "
+            f"{num_actions}] with rows summing to 1, got shape {policy.shape}"
+        )
+    chain = np.einsum("sa,sat->st", policy, dense_transitions(domain))
+    reward = np.einsum("sa,sat,st->s", policy, domain.probs, domain.reward)
+    return chain, reward
+
+
+def expected_rewards(domain: Domain, policy: np.ndarray, steps: int) -> np.ndarray:
+    """Exact expected reward at each of the first `steps` steps `[steps]` of `policy`
+    (`_policy_chain`'s forms) from `domain.start` (NumPy, float64): the start's occupancy
+    pushed through the policy's chain, step by step."""
+    chain, reward = _policy_chain(domain, policy)
+    occupancy = np.eye(chain.shape[0])[domain.start]
+    out = np.empty(steps)
+    for t in range(steps):
+        out[t] = occupancy @ reward
+        occupancy = occupancy @ chain
+    return out
+
+
 def average_reward_per_step(domain: Domain, policy: np.ndarray) -> float:
-    """Exact long-run reward per step of a deterministic policy [S], from `domain.start` (NumPy).
+    """Exact long-run reward per step of a policy from `domain.start` (NumPy): actions `[S]`,
+    or action probabilities `[S, A]`.
 
     Uses the stationary distribution of the policy's chain on the states reachable from the
     start; raises ValueError if that chain has more than one recurrent class.
     """
-    policy = np.asarray(policy)
-    num_states = domain.succ.shape[0]
-    chain = dense_transitions(domain)[np.arange(num_states), policy]  # [S, S]
-    reward = np.einsum("st,st->s", domain.probs[np.arange(num_states), policy], domain.reward)
+    chain, reward = _policy_chain(domain, policy)
+    num_states = chain.shape[0]
     reachable = np.zeros(num_states, dtype=bool)
     reachable[domain.start] = True
     frontier = reachable.copy()

@@ -5,12 +5,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from ppl_imitation.agents.base import epsilon_greedy_probabilities
+from ppl_imitation.agents.oracle import oracle_rewards
 from ppl_imitation.domains import DOMAIN_NAMES, dense_transitions, make_domain
 from ppl_imitation.domains.base import slot_domain
 from ppl_imitation.planning import (
     SweepState,
     average_reward_per_step,
     bellman_sweep,
+    expected_rewards,
     greedy_backup,
     highest_priority,
     predecessors,
@@ -112,6 +115,65 @@ def test_secondary_stated_figures():
     myopic = make_domain("flagworld", gamma=0.95)
     _, policy = oracle(myopic)
     assert 200 * average_reward_per_step(myopic, policy) == pytest.approx(12.7, abs=0.05)
+
+
+# The long-run reward per 200 steps of the Oracle acting ε-greedily at ε = 0, 0.01, 0.1, as an
+# outside referee computed it from the chain of the ε-mixed policy (to the stated 2 decimals).
+REFEREE_EPSILON_ORACLE = {
+    "loop": (80.00, 79.08, 71.08),
+    "chain": (735.36, 724.36, 633.36),
+    "flagworld": (18.27, 18.08, 16.42),
+}
+
+
+@pytest.mark.parametrize("name", sorted(REFEREE_EPSILON_ORACLE))
+def test_epsilon_greedy_oracle_matches_the_referees_figures(name):
+    domain = make_domain(name)
+    _, q = value_iteration(domain.probs, domain.reward, domain.succ, domain.gamma, tol=1e-7)
+    for epsilon, stated in zip((0.0, 0.01, 0.1), REFEREE_EPSILON_ORACLE[name], strict=True):
+        policy = epsilon_greedy_probabilities(np.asarray(q), epsilon)
+        rate = 200 * average_reward_per_step(domain, policy)
+        assert rate == pytest.approx(stated, abs=0.005 + 1e-9)
+        # The step-by-step curve settles on the stationary rate.
+        assert oracle_rewards(domain, epsilon, 20_000)[-200:].sum() == pytest.approx(rate, abs=1e-6)
+
+
+def test_epsilon_greedy_probabilities_hand_computed():
+    q = np.array([[1.0, 3.0, 3.0, 0.0], [2.0, 1.0, 0.0, -1.0]])
+    np.testing.assert_allclose(
+        epsilon_greedy_probabilities(q, 0.2),
+        [[0.05, 0.45, 0.45, 0.05], [0.85, 0.05, 0.05, 0.05]],
+    )
+
+
+def test_expected_rewards_match_a_simulation():
+    """FlagWorld's ε = 0.1 Oracle, 4,000 simulated runs of 300 steps (NumPy, its own chain):
+    the mean reward of every block of 50 steps within 4 standard errors of the exact one."""
+    domain = make_domain("flagworld")
+    _, q = value_iteration(domain.probs, domain.reward, domain.succ, domain.gamma, tol=1e-7)
+    policy = epsilon_greedy_probabilities(np.asarray(q), 0.1)
+    exact = expected_rewards(domain, policy, 300)
+    np.testing.assert_allclose(exact, oracle_rewards(domain, 0.1, 300))
+    rng = np.random.default_rng(0)
+    runs = 4000
+    s = np.full(runs, domain.start)
+    rewards = np.empty((runs, 300))
+    for t in range(300):
+        a = (rng.random((runs, 1)) > policy[s].cumsum(-1)).sum(-1)
+        j = (rng.random((runs, 1)) > domain.probs[s, a].cumsum(-1)).sum(-1)
+        rewards[:, t] = domain.reward[s, j]
+        s = domain.succ[s, j]
+    blocks = rewards.reshape(runs, 6, 50).sum(-1)
+    se = blocks.std(0, ddof=1) / np.sqrt(runs)
+    assert np.all(np.abs(blocks.mean(0) - exact.reshape(6, 50).sum(-1)) < 4 * se + 1e-12)
+
+
+def test_policy_errors():
+    loop = make_domain("loop")
+    with pytest.raises(ValueError, match="policy: expected actions"):
+        expected_rewards(loop, np.full((9, 2), 0.3), 5)
+    with pytest.raises(ValueError, match="epsilon must lie"):
+        oracle_rewards(loop, 1.5, 5)
 
 
 def test_average_reward_hand_computed():

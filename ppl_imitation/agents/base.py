@@ -31,6 +31,7 @@ from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ppl_imitation import planning
 from ppl_imitation.domains import Domain
@@ -156,6 +157,16 @@ def epsilon_greedy(key: jax.Array, q_s: jax.Array, epsilon: jax.Array) -> jax.Ar
     """
     u = jax.random.uniform(key, (q_s.shape[0] + 1,))
     return _argmax_among_ties(q_s, u[1:], u[0] < epsilon)
+
+
+def epsilon_greedy_probabilities(q: np.ndarray, epsilon: float) -> np.ndarray:
+    """The probabilities `[S, A]` with which `epsilon_greedy` picks each action of every
+    state from `q [S, A]` (NumPy): `ε / A` each, plus `(1 − ε)` shared by the greedy ties
+    (`TIE_RTOL`)."""
+    q = np.asarray(q, np.float64)
+    best = q.max(axis=-1, keepdims=True)
+    tied = q >= best - TIE_RTOL * np.abs(best)
+    return epsilon / q.shape[-1] + (1.0 - epsilon) * tied / tied.sum(axis=-1, keepdims=True)
 
 
 def dirichlet_mean(alpha: jax.Array) -> jax.Array:

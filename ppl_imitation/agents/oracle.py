@@ -1,13 +1,22 @@
 """The Oracle (docs/agents.md §3): greedy on the exact values of the true dynamics. The mentor is
-one."""
+one. `oracle_rewards` is its exact expected reward per step when it acts ε-greedily: the
+baseline that carries an ε-greedy learner's own exploration (docs/protocol.md §4.7)."""
 
 import dataclasses
 from typing import NamedTuple
 
 import jax
+import numpy as np
 
 from ppl_imitation import planning
-from ppl_imitation.agents.base import Knowledge, Observation, random_argmax, static
+from ppl_imitation.agents.base import (
+    Knowledge,
+    Observation,
+    epsilon_greedy_probabilities,
+    random_argmax,
+    static,
+)
+from ppl_imitation.domains import Domain
 
 
 class OracleState(NamedTuple):
@@ -52,3 +61,17 @@ class Oracle:
     def internals(self, state: OracleState) -> dict[str, jax.Array]:
         """`values [S]`."""
         return {"values": state.values}
+
+
+def oracle_rewards(domain: Domain, epsilon: float, steps: int) -> np.ndarray:
+    """Exact expected reward `[steps]` at each step from the start of the Oracle of `domain`
+    acting ε-greedily (NumPy, float64): a uniform action with probability `epsilon`, else
+    its greedy one, ties shared as `Oracle.act` breaks them (its own float32 Q, the same
+    value iteration). `epsilon = 0` is the Oracle itself."""
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
+    _, q = planning.value_iteration(
+        domain.probs, domain.reward, domain.succ, domain.gamma, tol=Oracle.tol
+    )
+    policy = epsilon_greedy_probabilities(np.asarray(q), epsilon)
+    return planning.expected_rewards(domain, policy, steps)
