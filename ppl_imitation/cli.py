@@ -19,7 +19,6 @@ from pathlib import Path
 
 from ppl_imitation import __version__, experiments
 from ppl_imitation.experiments import (
-    DEFAULT_EPSILON,
     EPSILON_GREEDY_AGENTS,
     EXPERIMENTS,
     agent_settings,
@@ -181,7 +180,9 @@ def _parser() -> argparse.ArgumentParser:
     summ.add_argument("--csv", action="store_true", help="print CSV (as summary.csv) instead")
 
     find = sub.add_parser(
-        "findings", help="the paper's findings against results.nc files: verdicts, CSV"
+        "findings",
+        help="the paper's findings against results.nc files: verdicts, and each verdict "
+        "after Holm's correction over all the files' findings; CSV",
     )
     find.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     find.add_argument(
@@ -211,6 +212,13 @@ def _grid_domains() -> list[str]:
     return [n for n in domains.DOMAIN_NAMES if domains.make_domain(n).grid is not None]
 
 
+def _epsilon_of(experiment, agent: str) -> str:
+    try:
+        return str(agent_settings(experiment, agent)["epsilon"])
+    except ValueError:  # no tuned ε
+        return "not tuned"
+
+
 def _list() -> None:
     """Experiments, agents, ε and settings, in columns as wide as their longest entry."""
     from ppl_imitation import agents
@@ -229,12 +237,10 @@ def _list() -> None:
     for name in agents.AGENT_NAMES:
         print(f"  {name:<{agent_width}}  {agents.describe_agent(name)}")
     tuned = tuned_epsilons()
-    print(f"ε of the ε-greedy agents (tuned by `ppl-imitation tune`; else {DEFAULT_EPSILON}):")
+    print("ε of the ε-greedy agents (tuned by `ppl-imitation tune`):")
     for e in EXPERIMENTS.values():
-        shown = [
-            f"{n}={agent_settings(e, n)['epsilon']}" for n in e.agents if n in EPSILON_GREEDY_AGENTS
-        ]
-        status = "(tuned)" if e.name in tuned else "(default, not tuned)"
+        shown = [f"{n}={_epsilon_of(e, n)}" for n in e.agents if n in EPSILON_GREEDY_AGENTS]
+        status = "(tuned)" if e.name in tuned else "(not tuned)"
         print(f"  {e.name:<{width}}  " + ", ".join(shown) + (" " if shown else "") + status)
     print("settings (ppl-imitation reproduce EXPERIMENT --setting NAME; the sensitivity table):")
     for setting in experiments.SETTINGS.values():
@@ -321,6 +327,7 @@ def _run(args: argparse.Namespace, progress) -> None:
 
         csv_path = _csv_path(args.csv)
         verdicts = [v for path in args.results for v in findings.evaluate_all(results.load(path))]
+        verdicts = findings.holm(verdicts)  # over the table: every file given
         if not verdicts:
             raise ValueError("results: no paper findings for these experiments")
         print(findings.format_table(verdicts))

@@ -22,7 +22,6 @@ PAPER_AGENTS = ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
 EPSILON_GREEDY_AGENTS = ("EGBS", "EGPS", "EGBI", "EGNBI")
 EPSILON_GRID = (0.01, 0.02, 0.05, 0.1, 0.2)
 EPSILON_GRID_FROM_0 = (0.0, 0.005, *EPSILON_GRID)  # the sensitivity table's grid
-DEFAULT_EPSILON = 0.1
 TUNED_EPSILONS_PATH = Path(__file__).with_name("tuned_epsilons.json")
 TUNED_EPSILONS_FROM_0_PATH = Path(__file__).with_name("tuned_epsilons_from_0.json")
 
@@ -367,14 +366,22 @@ def tuned_epsilons(table: Path | None = None) -> dict[str, dict[str, float]]:
     return json.loads(Path(table).read_text())["epsilons"]
 
 
-def agent_settings(experiment: Experiment, agent: str) -> dict:
-    """Keyword settings for `agents.make_agent`: the variant's and the experiment's, plus the
-    tuned ε (`agent` is a registry name or a variant label)."""
+def agent_settings(experiment: Experiment, agent: str, overrides: dict | None = None) -> dict:
+    """Keyword settings for `agents.make_agent`: the variant's and the experiment's, then
+    `overrides`, plus the tuned ε of an ε-greedy agent that has none by then (`agent` is a
+    registry name or a variant label). ValueError naming the missing entry when
+    `tuned_epsilons.json` has no ε for it."""
     settings = dict(experiment.variants[agent].settings) if agent in experiment.variants else {}
-    settings |= experiment.settings.get(agent, {})
+    settings |= experiment.settings.get(agent, {}) | (overrides or {})
     if registry_agent(experiment, agent) in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
         tuned = tuned_epsilons().get(experiment.name, {})
-        settings["epsilon"] = tuned.get(agent, DEFAULT_EPSILON)
+        if agent not in tuned:
+            raise ValueError(
+                f"epsilon: no tuned ε of {agent} on {experiment.name!r} in "
+                f"{TUNED_EPSILONS_PATH.name}; tune it (`ppl-imitation tune {experiment.name} "
+                f"--agents {agent}`) and adopt it (`ppl-imitation use-epsilons FILE`)"
+            )
+        settings["epsilon"] = tuned[agent]
     return settings
 
 

@@ -1,36 +1,53 @@
 """The paper's findings per experiment, as data and as tests of a results dataset.
 
-Each `Finding` names one claim the paper makes about an experiment (`docs/protocol.md`) and
-the paired comparisons it rests on. A comparison is a per-run difference `a - b` of one
-measure of the rewards (`results` dataset, `reward [agent, run, step]`; every agent has
-the same run keys, so runs pair up), summarised as mean ± standard error over the runs:
+Each `Finding` names one claim the paper makes about an experiment (`docs/protocol.md` §4.7)
+and the comparisons it rests on. A comparison tests one measure of the rewards (`results`
+dataset, `reward [agent, run, step]`; every agent has the same run keys, so runs pair up):
 
 * `"total"`: the total reward of a run over the horizon (the area under its curve);
-* `"early"`: the total reward over the first quarter of the horizon;
-* `"final"`: the reward over the last window (`windowed` at the last step).
+* `"early"`: the total reward over the first quarter of the horizon (`EARLY`);
+* `"final"`: the reward over the last window (`windowed` at the last step);
+* `"early window"`: the reward over the window that ends where "early" ends.
 
-Verdict of one comparison over `n` paired runs, `t = mean / SE`, `q` the 97.5% quantile of
-Student's t with `n - 1` degrees of freedom (2.01 for 50 runs, 3.18 for 4):
+Its `b` is an agent of the results, or `EPSILON_ORACLE`: the Oracle acting ε-greedily at the
+ε of `a` (ε = 0 for an agent that is not ε-greedy), the baseline that carries the learner's
+own exploration. Per run it is the Oracle's paired run less the exact expected cost of
+exploring at ε (`agents.oracle.oracle_rewards` at ε and at 0); without the Oracle's runs, the
+exact expected value. Each test is the claim that one or two per-run quantities `x` have a
+positive mean (`m` the margin):
 
-* a claim `a > b` agrees when `t > q`, differs when `t < -q`, and cannot tell otherwise (a
-  two-sided 5% test of the paired difference);
-* a claim "`a` about as well as `b`" (`margin`, a non-inferiority test) agrees when the
-  95% interval `mean ± q SE` lies above `-margin x` the mean of `b`'s measure, differs when
-  it lies below, and cannot tell when it straddles it.
+* `BEATS`: `a > b`, `x = a − b`;
+* `AT_LEAST` (non-inferiority): `a ≥ (1 − m) b`, `x = a − (1 − m) b`, per paired run;
+* `REACHES` (equivalence, two one-sided tests): `(1 − m) b ≤ a ≤ (1 + m) b`, the two
+  quantities `a − (1 − m) b` and `(1 + m) b − a`;
+* `MISSES`: `a < (1 − m) b`, `x = (1 − m) b − a` ("misses the optimum by more than m").
 
-A finding with several comparisons agrees when all of them agree, differs when any
-differs, and cannot tell otherwise; its statistic is that of the comparison that decides
-(the first that differs, else the weakest). A paper finding whose agents are not all in the
-results cannot tell; a finding beyond the paper is only judged on results that hold its
-agents.
+A finding claims that all its quantities (`k` in all) are positive. With `t = mean / SE` of
+each over `n` paired runs and Student's t with `n − 1` degrees of freedom, it
+
+* agrees when every quantity is positive at one-sided level `LEVEL / 2` (an
+  intersection-union test: its chance of agreeing falsely is at most `LEVEL / 2`);
+* differs when any quantity is negative at one-sided level `LEVEL / (2k)` (Bonferroni, which
+  is Holm's rule for "any": its chance of differing falsely is at most `LEVEL / 2` too);
+* cannot tell otherwise.
+
+For one quantity that is the two-sided 5% test of its mean. The verdict's `p` is its two-sided
+p-value (`2 ×` the smaller of the agreeing and the differing one, at most 1), and its
+statistic that of the quantity that decides (the one that differs most surely, else the
+weakest). `holm` corrects the verdicts of one table for their number: each keeps its verdict
+only if Holm's step-down rule at `LEVEL` rejects it among the table's `p`, else it cannot
+tell. A paper finding whose agents are not all in the results cannot tell; a finding beyond
+the paper is only judged on results that hold its agents.
 
 The sensitivity table (docs/protocol.md §4.10, `sensitivity`) judges every finding again under
 each `experiments.Setting`: on the results of the defaults with the agents the setting
 changes replaced by their run under it (`under_setting`; paired runs, so the other agents
-are the same bits).
+are the same bits); and under each `Judging` (a margin, or where "early" ends, made
+otherwise) on the defaults' results themselves.
 """
 
 import csv
+import functools
 import json
 from pathlib import Path
 from typing import NamedTuple
@@ -40,17 +57,25 @@ import scipy.stats
 import xarray as xr
 
 AGREES, DIFFERS, CANNOT_TELL = "agrees", "differs", "cannot tell"
-MEASURES = ("total", "early", "final")
-ORACLE_MARGIN = 0.1  # "about as well as the Oracle": within 10% of its final reward
+MEASURES = ("total", "early", "final", "early window")
+EARLY = 0.25  # "early": the first quarter of the horizon (reconstructed)
+LEVEL = 0.05  # two-sided level of every verdict, and the family-wise level of `holm`
+MARGIN = 0.1  # "about as well as" / "reaches" / "misses": within or beyond 10% (reconstructed)
+BEATS, AT_LEAST, REACHES, MISSES = "beats", "at least", "reaches", "misses"
+EPSILON_ORACLE = "Oracle at ε"  # a comparison's `b`: the exact ε-greedy Oracle
 
 
 class Comparison(NamedTuple):
-    """The claim `a > b` on `measure` (or, with `margin`, `a` at least `(1 - margin)` of `b`)."""
+    """The claim `test` of `a` against `b` (an agent or `EPSILON_ORACLE`) on `measure`, with
+    `margin` for `AT_LEAST`, `REACHES` and `MISSES`, and `early` the fraction of the horizon
+    that "early" and "early window" end at (see the module docstring)."""
 
     a: str
     b: str
     measure: str
-    margin: float | None = None
+    test: str = BEATS
+    margin: float = 0.0
+    early: float = EARLY
 
 
 class Finding(NamedTuple):
@@ -64,8 +89,8 @@ class Finding(NamedTuple):
 
     @property
     def agents(self) -> set[str]:
-        """The agents its comparisons name."""
-        return {x for c in self.comparisons for x in (c.a, c.b)}
+        """The agents its comparisons name (not `EPSILON_ORACLE`)."""
+        return {x for c in self.comparisons for x in (c.a, c.b)} - {EPSILON_ORACLE}
 
     def verdict(self, ds: xr.Dataset) -> "Verdict":
         """The verdict on the results dataset `ds` (`evaluate`)."""
@@ -80,45 +105,129 @@ class Verdict(NamedTuple):
     claim: str
     verdict: str  # AGREES, DIFFERS or CANNOT_TELL
     statistic: str  # e.g. "BEBI − EGBI total: +12.3 ± 2.1 (SE, 50 paired runs)"
-    mean: float  # the deciding comparison's paired mean difference (NaN without one)
+    mean: float  # the deciding quantity's paired mean (NaN without one)
     se: float  # its standard error
     runs: int
+    p: float = float("nan")  # two-sided p-value of the verdict (NaN without one)
+    holm: str = ""  # the verdict after `holm` over its table ("" before)
+    index: int = -1  # the deciding quantity's place in `quantities` (-1 without one)
 
 
-def measure(ds: xr.Dataset, agent: str, what: str) -> np.ndarray:
-    """One measure of `agent`'s runs: `[runs]` (see the module docstring)."""
-    reward = np.asarray(ds["reward"].sel(agent=agent), np.float64)  # [runs, steps]
+def _measure(reward: np.ndarray, window: np.ndarray, what: str, early: float) -> np.ndarray:
+    """`what` of rewards `[runs, steps]` with their windowed sums `[runs, steps]`."""
+    steps = reward.shape[-1]
+    quarter = max(1, round(steps * early))
     if what == "total":
         return reward.sum(-1)
     if what == "early":
-        return reward[:, : max(1, reward.shape[1] // 4)].sum(-1)
+        return reward[:, :quarter].sum(-1)
     if what == "final":
-        return np.asarray(ds["windowed"].sel(agent=agent), np.float64)[:, -1]
+        return window[:, -1]
+    if what == "early window":
+        return window[:, quarter - 1]
     raise ValueError(f"measure: expected one of {', '.join(MEASURES)}, got {what!r}")
 
 
-def compare(ds: xr.Dataset, comparison: Comparison) -> tuple[str, float, float, float, str]:
-    """Verdict, paired mean, SE, strength (for ordering: larger is surer) and statistic text
-    of one comparison on `ds`."""
-    a, b = (measure(ds, x, comparison.measure) for x in (comparison.a, comparison.b))
-    d = a - b
-    n = d.size
-    mean = float(d.mean())
-    se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
-    q = float(scipy.stats.t.ppf(0.975, n - 1)) if n > 1 else float("nan")  # two-sided 5%
-    text = f"{comparison.a} − {comparison.b} {comparison.measure}: {mean:+.2f} ± {se:.2f} (SE, "
-    text += f"{n} paired runs"
-    if comparison.margin is None:
-        low, high = mean - q * se, mean + q * se  # NaN when n = 1: cannot tell
-        verdict = AGREES if low > 0 else DIFFERS if high < 0 else CANNOT_TELL
-        strength = mean / se if se > 0 else np.sign(mean) * np.inf if mean else 0.0
+def measure(ds: xr.Dataset, agent: str, what: str, early: float = EARLY) -> np.ndarray:
+    """One measure of `agent`'s runs: `[runs]` (see the module docstring; "early" and
+    "quarter" end at the fraction `early` of the horizon)."""
+    reward = np.asarray(ds["reward"].sel(agent=agent), np.float64)  # [runs, steps]
+    window = np.asarray(ds["windowed"].sel(agent=agent), np.float64)
+    return _measure(reward, window, what, early)
+
+
+def agent_epsilon(ds: xr.Dataset, agent: str) -> float:
+    """The ε with which `agent` acted in `ds` (its config; 0 for an agent that is not
+    ε-greedy). ValueError when an ε-greedy agent's ε is not recorded."""
+    from ppl_imitation import experiments
+
+    config = json.loads(ds.attrs["config"])
+    settings = config.get("agents", {}).get(agent, {})
+    if "epsilon" in settings:
+        return float(settings["epsilon"])
+    registry = config.get("registry_agents", {}).get(agent, agent)
+    if registry in experiments.EPSILON_GREEDY_AGENTS:
+        raise ValueError(f"the results do not record the ε of {agent}")
+    return 0.0
+
+
+@functools.cache
+def _oracle_curve(domain: str, params: str, epsilon: float, steps: int) -> np.ndarray:
+    from ppl_imitation.agents.oracle import oracle_rewards
+    from ppl_imitation.domains import make_domain
+
+    return oracle_rewards(make_domain(domain, **json.loads(params)), epsilon, steps)
+
+
+def epsilon_oracle(
+    ds: xr.Dataset, agent: str, what: str, early: float = EARLY
+) -> tuple[float, float, float]:
+    """The exact expected measure `what` of the Oracle acting ε-greedily at `agent`'s ε
+    (`agent_epsilon`) in `agent`'s learner domain of `ds`, the same of the Oracle itself
+    (ε = 0), and that ε."""
+    from ppl_imitation import results
+
+    config = json.loads(ds.attrs["config"])
+    params = config.get("domain_params", {}) | config.get("learner_params", {}).get(agent, {})
+    epsilon = agent_epsilon(ds, agent)
+    steps, window = int(ds.sizes["step"]), int(ds.attrs["window"])
+    values = []
+    for e in (epsilon, 0.0):
+        curve = _oracle_curve(ds.attrs["domain"], json.dumps(params, sort_keys=True), e, steps)
+        values.append(
+            float(_measure(curve[None], results.windowed(curve[None], window), what, early)[0])
+        )
+    return values[0], values[1], epsilon
+
+
+def _oracle_name(epsilon: float) -> str:
+    return f"Oracle(ε={epsilon:g})" if epsilon else "Oracle"
+
+
+def _quantities(ds: xr.Dataset, c: Comparison) -> list[tuple[np.ndarray, str]]:
+    """The per-run quantities `[runs]` whose positive means `c` claims, each with its name.
+
+    `EPSILON_ORACLE` per run: the Oracle's paired run less the exact cost of exploring at ε
+    (`epsilon_oracle`'s first value less its second) where the results hold the Oracle, so
+    that the comparison stays paired; the exact expected value otherwise."""
+    a = measure(ds, c.a, c.measure, c.early)
+    if c.b == EPSILON_ORACLE:
+        value, greedy, epsilon = epsilon_oracle(ds, c.a, c.measure, c.early)
+        present = {str(x) for x in ds["agent"].values}
+        oracle = measure(ds, "Oracle", c.measure, c.early) - greedy if "Oracle" in present else 0.0
+        b, name = value + oracle + np.zeros_like(a), _oracle_name(epsilon)
     else:
-        bound = -comparison.margin * float(b.mean())
-        low, high = mean - q * se, mean + q * se
-        verdict = AGREES if low > bound else DIFFERS if high < bound else CANNOT_TELL
-        strength = (mean - bound) / se if se > 0 else np.inf if mean > bound else -np.inf
-        text += f"; bound {bound:+.2f}"
-    return verdict, mean, se, float(strength), text + ")"
+        b, name = measure(ds, c.b, c.measure, c.early), c.b
+    low, high = f"{1 - c.margin:.2f} × {name}", f"{1 + c.margin:.2f} × {name}"
+    quantities = {
+        BEATS: [(a - b, f"{c.a} − {name}")],
+        AT_LEAST: [(a - (1 - c.margin) * b, f"{c.a} − {low}")],
+        REACHES: [
+            (a - (1 - c.margin) * b, f"{c.a} − {low}"),
+            ((1 + c.margin) * b - a, f"{high} − {c.a}"),
+        ],
+        MISSES: [((1 - c.margin) * b - a, f"{low} − {c.a}")],
+    }
+    if c.test not in quantities:
+        raise ValueError(f"comparison: unknown test {c.test!r}")
+    return [(x, f"{text} {c.measure}") for x, text in quantities[c.test]]
+
+
+def quantities(ds: xr.Dataset, finding: Finding) -> list[tuple[np.ndarray, str, Comparison]]:
+    """Every per-run quantity `[runs]` whose positive mean `finding` claims, in the order of
+    its comparisons, with its name and its comparison."""
+    return [(*q, c) for c in finding.comparisons for q in _quantities(ds, c)]
+
+
+def _one_sided(x: np.ndarray) -> tuple[float, float, float, float]:
+    """Mean, SE and the one-sided p-values of `mean > 0` and of `mean < 0` (Student's t)."""
+    n = x.size
+    mean = float(x.mean())
+    if n < 2:
+        return mean, float("nan"), float("nan"), float("nan")
+    se = float(x.std(ddof=1) / np.sqrt(n))
+    t = mean / se if se > 0 else np.inf if mean > 0 else -np.inf if mean < 0 else 0.0
+    return mean, se, float(scipy.stats.t.sf(t, n - 1)), float(scipy.stats.t.cdf(t, n - 1))
 
 
 def evaluate(ds: xr.Dataset, finding: Finding) -> Verdict:
@@ -129,15 +238,44 @@ def evaluate(ds: xr.Dataset, finding: Finding) -> Verdict:
     if missing:
         text = f"not in the results: {', '.join(missing)}"
         return Verdict(*finding[:3], CANNOT_TELL, text, np.nan, np.nan, runs)
-    results = [compare(ds, c) for c in finding.comparisons]
-    verdicts = [r[0] for r in results]
-    if DIFFERS in verdicts:
-        verdict, deciding = DIFFERS, results[verdicts.index(DIFFERS)]
+    try:
+        listed = quantities(ds, finding)
+    except ValueError as error:
+        return Verdict(*finding[:3], CANNOT_TELL, str(error), np.nan, np.nan, runs)
+    if runs < 2:
+        return Verdict(*finding[:3], CANNOT_TELL, f"{runs} run", np.nan, np.nan, runs)
+    tests = [(*_one_sided(x), name, c) for x, name, c in listed]
+    agree_p = max(t[2] for t in tests)
+    differ_p = min(1.0, len(tests) * min(t[3] for t in tests))
+    if differ_p < LEVEL / 2:
+        verdict, index = DIFFERS, min(range(len(tests)), key=lambda i: tests[i][3])
     else:
-        verdict = AGREES if all(v == AGREES for v in verdicts) else CANNOT_TELL
-        deciding = min(results, key=lambda r: r[3])
-    _, mean, se, _, text = deciding
-    return Verdict(*finding[:3], verdict, text, mean, se, runs)
+        verdict = AGREES if agree_p < LEVEL / 2 else CANNOT_TELL
+        index = max(range(len(tests)), key=lambda i: tests[i][2])
+    mean, se, _, _, name, c = tests[index]
+    text = f"{name}: {mean:+.2f} ± {se:.2f} (SE, {runs} paired runs"
+    if c.b == EPSILON_ORACLE:
+        value, greedy, epsilon = epsilon_oracle(ds, c.a, c.measure, c.early)
+        text += f"; {_oracle_name(epsilon)} {value:.2f} exact"
+        text += f", at ε = 0 {greedy:.2f}" if epsilon else ""
+        if "Oracle" in present:
+            text += f"; the Oracle's runs {measure(ds, 'Oracle', c.measure, c.early).mean():.2f}"
+    p = min(1.0, 2 * min(agree_p, differ_p))
+    return Verdict(*finding[:3], verdict, text + ")", mean, se, runs, p, index=index)
+
+
+def holm(verdicts: list[Verdict], level: float = LEVEL) -> list[Verdict]:
+    """`verdicts` (one table) with `holm` set: each keeps its verdict where Holm's step-down
+    rule at `level` over the table's finite `p` rejects it, else CANNOT_TELL."""
+    order = sorted((v.p, i) for i, v in enumerate(verdicts) if np.isfinite(v.p))
+    rejected, m = set(), len(order)
+    for rank, (p, i) in enumerate(order):
+        if p > level / (m - rank):
+            break
+        rejected.add(i)
+    return [
+        v._replace(holm=v.verdict if i in rejected else CANNOT_TELL) for i, v in enumerate(verdicts)
+    ]
 
 
 def evaluate_all(ds: xr.Dataset) -> list[Verdict]:
@@ -158,15 +296,16 @@ def setting_of(ds: xr.Dataset) -> str:
 
 def under_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
     """The results `base` of the defaults with the agents of `changed` (a run of the same
-    experiment, seed, runs and steps under a setting) in their place, or added. ValueError
-    naming what does not match."""
+    experiment, seed, runs and steps under a setting, by the same commit and package
+    versions, so that the agents it does not change would be the same bits) in their place,
+    or added. ValueError naming what does not match."""
     if setting_of(base) or not setting_of(changed):
         raise ValueError(
             "results: expected the defaults' results and a setting's, got settings "
             f"{setting_of(base) or 'none'!r} and {setting_of(changed) or 'none'!r}"
         )
-    for what in ("experiment", "domain", "seed", "window"):
-        if base.attrs[what] != changed.attrs[what]:
+    for what in ("experiment", "domain", "seed", "window", "commit", "versions"):
+        if base.attrs.get(what) != changed.attrs.get(what):
             raise ValueError(
                 f"results: {what} differs between the defaults and setting "
                 f"{setting_of(changed)!r} ({base.attrs[what]!r} vs {changed.attrs[what]!r})"
@@ -187,25 +326,72 @@ def under_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
 NOT_RUN, UNCHANGED, ELSEWHERE = "not run", "unchanged", "n/a"
 
 
+class Judging(NamedTuple):
+    """A reconstructed choice of the verdicts made otherwise (a margin, or where "early"
+    ends), judged on the defaults' results without a rerun: a column of the sensitivity
+    table beside the settings."""
+
+    name: str
+    description: str
+    margin: float | None = None  # every nonzero margin
+    early: float | None = None  # where "early" and "early window" end
+
+    def applies(self, finding: Finding) -> bool:
+        """Whether it changes any comparison of `finding`."""
+        return any(
+            (self.margin is not None and c.margin > 0)
+            or (self.early is not None and c.measure in ("early", "early window"))
+            for c in finding.comparisons
+        )
+
+    def apply(self, finding: Finding) -> Finding:
+        """`finding` judged with this choice."""
+        return finding._replace(
+            comparisons=tuple(
+                c._replace(
+                    margin=self.margin if self.margin is not None and c.margin > 0 else c.margin,
+                    early=c.early if self.early is None else self.early,
+                )
+                for c in finding.comparisons
+            )
+        )
+
+
+JUDGINGS: dict[str, Judging] = {
+    j.name: j
+    for j in (
+        Judging("margin-0.05", "margins of 5% (default 10%)", margin=0.05),
+        Judging("margin-0.2", "margins of 20%", margin=0.2),
+        Judging(
+            "early-0.1", '"early" is the first tenth of the horizon (default a quarter)', early=0.1
+        ),
+        Judging("early-0.5", '"early" is the first half of the horizon', early=0.5),
+    )
+}
+
+
 class SensitivityRow(NamedTuple):
-    """One finding's verdicts: under the defaults and under each setting, as a `Verdict`, or
-    `ELSEWHERE` where the setting is not one of this experiment's, `UNCHANGED` where it
-    changes none of the finding's agents (the defaults' verdict holds), or `NOT_RUN` where
-    it changes one that was not run under it."""
+    """One finding's verdicts: under the defaults and under each setting or `Judging`, as a
+    `Verdict`, or `ELSEWHERE` where the setting is not one of this experiment's, `UNCHANGED`
+    where it changes none of the finding's agents or comparisons (the defaults' verdict
+    holds), or `NOT_RUN` where it changes an agent that was not run under it. `shifts`: for
+    each cell whose verdict differs from the defaults', the paired change (mean, SE over the
+    runs) of its deciding quantity from the same quantity under the defaults."""
 
     experiment: str
     finding: str
     default: Verdict
     settings: dict[str, Verdict | str]
+    shifts: dict[str, tuple[float, float]] = {}
 
 
 def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[SensitivityRow]]:
-    """The settings (in the order of `experiments.SETTINGS`) and one row per finding of the
-    experiments whose defaults' results are in `datasets`, in the order of
-    `experiments.EXPERIMENTS`, judged under each setting's results there (`under_setting`).
-    Several results of one experiment and setting (agents run apart) are merged first
-    (`results.merge`). ValueError for a setting's results without
-    the defaults' results of their experiment."""
+    """The settings (in the order of `experiments.SETTINGS`, then `JUDGINGS`) and one row per
+    finding of the experiments whose defaults' results are in `datasets`, in the order of
+    `experiments.EXPERIMENTS`, judged under each setting's results there (`under_setting`)
+    and under each judging; Holm over every verdict of the table (`holm`). Several results
+    of one experiment and setting (agents run apart) are merged first (`results.merge`).
+    ValueError for a setting's results without the defaults' results of their experiment."""
     from ppl_imitation import experiments, results
 
     groups: dict[tuple[str, str], list[xr.Dataset]] = {}
@@ -228,16 +414,15 @@ def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[Sensitivity
     rows = []
     for experiment in order:
         base = bases[experiment]
-        judged = {}
-        for s in names:
-            if (experiment, s) in changed:
-                run = changed[experiment, s]
-                ds = under_setting(base, run)
-                rerun = {str(a) for a in run["agent"].values}
-                judged[s] = (rerun, {v.finding: v for v in evaluate_all(ds)})
+        runs = {
+            s: under_setting(base, changed[experiment, s])
+            for s in names
+            if (experiment, s) in changed
+        }
+        rerun = {s: {str(a) for a in changed[experiment, s]["agent"].values} for s in runs}
         for verdict in evaluate_all(base):
             finding = next(f for f in FINDINGS[experiment] if f.name == verdict.finding)
-            cells = {}
+            cells, judged = {}, {}
             for s in names:
                 setting = experiments.SETTINGS[s]
                 touched = finding.agents & set(setting.changes)
@@ -245,27 +430,62 @@ def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[Sensitivity
                     cells[s] = ELSEWHERE
                 elif not touched:
                     cells[s] = UNCHANGED
-                elif s not in judged or not touched <= judged[s][0]:
+                elif s not in runs or not touched <= rerun[s]:
                     cells[s] = NOT_RUN
                 else:
-                    cells[s] = judged[s][1][verdict.finding]
-            rows.append(SensitivityRow(experiment, verdict.finding, verdict, cells))
-    return names, rows
+                    judged[s] = (runs[s], finding)
+            for name, judging in JUDGINGS.items():
+                if judging.applies(finding):
+                    judged[name] = (base, judging.apply(finding))
+                else:
+                    cells[name] = UNCHANGED
+            shifts = {}
+            for name, (ds, variant) in judged.items():
+                cells[name] = cell = evaluate(ds, variant)
+                if cell.verdict != verdict.verdict and cell.index >= 0:
+                    x = quantities(ds, variant)[cell.index][0]
+                    shifts[name] = _one_sided(x - quantities(base, finding)[cell.index][0])[:2]
+            cells = {name: cells[name] for name in [*names, *JUDGINGS]}
+            rows.append(SensitivityRow(experiment, verdict.finding, verdict, cells, shifts))
+    return [*names, *JUDGINGS], _holm_rows(rows)
 
 
-def _cell(verdict: Verdict) -> str:
+def _holm_rows(rows: list[SensitivityRow]) -> list[SensitivityRow]:
+    """`rows` with `holm` over every verdict the table judges (the defaults' and each
+    setting's own, not the `UNCHANGED` repeats)."""
+    cells = [(i, None) for i in range(len(rows))]
+    cells += [
+        (i, s) for i, r in enumerate(rows) for s, c in r.settings.items() if isinstance(c, Verdict)
+    ]
+    verdicts = [rows[i].default if s is None else rows[i].settings[s] for i, s in cells]
+    corrected = dict(zip(cells, holm(verdicts), strict=True))
+    return [
+        r._replace(
+            default=corrected[i, None],
+            settings={s: corrected.get((i, s), c) for s, c in r.settings.items()},
+        )
+        for i, r in enumerate(rows)
+    ]
+
+
+def _cell(verdict: Verdict, shift: tuple[float, float] | None = None) -> str:
     if np.isnan(verdict.mean):
         return verdict.verdict
-    return f"{verdict.verdict} ({verdict.mean:+.2f} ± {verdict.se:.2f})"
+    text = f"{verdict.verdict} ({verdict.mean:+.2f} ± {verdict.se:.2f}"
+    text += f"; Δ {shift[0]:+.2f} ± {shift[1]:.2f})" if shift else ")"
+    return text if verdict.holm in ("", verdict.verdict) else f"{text}; Holm: {verdict.holm}"
 
 
 def format_sensitivity(names: list[str], rows: list[SensitivityRow]) -> str:
     """A Markdown table: experiment, finding, the verdict under the defaults and under each
-    setting, with the deciding paired difference ± SE (or `ELSEWHERE`, `UNCHANGED`,
-    `NOT_RUN`)."""
+    setting, with the deciding paired difference ± SE and, where Holm's rule over the table
+    turns it, the corrected verdict (or `ELSEWHERE`, `UNCHANGED`, `NOT_RUN`)."""
     table = [["experiment", "finding", "defaults", *names], ["---"] * (3 + len(names))]
     for row in rows:
-        cells = [c if isinstance(c, str) else _cell(c) for c in row.settings.values()]
+        cells = [
+            c if isinstance(c, str) else _cell(c, row.shifts.get(s))
+            for s, c in row.settings.items()
+        ]
         table.append([row.experiment, row.finding, _cell(row.default), *cells])
     return "\n".join("| " + " | ".join(cells) + " |" for cells in table)
 
@@ -273,30 +493,45 @@ def format_sensitivity(names: list[str], rows: list[SensitivityRow]) -> str:
 def sensitivity_records(names: list[str], rows: list[SensitivityRow]) -> list[dict]:
     """The table as flat records (`SENSITIVITY_COLUMNS`), one per finding and setting judged
     ("defaults" for the defaults; a setting that changes none of the finding's agents is
-    recorded with the defaults' verdict and `changed` False; one not run is left out)."""
+    recorded with the defaults' verdict and `changed` False; one not run is left out), with
+    the row's `shifts` as `shift` and `shift_se` (NaN where none)."""
+    none = {"shift": np.nan, "shift_se": np.nan}
     records = []
     for row in rows:
-        records.append({"setting": "defaults", "changed": False} | row.default._asdict())
+        records.append({"setting": "defaults", "changed": False} | row.default._asdict() | none)
         for setting, cell in row.settings.items():
             if cell in (NOT_RUN, ELSEWHERE):
                 continue
             verdict, changed = (row.default, False) if cell == UNCHANGED else (cell, True)
-            records.append({"setting": setting, "changed": changed} | verdict._asdict())
+            shift = dict(zip(none, row.shifts.get(setting, none.values()), strict=True))
+            records.append({"setting": setting, "changed": changed} | verdict._asdict() | shift)
     return records
 
 
 def format_table(verdicts: list[Verdict]) -> str:
-    """A plain-text table: experiment, finding, verdict, statistic."""
-    header = ("experiment", "finding", "verdict", "statistic")
-    rows = [header] + [(v.experiment, v.finding, v.verdict, v.statistic) for v in verdicts]
-    widths = [max(len(r[i]) for r in rows) for i in range(3)]
-    lines = ["  ".join(r[i].ljust(widths[i]) for i in range(3)) + "  " + r[3] for r in rows]
+    """A plain-text table: experiment, finding, verdict, the verdict after `holm` (set by
+    the caller), statistic."""
+    header = ("experiment", "finding", "verdict", "Holm", "statistic")
+    rows = [header] + [(v.experiment, v.finding, v.verdict, v.holm, v.statistic) for v in verdicts]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    lines = ["  ".join(r[i].ljust(widths[i]) for i in range(4)) + "  " + r[4] for r in rows]
     lines.insert(1, "-" * max(len(line) for line in lines))
     return "\n".join(lines)
 
 
-CSV_COLUMNS = ("experiment", "finding", "claim", "verdict", "statistic", "mean", "se", "runs")
-SENSITIVITY_COLUMNS = ("setting", "changed", *CSV_COLUMNS)
+CSV_COLUMNS = (
+    "experiment",
+    "finding",
+    "claim",
+    "verdict",
+    "holm",
+    "p",
+    "statistic",
+    "mean",
+    "se",
+    "runs",
+)
+SENSITIVITY_COLUMNS = ("setting", "changed", *CSV_COLUMNS, "shift", "shift_se")
 
 
 def write_csv(records: list[dict], path: Path, columns: tuple[str, ...] = CSV_COLUMNS) -> None:
@@ -318,22 +553,42 @@ def _beats(a, others, what):
     return tuple(Comparison(a, b, what) for b in others)
 
 
-def _as_good_as_oracle(agents):
-    return tuple(Comparison(a, "Oracle", "final", ORACLE_MARGIN) for a in agents)
+def _against_oracle(agents, what, test):
+    return tuple(Comparison(a, EPSILON_ORACLE, what, test, MARGIN) for a in agents)
+
+
+def _not_separated(agents, what):
+    return tuple(
+        Comparison(a, b, what, REACHES, MARGIN)
+        for i, a in enumerate(agents)
+        for b in agents[i + 1 :]
+    )
 
 
 IMITATORS = ("BEBI", "EGBI", "EGNBI")
+BAYESIAN_IMITATORS = ("BEBI", "EGBI")
 UNASSISTED = ("BE", "EGBS", "EGPS")
 
 _FINDINGS = [
     *(
-        Finding(
-            name,
-            "imitators as good as the Oracle",
-            "The imitators perform about as well as the Oracle (final reward within 10%).",
-            _as_good_as_oracle(IMITATORS),
-        )
+        finding
         for name in ("loop", "chain")
+        for finding in (
+            Finding(
+                name,
+                "imitators as good as the Oracle",
+                "The imitators perform about as well as the Oracle: final reward at least 90% "
+                "of the Oracle's at the same ε.",
+                _against_oracle(IMITATORS, "final", AT_LEAST),
+            ),
+            Finding(
+                name,
+                "imitators not separated",
+                "The imitators do not separate: each one's total reward within 10% of each "
+                "other's.",
+                _not_separated(IMITATORS, "total"),
+            ),
+        )
     ),
     Finding(
         "flagworld",
@@ -356,14 +611,27 @@ _FINDINGS = [
     Finding(
         "flagworld",
         "EGNBI misses the optimum",
-        "EGNBI misses the optimum: its final reward is below the Oracle's.",
-        (Comparison("Oracle", "EGNBI", "final"),),
+        "EGNBI misses the optimum: its final reward more than 10% below the Oracle's at the "
+        "same ε.",
+        _against_oracle(("EGNBI",), "final", MISSES),
+    ),
+    Finding(
+        "flagworld",
+        "BEBI reaches the optimum",
+        "BEBI reaches the optimum: its final reward within 10% of the Oracle's.",
+        _against_oracle(("BEBI",), "final", REACHES),
     ),
     Finding(
         "flagworld",
         "BE beats EGBS and EGPS",
         "BE beats EGBS and EGPS (total reward).",
         _beats("BE", ("EGBS", "EGPS"), "total"),
+    ),
+    Finding(
+        "flagworld",
+        "BE below the Bayesian imitators",
+        "BE falls below the Bayesian imitators: BEBI and EGBI more total reward than BE.",
+        tuple(Comparison(a, "BE", "total") for a in BAYESIAN_IMITATORS),
     ),
     Finding(
         "flagworld-moved-goal",
@@ -381,14 +649,28 @@ _FINDINGS = [
     Finding(
         "tutoring",
         "EGNBI sub-optimal",
-        "EGNBI settles on a sub-optimal policy: its final reward is below the Oracle's.",
-        (Comparison("Oracle", "EGNBI", "final"),),
+        "EGNBI settles on a sub-optimal policy: its final reward more than 10% below the "
+        "Oracle's at the same ε.",
+        _against_oracle(("EGNBI",), "final", MISSES),
     ),
     Finding(
         "tutoring",
         "BE sub-optimal",
-        "BE is sub-optimal too: its final reward is below the Oracle's.",
-        (Comparison("Oracle", "BE", "final"),),
+        "BE is sub-optimal too: its final reward more than 10% below the Oracle's.",
+        _against_oracle(("BE",), "final", MISSES),
+    ),
+    Finding(
+        "tutoring",
+        "BEBI beats BE",
+        "Imitation overcomes the misleading prior: BEBI more total reward than BE.",
+        (Comparison("BEBI", "BE", "total"),),
+    ),
+    Finding(
+        "tutoring",
+        "imitators learn quickly",
+        "All imitators learn quickly: by the first quarter of the horizon, reward over the "
+        "last window at least 90% of the Oracle's at the same ε.",
+        _against_oracle(IMITATORS, "early window", AT_LEAST),
     ),
     Finding(
         "nosouth",

@@ -245,7 +245,7 @@ def run_agent(
     arrays `[len(selected), ...]`)."""
     progress = progress or Progress()
     selected = range(runs) if selected is None else selected
-    settings = agent_settings(experiment, name) | (settings or {})
+    settings = agent_settings(experiment, name, settings)
     agent, learner, mentor = build(experiment, name, settings)
     shown = ", ".join(f"{k}={v}" for k, v in settings.items())
     what = f"{label}{name} {len(selected)} runs x {steps} steps" + (f" ({shown})" if shown else "")

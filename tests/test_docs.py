@@ -70,3 +70,19 @@ def test_the_site_loads_no_script_from_elsewhere():
     # Relative to a notebook's page, one folder below the site's root (site/notebooks/NAME.html).
     assert url.startswith("../") and (ROOT / "docs" / url.removeprefix("../")).is_file(), url
     assert url.removeprefix("../") in scripts
+
+
+PAPER_EXPERIMENTS = ("loop", "chain", "flagworld", "flagworld-moved-goal", "tutoring", "nosouth")
+
+
+@pytest.mark.parametrize("experiment", PAPER_EXPERIMENTS)
+def test_the_readme_quotes_the_shipped_summary(experiment):
+    """The table under `ppl-imitation reproduce NAME` in the README is the run's summary
+    shipped beside its figure (`docs/figures/NAME_summary.txt`, less its title line)."""
+    readme = (ROOT / "README.md").read_text()
+    start = readme.index(f"`ppl-imitation reproduce {experiment}` (50 runs")
+    block = readme[readme.index("```\n", start) + 4 :]
+    block = block[: block.index("```")]
+    shipped = (ROOT / "docs" / "figures" / f"{experiment}_summary.txt").read_text()
+    assert shipped.startswith(f"{experiment}: 50 runs x ")
+    assert block.strip() == shipped.split("\n", 1)[1].strip()

@@ -1,105 +1,169 @@
 """The paper's findings as tests of a results dataset (`ppl_imitation.findings`).
 
-On synthetic datasets (`results.make_dataset`) built so that every comparison of a finding
-holds, is reversed, or has no difference at all, each finding gives `agrees`, `differs` and
-`cannot tell` (no finding can only say "agrees"); the verdict rule on hand-made paired
-differences; the `findings` command.
+On synthetic datasets that a domain could produce (every learner's rewards a fraction, at
+most 1, of the exact expected rewards of the Oracle, `agents.oracle.oracle_rewards`, acting
+at the learner's ε, plus noise), every finding gives `agrees`, `differs` and `cannot tell`;
+the verdict rule on hand-made paired differences, at and beside its thresholds, with mixed
+verdicts; the family-wise rule within a finding; Holm's rule over a table; the `findings`
+command.
 """
 
 import csv
+import functools
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from ppl_imitation import cli, findings, results
+from ppl_imitation.agents.oracle import oracle_rewards
+from ppl_imitation.domains import make_domain
+from ppl_imitation.experiments import EPSILON_GREEDY_AGENTS, EXPERIMENTS
 
 RUNS, STEPS = 20, 400
+QUARTER = STEPS // 4
+EPSILON = 0.01  # of every ε-greedy agent of the synthetic results
 ALL_FINDINGS = [f for group in findings.FINDINGS.values() for f in group]
+NOISE = 0.02  # per step
 
 
-def _dataset(experiment, rates, seed=0):
-    """Rewards `rate + N(0, 1)` per step, for each agent of `rates` (one stream each)."""
-    rng = np.random.default_rng(seed)
-    rewards = {a: r + rng.normal(size=(RUNS, STEPS)) for a, r in rates.items()}
+def _epsilon(agent):
+    return EPSILON if agent in EPSILON_GREEDY_AGENTS else 0.0
+
+
+@functools.cache
+def _curve(experiment, agent):
+    """The exact expected rewards `[STEPS]` of the Oracle at `agent`'s ε."""
+    return oracle_rewards(make_domain(EXPERIMENTS[experiment].domain), _epsilon(agent), STEPS)
+
+
+def _measure(rewards, what):
+    """The measure of rewards `[..., STEPS]`, computed here (window 200)."""
+    return {
+        "total": rewards.sum(-1),
+        "early": rewards[..., :QUARTER].sum(-1),
+        "final": rewards[..., -200:].sum(-1),
+        "early window": rewards[..., :QUARTER].sum(-1),  # the window ending at step 99: 0-99
+    }[what]
+
+
+def _make(experiment, rewards, *, config=None):
+    config = config if config is not None else {
+        "agents": {a: {"epsilon": EPSILON} for a in rewards if a in EPSILON_GREEDY_AGENTS}
+    }  # fmt: skip
     return results.make_dataset(
-        rewards, experiment=experiment, domain=experiment, seed=0, config={}
-    )
+        rewards, experiment=experiment, domain=EXPERIMENTS[experiment].domain, seed=0,
+        config=config,
+    )  # fmt: skip
 
 
 def _agents(finding):
-    return sorted({x for c in finding.comparisons for x in (c.a, c.b)})
+    return sorted(finding.agents)
 
 
-def _rates(finding, agree):
-    """Reward rates per step under which every comparison holds (`agree`) or is reversed.
-
-    `a > b`: `a` gets one more than the largest rate below it (the chains of wins); `a` about
-    as well as `b` (margin): `a` gets `b`'s rate when agreeing, half of it otherwise."""
+def _factors(finding, verdict):
+    """Each agent's fraction of its reference curve under which `finding` gets `verdict`
+    (AGREES or DIFFERS), and whether the reference is its own ε-Oracle's curve (findings
+    against `EPSILON_ORACLE`) or the Oracle's (findings among learners)."""
+    agree = verdict == findings.AGREES
+    tests = {c.test for c in finding.comparisons}
+    if all(c.b == findings.EPSILON_ORACLE for c in finding.comparisons):
+        inside = {findings.AT_LEAST: 1.0, findings.REACHES: 1.0, findings.MISSES: 0.5}
+        outside = {findings.AT_LEAST: 0.5, findings.REACHES: 0.5, findings.MISSES: 1.0}
+        (test,) = tests
+        return dict.fromkeys(_agents(finding), (inside if agree else outside)[test]), True
+    if tests == {findings.REACHES}:  # not separated: all alike, or halving one by one
+        agents = list(dict.fromkeys(x for c in finding.comparisons for x in (c.a, c.b)))
+        return {a: 0.9 * (1.0 if agree else 0.5**i) for i, a in enumerate(agents)}, False
+    assert tests == {findings.BEATS}
     rates = dict.fromkeys(_agents(finding), 1.0)
-    for _ in range(len(rates)):  # longest chains: at most one pass per agent
+    for _ in range(len(rates)):  # the chains of wins: at most one pass per agent
         for c in finding.comparisons:
-            if c.margin is None:
-                rates[c.a] = max(rates[c.a], rates[c.b] + 1.0)
+            rates[c.a] = max(rates[c.a], rates[c.b] + 1.0)
+    top = max(rates.values())
     if not agree:
-        top = max(rates.values())
         rates = {a: top + 1.0 - r for a, r in rates.items()}
-    for c in finding.comparisons:
-        if c.margin is not None:
-            rates[c.b] = 10.0
-            rates[c.a] = 10.0 if agree else 5.0
-    return rates
+    return {a: r / (top + 1.0) for a, r in rates.items()}, False
+
+
+def _synthetic(finding, factors, own_curve, seed=0):
+    """Results of `finding`'s experiment: each agent `factor x curve + N(0, NOISE)` per step,
+    and the Oracle (its curve plus noise)."""
+    rng = np.random.default_rng(seed)
+    e = finding.experiment
+    rewards = {"Oracle": _curve(e, "Oracle") + NOISE * rng.normal(size=(RUNS, STEPS))}
+    for a, f in factors.items():
+        curve = _curve(e, a) if own_curve else _curve(e, "Oracle")
+        rewards[a] = f * curve + NOISE * rng.normal(size=(RUNS, STEPS))
+    return _make(e, rewards)
 
 
 @pytest.mark.parametrize("finding", ALL_FINDINGS, ids=lambda f: f"{f.experiment}: {f.name}")
-@pytest.mark.parametrize("agree", [True, False])
-def test_each_finding_agrees_and_differs(finding, agree):
-    ds = _dataset(finding.experiment, _rates(finding, agree))
+@pytest.mark.parametrize("expected", [findings.AGREES, findings.DIFFERS])
+def test_each_finding_agrees_and_differs(finding, expected):
+    factors, own = _factors(finding, expected)
+    ds = _synthetic(finding, factors, own)
+    for a, f in factors.items():  # a domain could produce it: no learner above its ε-Oracle
+        reference = _curve(finding.experiment, a if own else "Oracle")
+        for what in findings.MEASURES:
+            assert _measure(f * reference, what) <= _measure(_curve(finding.experiment, a), what)
     verdict = finding.verdict(ds)
-    assert verdict.verdict == (findings.AGREES if agree else findings.DIFFERS), verdict
+    assert verdict.verdict == expected, verdict
     assert verdict.runs == RUNS and np.isfinite(verdict.mean) and verdict.se > 0
+    assert 0 <= verdict.p < findings.LEVEL
 
 
 @pytest.mark.parametrize("finding", ALL_FINDINGS, ids=lambda f: f"{f.experiment}: {f.name}")
-def test_each_finding_cannot_tell_without_a_difference(finding):
-    """Every agent with the same rewards: paired differences are 0, no claimed sign holds.
-    Claims of equality with the Oracle (margin) agree then; made to straddle their margin
-    (a mean at the bound), they cannot tell."""
+def test_each_finding_cannot_tell_at_its_threshold(finding):
+    """Learners alike (differences exactly 0), or against the Oracle at ε a learner whose
+    mean sits exactly on the margin, ± 1 by run: no claimed sign holds."""
     rng = np.random.default_rng(1)
-    same = rng.normal(size=(RUNS, STEPS)) + 1.0
-    rewards = {a: same for a in _agents(finding)}
-    ds = results.make_dataset(
-        rewards, experiment=finding.experiment, domain=finding.experiment, seed=0, config={}
-    )
-    margin = all(c.margin is not None for c in finding.comparisons)
-    expected = findings.AGREES if margin else findings.CANNOT_TELL
-    assert finding.verdict(ds).verdict == expected
-    if margin:  # Oracle 10 per step; the others 9 ± 0.5 by run: a mean exactly at the bound
-        offsets = np.where(np.arange(RUNS) % 2, 0.5, -0.5)[:, None]
-        rewards = {a: np.full((RUNS, STEPS), 10.0 * (1 - c.margin)) + offsets
-                   for c in finding.comparisons for a in (c.a,)}  # fmt: skip
-        rewards["Oracle"] = np.full((RUNS, STEPS), 10.0)
-        straddling = results.make_dataset(
-            rewards, experiment=finding.experiment, domain=finding.experiment, seed=0, config={}
-        )
-        assert finding.verdict(straddling).verdict == findings.CANNOT_TELL
+    e = finding.experiment
+    offsets = np.where(np.arange(RUNS) % 2, 1.0, -1.0)
+    if all(c.b == findings.EPSILON_ORACLE for c in finding.comparisons):
+        (what,) = {c.measure for c in finding.comparisons}
+        step = -1 if what == "final" else QUARTER - 1  # in every window it counts
+        rewards = {}
+        for a in _agents(finding):
+            rewards[a] = np.tile((1 - findings.MARGIN) * _curve(e, a), (RUNS, 1))
+            rewards[a][:, step] += offsets
+        ds = _make(e, rewards)  # without the Oracle's runs: the exact value
+    elif {c.test for c in finding.comparisons} == {findings.REACHES}:
+        first, *others = list(dict.fromkeys(x for c in finding.comparisons for x in (c.a, c.b)))
+        same = _curve(e, "Oracle") + NOISE * rng.normal(size=(RUNS, STEPS))
+        rewards = {a: same for a in others}
+        rewards[first] = (1 - findings.MARGIN) * same
+        rewards[first][:, -1] += offsets
+        ds = _make(e, rewards)
+    else:
+        same = _curve(e, "Oracle") + NOISE * rng.normal(size=(RUNS, STEPS))
+        ds = _make(e, {a: same for a in _agents(finding)})
+    verdict = finding.verdict(ds)
+    assert verdict.verdict == findings.CANNOT_TELL, verdict
+    assert verdict.p > findings.LEVEL
 
 
-def test_missing_agents_cannot_tell():
+def test_missing_agents_and_epsilon_cannot_tell():
     finding = findings.FINDINGS["flagworld"][0]
-    ds = _dataset("flagworld", {"Oracle": 1.0, "BEBI": 2.0})
+    ds = _make("flagworld", {"Oracle": np.ones((RUNS, STEPS)), "BEBI": np.ones((RUNS, STEPS))})
     verdict = finding.verdict(ds)
     assert verdict.verdict == findings.CANNOT_TELL and "EGBI" in verdict.statistic
+    misses = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum")
+    unrecorded = _make("flagworld", {"EGNBI": np.zeros((RUNS, STEPS))}, config={})
+    verdict = misses.verdict(unrecorded)
+    assert verdict.verdict == findings.CANNOT_TELL
+    assert verdict.statistic == "the results do not record the ε of EGNBI"
 
 
-def _paired(experiment, differences):
-    """Two agents `A`, `B` whose total rewards differ by `differences [runs]` (`A - B`)."""
-    d = np.asarray(differences, float)
-    base = np.zeros((d.size, STEPS))
-    a = base.copy()
-    a[:, 0] = d  # only the total matters here
-    return results.make_dataset(
-        {"A": a, "B": base}, experiment=experiment, domain=experiment, seed=0, config={}
-    )
+def _paired(differences, *, agents=("A", "B")):
+    """Agents whose total rewards differ from `B`'s 0 by `differences [agents - 1, runs]`."""
+    d = np.atleast_2d(np.asarray(differences, float))
+    base = np.zeros((d.shape[1], STEPS))
+    rewards = {agents[-1]: base}
+    for name, row in zip(agents[:-1], d, strict=True):
+        rewards[name] = base.copy()
+        rewards[name][:, 0] = row  # only the total matters here
+    return results.make_dataset(rewards, experiment="x", domain="x", seed=0, config={})
 
 
 @pytest.mark.parametrize(
@@ -110,22 +174,143 @@ def _paired(experiment, differences):
         ([1.0, -1.0, 3.0, 1.0], findings.CANNOT_TELL),  # mean 1, SE 0.816: t 1.22
         ([2.0, 0.0, 4.0, 2.0], findings.CANNOT_TELL),  # t 2.45: > 1.96, < t(3) 3.18
         ([1.5, 1.5, 1.5, 1.5], findings.AGREES),  # SE 0
+        ([0.0, 0.0, 0.0, 0.0], findings.CANNOT_TELL),  # SE 0, mean 0
     ],
 )
 def test_verdict_rule_on_paired_differences(differences, expected):
     finding = findings.Finding(
         "x", "A beats B", "A beats B.", (findings.Comparison("A", "B", "total"),)
     )
-    verdict = finding.verdict(_paired("x", differences))
+    verdict = finding.verdict(_paired(differences))
     assert verdict.verdict == expected
     d = np.asarray(differences)
     assert verdict.mean == pytest.approx(d.mean(), abs=1e-5)
     assert verdict.se == pytest.approx(d.std(ddof=1) / 2, abs=1e-5)
     assert "A − B total" in verdict.statistic
+    if d.std() > 0:  # the two-sided p-value of Student's t
+        t = d.mean() / (d.std(ddof=1) / 2)
+        assert verdict.p == pytest.approx(2 * scipy.stats.t.sf(abs(t), 3), rel=1e-4)
+
+
+def _sample_with_t(t, n=50, seed=0):
+    """`n` paired differences whose t statistic is exactly `t` (mean t, SE 1)."""
+    x = np.random.default_rng(seed).normal(size=n)
+    x = (x - x.mean()) / (x.std(ddof=1) / np.sqrt(n))
+    return x + t
+
+
+Q1 = scipy.stats.t.ppf(0.975, 49)  # one quantity, two-sided 5%: 2.01
+Q3 = scipy.stats.t.ppf(1 - 0.025 / 3, 49)  # any of three, Bonferroni: 2.48
+
+
+@pytest.mark.parametrize(
+    "ts, expected, deciding",
+    [
+        ((Q1 + 0.05, Q1 + 0.05, Q1 + 0.05), findings.AGREES, None),
+        ((Q1 + 0.05, Q1 - 0.05, 5.0), findings.CANNOT_TELL, 1),  # all must agree: not any
+        ((5.0, 4.0, Q1 + 0.05), findings.AGREES, 2),  # the weakest decides
+        ((5.0, -(Q1 + 0.05), 5.0), findings.CANNOT_TELL, 1),  # one below: not sure among 3
+        ((5.0, -(Q3 + 0.05), 5.0), findings.DIFFERS, 1),  # surely below among 3
+        ((-(Q3 + 0.05), -(Q3 + 1.0), 5.0), findings.DIFFERS, 1),  # the surest decides
+        ((-(Q3 - 0.05), 5.0, 5.0), findings.CANNOT_TELL, 0),
+    ],
+)
+def test_family_wise_rule_of_several_comparisons(ts, expected, deciding):
+    """A finding of three `A_i > B` claims agrees when all agree at 5% each, and differs when
+    one is below at 5% / 3 (Bonferroni), symmetric in its error rates; the statistic is the
+    deciding one's: the surest below, else the weakest."""
+    agents = ("A0", "A1", "A2", "B")
+    ds = _paired([_sample_with_t(t, seed=i) for i, t in enumerate(ts)], agents=agents)
+    finding = findings.Finding(
+        "x", "all beat B", "", tuple(findings.Comparison(a, "B", "total") for a in agents[:3])
+    )
+    verdict = finding.verdict(ds)
+    assert verdict.verdict == expected, verdict
+    if deciding is not None:
+        assert verdict.statistic.startswith(f"A{deciding} − B total")
+        assert verdict.mean / verdict.se == pytest.approx(ts[deciding], rel=1e-4)
+
+
+def test_non_inferiority_is_paired():
+    """`a` at 92% of a `b` that varies a lot from run to run: `a − 0.9 b` is positive in
+    every run (agrees), though `a − b` against a bound of 10% of `b`'s mean straddles it."""
+    rng = np.random.default_rng(0)
+    b = rng.uniform(1.0, 20.0, size=RUNS)
+    rewards = {"B": np.zeros((RUNS, STEPS)), "A": np.zeros((RUNS, STEPS))}
+    rewards["B"][:, -1] = b
+    rewards["A"][:, -1] = 0.92 * b + 0.01 * rng.normal(size=RUNS)
+    ds = results.make_dataset(rewards, experiment="x", domain="x", seed=0, config={})
+    comparison = findings.Comparison("A", "B", "final", findings.AT_LEAST, 0.1)
+    verdict = findings.Finding("x", "A as good as B", "", (comparison,)).verdict(ds)
+    assert verdict.verdict == findings.AGREES and "A − 0.90 × B final" in verdict.statistic
+    d = rewards["A"][:, -1] - b
+    q = scipy.stats.t.ppf(0.975, RUNS - 1)
+    assert d.mean() - q * d.std(ddof=1) / np.sqrt(RUNS) < -0.1 * b.mean()  # the unpaired rule
+
+
+@pytest.mark.parametrize(
+    "ratio, expected, side",
+    [(1.0, findings.AGREES, None), (1.25, findings.DIFFERS, "1.10 × B − A"),
+     (0.75, findings.DIFFERS, "A − 0.90 × B"), (0.9, findings.CANNOT_TELL, None)],
+)  # fmt: skip
+def test_reaches_is_two_one_sided_tests(ratio, expected, side):
+    rng = np.random.default_rng(2)
+    b = rng.uniform(5.0, 15.0, size=RUNS)
+    rewards = {"B": np.zeros((RUNS, STEPS)), "A": np.zeros((RUNS, STEPS))}
+    rewards["B"][:, -1] = b
+    rewards["A"][:, -1] = ratio * b + 0.05 * rng.normal(size=RUNS)
+    ds = results.make_dataset(rewards, experiment="x", domain="x", seed=0, config={})
+    comparison = findings.Comparison("A", "B", "final", findings.REACHES, 0.1)
+    verdict = findings.Finding("x", "A reaches B", "", (comparison,)).verdict(ds)
+    assert verdict.verdict == expected, verdict
+    if side:
+        assert verdict.statistic.startswith(side)
+
+
+def test_the_epsilon_oracle_is_the_oracles_paired_run_less_the_exact_exploration_cost():
+    """EGNBI at ε = 0.01 against the Oracle at ε: per run `0.9 (O + B_ε − B_0) − a`, with
+    `B_ε`, `B_0` the exact final windows (here from `oracle_rewards`)."""
+    rng = np.random.default_rng(3)
+    oracle = _curve("flagworld", "Oracle") + rng.normal(size=(RUNS, STEPS))
+    egnbi = 0.8 * _curve("flagworld", "EGNBI") + rng.normal(size=(RUNS, STEPS))
+    ds = _make("flagworld", {"Oracle": oracle, "EGNBI": egnbi})
+    finding = next(
+        f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum"
+    )
+    verdict = finding.verdict(ds)
+    exact_e, exact_0 = (_measure(_curve("flagworld", a), "final") for a in ("EGNBI", "Oracle"))
+    stored = {a: ds["reward"].sel(agent=a).values.astype(float) for a in ("Oracle", "EGNBI")}
+    x = 0.9 * (_measure(stored["Oracle"], "final") + exact_e - exact_0)
+    x -= _measure(stored["EGNBI"], "final")
+    assert verdict.mean == pytest.approx(x.mean(), abs=1e-4)
+    assert verdict.se == pytest.approx(x.std(ddof=1) / np.sqrt(RUNS), rel=1e-4)
+    assert f"Oracle(ε=0.01) {exact_e:.2f} exact, at ε = 0 {exact_0:.2f}" in verdict.statistic
+    alone = finding.verdict(ds.sel(agent=["EGNBI"]))  # without the Oracle: the exact value
+    y = 0.9 * exact_e - _measure(stored["EGNBI"], "final")
+    assert alone.mean == pytest.approx(y.mean(), abs=1e-4)
+
+
+def test_holm_over_a_table():
+    """Holm at 5% over p = .01, .04, .03, .005 and one without a p: .005 ≤ .05/4 and
+    .01 ≤ .05/3 are kept; .03 > .05/2 stops it, so .03 and .04 cannot tell."""
+    ps = [0.01, 0.04, 0.03, 0.005, float("nan")]
+    verdicts = [
+        findings.Verdict("x", str(i), "", findings.AGREES if i % 2 else findings.DIFFERS, "",
+                         0.0, 1.0, 50, p)
+        for i, p in enumerate(ps)
+    ]  # fmt: skip
+    verdicts[-1] = verdicts[-1]._replace(verdict=findings.CANNOT_TELL)
+    corrected = findings.holm(verdicts)
+    assert [v.holm for v in corrected] == [
+        findings.DIFFERS, findings.CANNOT_TELL, findings.CANNOT_TELL, findings.AGREES,
+        findings.CANNOT_TELL,
+    ]  # fmt: skip
+    assert [v.verdict for v in corrected] == [v.verdict for v in verdicts]
 
 
 def test_measures():
-    """total: the sum; early: the first quarter; final: the last window."""
+    """total: the sum; early: the first quarter; final: the last window; early window: the
+    window that ends at the first quarter (or where `early` says)."""
     reward = np.zeros((2, STEPS))
     reward[:, 10] = 1.0  # early
     reward[:, -1] = 2.0  # in the last window
@@ -133,6 +318,14 @@ def test_measures():
     np.testing.assert_allclose(findings.measure(ds, "A", "total"), 3.0)
     np.testing.assert_allclose(findings.measure(ds, "A", "early"), 1.0)
     np.testing.assert_allclose(findings.measure(ds, "A", "final"), 2.0)
+    np.testing.assert_allclose(findings.measure(ds, "A", "early window"), 1.0)  # steps 0-99
+    longer = np.zeros((2, 1000))
+    longer[:, [10, 60, 249, 250]] = 1.0  # the window ending at step 249 holds steps 50-249
+    ds = results.make_dataset({"A": longer}, experiment="x", domain="x", seed=0, config={})
+    np.testing.assert_allclose(findings.measure(ds, "A", "early window"), 2.0)
+    np.testing.assert_allclose(findings.measure(ds, "A", "early"), 3.0)
+    np.testing.assert_allclose(findings.measure(ds, "A", "early", early=0.05), 1.0)  # 0-49
+    np.testing.assert_allclose(findings.measure(ds, "A", "early window", early=0.3), 2.0)  # 100-299
     with pytest.raises(ValueError, match="measure"):
         findings.measure(ds, "A", "area")
 
@@ -151,7 +344,8 @@ def test_every_paper_experiment_has_findings():
 def test_findings_command(tmp_path, capsys):
     finding = findings.FINDINGS["tutoring"][0]
     path = tmp_path / "results.nc"
-    _dataset("tutoring", _rates(finding, True)).to_netcdf(path, engine="h5netcdf")
+    ds = _synthetic(finding, *_factors(finding, findings.AGREES))
+    ds.to_netcdf(path, engine="h5netcdf")
     out = tmp_path / "out" / "findings.csv"
     assert cli.main(["findings", str(path), "--csv", str(out)]) == 0
     printed = capsys.readouterr().out
@@ -161,15 +355,21 @@ def test_findings_command(tmp_path, capsys):
     paper = [f.name for f in findings.FINDINGS["tutoring"] if f.paper]
     assert [r["finding"] for r in rows] == paper  # beyond the paper: only where they were run
     assert rows[0]["verdict"] == "agrees" and list(rows[0]) == list(findings.CSV_COLUMNS)
-    # The other findings' agents (the Oracle) are missing: they cannot tell.
-    assert {r["verdict"] for r in rows[1:]} == {"cannot tell"}
+    # The command's table is the API's, with Holm over it; BE's findings cannot tell.
+    api = findings.holm(findings.evaluate_all(results.load(path)))
+    assert [(r["verdict"], r["holm"]) for r in rows] == [(v.verdict, v.holm) for v in api]
+    assert {r["verdict"] for r in rows if "BE " in r["claim"]} == {"cannot tell"}
 
 
 def test_findings_command_errors(tmp_path, capsys):
     assert cli.main(["findings", str(tmp_path / "missing.nc")]) == 2
     assert "results: no file" in capsys.readouterr().err
     path = tmp_path / "results.nc"
-    _dataset("flagworld-ablation-prior", {"Oracle": 1.0}).to_netcdf(path, engine="h5netcdf")
+    ablation = results.make_dataset(
+        {"Oracle": np.ones((RUNS, STEPS))}, experiment="flagworld-ablation-prior",
+        domain="flagworld", seed=0, config={},
+    )  # fmt: skip
+    ablation.to_netcdf(path, engine="h5netcdf")
     out = tmp_path / "findings.csv"
     assert cli.main(["findings", str(path), "--csv", str(out)]) == 2
     assert "no paper findings" in capsys.readouterr().err and not out.exists()
@@ -186,7 +386,8 @@ def test_a_csv_only_with_csv_path_checked_first(command, tmp_path, monkeypatch, 
     CSV has the mode `open` gives (as other outputs); a path that cannot be written is one
     line naming it, exit 2, before any table is printed."""
     path = tmp_path / "results.nc"
-    ds = _dataset("tutoring", _rates(findings.FINDINGS["tutoring"][0], True))
+    finding = findings.FINDINGS["tutoring"][0]
+    ds = _synthetic(finding, *_factors(finding, findings.AGREES))
     ds.to_netcdf(path, engine="h5netcdf")
     work = tmp_path / "work"
     work.mkdir()
@@ -206,3 +407,22 @@ def test_a_csv_only_with_csv_path_checked_first(command, tmp_path, monkeypatch, 
         err = captured.err.strip().splitlines()
         assert captured.out == "" and len(err) == 1, captured
         assert err[0].startswith(f"ppl-imitation: error: csv: {bad!r}")
+
+
+def test_judgings_change_only_margins_and_early():
+    """A judging (a margin or where "early" ends, made otherwise on the same results) changes
+    only what it names; EGNBI at 93% of its ε-Oracle is within a 10% margin of it (differs
+    from "misses") and beyond a 5% one (agrees)."""
+    misses = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum")
+    early = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI ahead early")
+    tight, half = findings.JUDGINGS["margin-0.05"], findings.JUDGINGS["early-0.5"]
+    assert tight.applies(misses) and not tight.applies(early)
+    assert half.applies(early) and not half.applies(misses)
+    assert {c.margin for c in tight.apply(misses).comparisons} == {0.05}
+    assert {c.early for c in half.apply(early).comparisons} == {0.5}
+    assert tight.apply(early) == early
+    rng = np.random.default_rng(4)
+    egnbi = 0.93 * _curve("flagworld", "EGNBI") + NOISE * rng.normal(size=(RUNS, STEPS))
+    ds = _make("flagworld", {"EGNBI": egnbi})
+    assert misses.verdict(ds).verdict == findings.DIFFERS
+    assert tight.apply(misses).verdict(ds).verdict == findings.AGREES

@@ -675,6 +675,20 @@ def test_jit_and_vmap_agree_with_eager():
         np.testing.assert_allclose(a, b, rtol=tolerance, atol=tolerance)
 
 
+def test_weights_at_the_agents_mentor_counts():
+    """At the counts the agents meet (at most about 900 mentor moves out of one state in a run:
+    `benchmarks/mentor_moves.py`), the exact weights of 500 random FlagWorld-sized rows agree
+    with the float64 NumPy formula: float64 to 1e-10, float32 to 1e-5 (measured 6e-6)."""
+    rng = np.random.default_rng(11)
+    prior = np.ones((500, 4, 9))
+    observer_counts = rng.poisson(2.0, prior.shape).astype(float)
+    truth = rng.dirichlet(np.ones(9), 500)
+    mentor_counts = np.stack([rng.multinomial(1000, p) for p in truth]).astype(float)
+    weights = posterior.mentor_action_posterior(prior, observer_counts, mentor_counts)
+    expected = np_weights(prior, observer_counts, mentor_counts)
+    np.testing.assert_allclose(weights, expected, atol=1e-10 if X64 else 1e-5)
+
+
 def test_large_counts_stay_finite_and_accurate():
     rng = np.random.default_rng(7)
     prior = np.ones((3, 3, 4))

@@ -101,7 +101,7 @@ def test_sensitivity_replaces_the_settings_agents():
             combined["reward"].sel(agent=agent), source["reward"].sel(agent=agent)
         )
     names, rows = findings.sensitivity([redraw, changed, base])
-    assert names == ["prior-0.1", "redraw-50"]  # in the order of the registry
+    assert names == ["prior-0.1", "redraw-50", *findings.JUDGINGS]  # in the registry order
     by_name = {r.finding: r for r in rows}
     paper = [f.name for f in findings.FINDINGS["flagworld"] if f.paper]
     assert [r.finding for r in rows] == paper + ["PSBI beats PSRL", "BE beats PSRL"]
@@ -130,7 +130,7 @@ def test_sensitivity_replaces_the_settings_agents():
         experiment="loop", domain="loop", seed=0, config={},
     )  # fmt: skip
     names, rows = findings.sensitivity([loop, base, redraw])
-    assert [r.settings["redraw-50"] for r in rows if r.experiment == "loop"] == [findings.ELSEWHERE]
+    assert {r.settings["redraw-50"] for r in rows if r.experiment == "loop"} == {findings.ELSEWHERE}
 
 
 def test_sensitivity_errors():
@@ -141,6 +141,11 @@ def test_sensitivity_errors():
         findings.under_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
     with pytest.raises(ValueError, match="expected the defaults' results and a setting's"):
         findings.under_setting(base, base)
+    changed = _dataset({"BE": 1.0}, setting="prior-0.1")
+    for what, value in (("commit", "0" * 40), ("versions", '{"jax": "0.1"}')):
+        other = changed.assign_attrs({what: value})  # not the same bits for the others
+        with pytest.raises(ValueError, match=f"results: {what} differs between the defaults"):
+            findings.under_setting(base, other)
     with pytest.raises(ValueError, match="setting: unknown name"):
         findings.sensitivity([base, _dataset({"BE": 1.0}, setting="prior-7")])
 
@@ -163,7 +168,14 @@ def test_sensitivity_command(tmp_path, capsys):
     assert [(r["setting"], r["verdict"], r["changed"]) for r in be] == [
         ("defaults", "agrees", "False"),
         ("epsilon-0.1", "differs", "True"),
+        *((name, "agrees", "False") for name in findings.JUDGINGS),  # no margin, no "early"
     ]
+    # The verdict moved: the paired change of the deciding BE − EGBS total, here EGBS's own.
+    base, changed = (results.load(path) for path in paths)
+    d = (base["reward"].sel(agent="EGBS") - changed["reward"].sel(agent="EGBS")).sum("step")
+    assert float(be[1]["shift"]) == pytest.approx(float(d.mean()), rel=1e-4)
+    assert float(be[1]["shift_se"]) == pytest.approx(float(d.std(ddof=1)) / RUNS**0.5, rel=1e-4)
+    assert be[0]["shift"] == "nan" and "; Δ " in printed
     assert cli.main(["sensitivity", str(tmp_path / "none.nc"), "--csv", str(out)]) == 2
 
 
@@ -175,10 +187,11 @@ def test_merge_refuses_results_of_different_settings():
 
 
 def test_sensitivity_table_rows_have_the_headers_cells():
-    """A Markdown table whatever the settings (none: the defaults column only)."""
+    """A Markdown table whatever the settings (none: the defaults and the judgings only)."""
     base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
     redraw = _dataset({"PSRL": 3.5, "PSBI": 3.0}, setting="redraw-50", seed=2)
-    for datasets, columns in (([base], 3), ([base, redraw], 4)):
+    judgings = len(findings.JUDGINGS)
+    for datasets, columns in (([base], 3 + judgings), ([base, redraw], 4 + judgings)):
         lines = findings.format_sensitivity(*findings.sensitivity(datasets)).splitlines()
         cells = [line.split("|") for line in lines]
         assert all(c[0] == c[-1] == "" for c in cells)  # starts and ends with `|`

@@ -3,11 +3,13 @@ into the table that runs read."""
 
 import json
 
+import pytest
+
 from ppl_imitation import cli, experiments, reproduce, tuning
 from ppl_imitation.experiments import EXPERIMENTS
 
 
-def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, tmp_path):
+def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, tmp_path, capsys):
     """`tune` picks the argmax of the scores (recomputed here with `run_agent`); its output
     file, passed to `use-epsilons`, is merged into the table (other entries kept) and
     `agent_settings` then uses it."""
@@ -37,6 +39,14 @@ def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, 
         json.dumps(tuning.tuning_record(experiment, chosen, runs=2, steps=60, seed=3))
     )
     assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}}  # not before use-epsilons
+    # Untuned: an error naming the missing entry (no silent default), one line from the CLI.
+    with pytest.raises(ValueError, match="no tuned ε of EGBS on 'loop' in tuned_epsilons.json"):
+        experiments.agent_settings(experiment, "EGBS")
+    out = tmp_path / "out"
+    argv = ["reproduce", "loop", "--agents", "EGBS", "--testing", "--out", str(out)]
+    assert cli.main(argv) == 2 and not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "epsilon: no tuned ε of EGBS on 'loop'" in err[0]
     assert cli.main(["use-epsilons", str(record)]) == 0
     assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}, "loop": chosen}
     assert experiments.agent_settings(experiment, "EGBS") == {"epsilon": chosen["EGBS"]}

@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 import xarray as xr
+from arviz_stats.ecdf_utils import ecdf_pit
 from scipy.special import logsumexp
 from scipy.stats import norm
 
@@ -306,13 +307,26 @@ def sbc_summary(pit):
 
 
 def plot_sbc(pit, label, path):
-    """ArviZ's ECDF-PIT difference plot (`plot_ecdf_pit`, `pot_c` test; points flagged at
-    `SBC_ALPHA`), one panel per quantity."""
+    """ArviZ's ECDF-PIT difference plot (`plot_ecdf_pit`, its `pot_c` test: the p-value in
+    each panel, the points that drive a departure flagged at `SBC_ALPHA`), one panel per
+    quantity, with the simultaneous envelope at `1 - SBC_ALPHA` of `len(pit)` independent
+    uniform PIT values (`arviz_stats.ecdf_utils.ecdf_pit`, 1,000 simulations; SBC's PIT
+    values are independent, one per dataset): a curve that leaves it anywhere fails the
+    report's family-wise 5% rule."""
     collection = azp.plot_ecdf_pit(
         sbc_datatree(pit), method="pot_c", envelope_prob=1 - SBC_ALPHA, backend="matplotlib"
     )
+    x, _, lower, upper = ecdf_pit(
+        np.linspace(0, 1, len(pit)), 1 - SBC_ALPHA, 1000, rng=np.random.default_rng(0)
+    )
     figure = collection.viz["figure"].item()
-    figure.suptitle(f"SBC, {label} ({len(pit)} datasets): ECDF-PIT difference", y=1.04)
+    for axis in figure.axes:
+        axis.fill_between(x, lower - x, upper - x, step="post", color="C0", alpha=0.15, lw=0)
+    figure.suptitle(
+        f"SBC, {label} ({len(pit)} datasets): ECDF-PIT difference, "
+        f"{1 - SBC_ALPHA:.1%} simultaneous envelope",
+        y=1.04,
+    )
     collection.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(figure)
 
