@@ -221,10 +221,8 @@ def quantities(ds: xr.Dataset, finding: Finding) -> list[tuple[np.ndarray, str, 
 
 def _one_sided(x: np.ndarray) -> tuple[float, float, float, float]:
     """Mean, SE and the one-sided p-values of `mean > 0` and of `mean < 0` (Student's t)."""
-    n = x.size
+    n = x.size  # at least 2 (`evaluate`)
     mean = float(x.mean())
-    if n < 2:
-        return mean, float("nan"), float("nan"), float("nan")
     se = float(x.std(ddof=1) / np.sqrt(n))
     t = mean / se if se > 0 else np.inf if mean > 0 else -np.inf if mean < 0 else 0.0
     return mean, se, float(scipy.stats.t.sf(t, n - 1)), float(scipy.stats.t.cdf(t, n - 1))
@@ -243,7 +241,7 @@ def evaluate(ds: xr.Dataset, finding: Finding) -> Verdict:
     except ValueError as error:
         return Verdict(*finding[:3], CANNOT_TELL, str(error), np.nan, np.nan, runs)
     if runs < 2:
-        return Verdict(*finding[:3], CANNOT_TELL, f"{runs} run", np.nan, np.nan, runs)
+        return Verdict(*finding[:3], CANNOT_TELL, "fewer than 2 runs: no SE", np.nan, np.nan, runs)
     tests = [(*_one_sided(x), name, c) for x, name, c in listed]
     agree_p = max(t[2] for t in tests)
     differ_p = min(1.0, len(tests) * min(t[3] for t in tests))

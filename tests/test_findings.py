@@ -153,6 +153,9 @@ def test_missing_agents_and_epsilon_cannot_tell():
     verdict = misses.verdict(unrecorded)
     assert verdict.verdict == findings.CANNOT_TELL
     assert verdict.statistic == "the results do not record the ε of EGNBI"
+    one = _make("flagworld", {"EGNBI": np.zeros((1, STEPS))})
+    verdict = misses.verdict(one)
+    assert verdict.verdict == findings.CANNOT_TELL and verdict.statistic.endswith("no SE")
 
 
 def _paired(differences, *, agents=("A", "B")):
