@@ -12,7 +12,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LAB_STAMP := $(VENV)/.installed-lab
 
-.PHONY: main test test-slow validate benchmark venv docs lab strip
+.PHONY: main test test-slow mutation validate benchmark venv docs lab strip
 
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "error: no Python 3.12 or newer found (tried python3.12, \
@@ -60,3 +60,10 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist worksteal -m slow
+	$(MAKE) --no-print-directory mutation
+
+# Mutation testing of findings.py (docs/testing.md; about 35 minutes with one child): fails when
+# the tests kill fewer than 90% of the mutants. `make mutation MUTATION_CHILDREN=1` for one core.
+MUTATION_CHILDREN ?= 2
+mutation: $(STAMP)
+	$(BIN)/python -m benchmarks.mutation --max-children $(MUTATION_CHILDREN)

@@ -306,7 +306,7 @@ def under_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
         if base.attrs.get(what) != changed.attrs.get(what):
             raise ValueError(
                 f"results: {what} differs between the defaults and setting "
-                f"{setting_of(changed)!r} ({base.attrs[what]!r} vs {changed.attrs[what]!r})"
+                f"{setting_of(changed)!r} ({base.attrs.get(what)!r} vs {changed.attrs.get(what)!r})"
             )
     if not np.array_equal(base["run"].values, changed["run"].values):
         raise ValueError(f"results: setting {setting_of(changed)!r} holds other runs")

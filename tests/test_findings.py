@@ -10,6 +10,7 @@ command.
 
 import csv
 import functools
+import math
 
 import numpy as np
 import pytest
@@ -143,19 +144,41 @@ def test_each_finding_cannot_tell_at_its_threshold(finding):
     assert verdict.p > findings.LEVEL
 
 
+def _no_statistic(verdict, runs):
+    """A verdict without a deciding quantity: cannot tell, no mean, SE, p or index."""
+    assert verdict.verdict == findings.CANNOT_TELL and verdict.runs == runs
+    assert np.isnan(verdict.mean) and np.isnan(verdict.se) and np.isnan(verdict.p)
+    assert verdict.index == -1
+
+
 def test_missing_agents_and_epsilon_cannot_tell():
-    finding = findings.FINDINGS["flagworld"][0]
+    finding = findings.FINDINGS["flagworld"][0]  # BEBI beats EGBI and EGNBI
     ds = _make("flagworld", {"Oracle": np.ones((RUNS, STEPS)), "BEBI": np.ones((RUNS, STEPS))})
     verdict = finding.verdict(ds)
-    assert verdict.verdict == findings.CANNOT_TELL and "EGBI" in verdict.statistic
+    _no_statistic(verdict, RUNS)
+    assert verdict.statistic == "not in the results: EGBI, EGNBI"
     misses = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum")
     unrecorded = _make("flagworld", {"EGNBI": np.zeros((RUNS, STEPS))}, config={})
     verdict = misses.verdict(unrecorded)
-    assert verdict.verdict == findings.CANNOT_TELL
+    _no_statistic(verdict, RUNS)
     assert verdict.statistic == "the results do not record the ε of EGNBI"
     one = _make("flagworld", {"EGNBI": np.zeros((1, STEPS))})
     verdict = misses.verdict(one)
-    assert verdict.verdict == findings.CANNOT_TELL and verdict.statistic.endswith("no SE")
+    _no_statistic(verdict, 1)
+    assert verdict.statistic == "fewer than 2 runs: no SE"
+    unknown = findings.Comparison("A", "B", "total", "exceeds")
+    verdict = findings.Finding("x", "A exceeds B", "", (unknown,)).verdict(_paired([1.0, 2.0]))
+    _no_statistic(verdict, 2)
+    assert verdict.statistic == "comparison: unknown test 'exceeds'"
+
+
+def test_two_runs_are_enough():
+    """Two paired runs have an SE (one degree of freedom): t = 10.25 / 0.25 = 41 > 12.71."""
+    finding = findings.Finding("x", "A beats B", "", (findings.Comparison("A", "B", "total"),))
+    verdict = finding.verdict(_paired([10.0, 10.5]))
+    assert verdict.verdict == findings.AGREES and verdict.runs == 2
+    assert verdict.statistic == "A − B total: +10.25 ± 0.25 (SE, 2 paired runs)"
+    assert verdict.p == pytest.approx(2 * scipy.stats.t.sf(41.0, 1), rel=1e-4)
 
 
 def _paired(differences, *, agents=("A", "B")):
@@ -177,6 +200,8 @@ def _paired(differences, *, agents=("A", "B")):
         ([1.0, -1.0, 3.0, 1.0], findings.CANNOT_TELL),  # mean 1, SE 0.816: t 1.22
         ([2.0, 0.0, 4.0, 2.0], findings.CANNOT_TELL),  # t 2.45: > 1.96, < t(3) 3.18
         ([1.5, 1.5, 1.5, 1.5], findings.AGREES),  # SE 0
+        ([0.5, 0.5, 0.5, 0.5], findings.AGREES),  # SE 0, a mean below 1
+        ([-1.5, -1.5, -1.5, -1.5], findings.DIFFERS),  # SE 0, below 0
         ([0.0, 0.0, 0.0, 0.0], findings.CANNOT_TELL),  # SE 0, mean 0
     ],
 )
@@ -193,6 +218,8 @@ def test_verdict_rule_on_paired_differences(differences, expected):
     if d.std() > 0:  # the two-sided p-value of Student's t
         t = d.mean() / (d.std(ddof=1) / 2)
         assert verdict.p == pytest.approx(2 * scipy.stats.t.sf(abs(t), 3), rel=1e-4)
+    else:  # SE 0: t is ±∞ (p = 0) beside a mean of 0, where t = 0 (p = 1)
+        assert verdict.p == (1.0 if d.mean() == 0 else 0.0)
 
 
 def _sample_with_t(t, n=50, seed=0):
@@ -216,12 +243,15 @@ Q3 = scipy.stats.t.ppf(1 - 0.025 / 3, 49)  # any of three, Bonferroni: 2.48
         ((5.0, -(Q3 + 0.05), 5.0), findings.DIFFERS, 1),  # surely below among 3
         ((-(Q3 + 0.05), -(Q3 + 1.0), 5.0), findings.DIFFERS, 1),  # the surest decides
         ((-(Q3 - 0.05), 5.0, 5.0), findings.CANNOT_TELL, 0),
+        ((-0.3, -0.3, -0.3), findings.CANNOT_TELL, None),  # p 2 × 0.62 > 1: 1
     ],
 )
 def test_family_wise_rule_of_several_comparisons(ts, expected, deciding):
     """A finding of three `A_i > B` claims agrees when all agree at 5% each, and differs when
     one is below at 5% / 3 (Bonferroni), symmetric in its error rates; the statistic is the
-    deciding one's: the surest below, else the weakest."""
+    deciding one's: the surest below, else the weakest. Its p: twice the smaller of the
+    agreeing p (the largest one-sided one) and the differing one (3 × the smallest of the
+    other side, at most 1), at most 1."""
     agents = ("A0", "A1", "A2", "B")
     ds = _paired([_sample_with_t(t, seed=i) for i, t in enumerate(ts)], agents=agents)
     finding = findings.Finding(
@@ -232,6 +262,9 @@ def test_family_wise_rule_of_several_comparisons(ts, expected, deciding):
     if deciding is not None:
         assert verdict.statistic.startswith(f"A{deciding} − B total")
         assert verdict.mean / verdict.se == pytest.approx(ts[deciding], rel=1e-4)
+    agree = max(scipy.stats.t.sf(t, 49) for t in ts)
+    differ = min(1.0, 3 * min(scipy.stats.t.cdf(t, 49) for t in ts))
+    assert verdict.p == pytest.approx(min(1.0, 2 * min(agree, differ)), rel=1e-4)
 
 
 def test_non_inferiority_is_paired():
@@ -311,6 +344,148 @@ def test_holm_over_a_table():
     assert [v.verdict for v in corrected] == [v.verdict for v in verdicts]
 
 
+def _mean_se(x):
+    return x.mean(), x.std(ddof=1) / np.sqrt(x.size)
+
+
+def _stored(ds, agent):
+    """`agent`'s rewards `[runs, STEPS]` as the results store them (float32), in float64."""
+    return ds["reward"].sel(agent=agent).values.astype(np.float64)
+
+
+def test_the_oracle_at_epsilon_0_in_the_statistic():
+    """BE is not ε-greedy: its baseline is the plain "Oracle", its exact value alone (no "at
+    ε = 0" beside it); with the Oracle's runs, per run the Oracle's own final window."""
+    rng = np.random.default_rng(5)
+    be = 0.5 * _curve("tutoring", "BE") + NOISE * rng.normal(size=(RUNS, STEPS))
+    oracle = _curve("tutoring", "Oracle") + NOISE * rng.normal(size=(RUNS, STEPS))
+    finding = next(f for f in findings.FINDINGS["tutoring"] if f.name == "BE sub-optimal")
+    exact = _measure(_curve("tutoring", "Oracle"), "final")
+    alone = _make("tutoring", {"BE": be})
+    ((x, name, comparison),) = findings.quantities(alone, finding)
+    assert name == "0.90 × Oracle − BE final" and comparison == finding.comparisons[0]
+    assert x.dtype == np.float64 and x.shape == (RUNS,)
+    expected = 0.9 * exact - _measure(_stored(alone, "BE"), "final")
+    np.testing.assert_allclose(x, expected, rtol=1e-6)
+    mean, se = _mean_se(expected)
+    verdict = finding.verdict(alone)
+    assert verdict.verdict == findings.AGREES
+    assert verdict.statistic == (
+        f"0.90 × Oracle − BE final: {mean:+.2f} ± {se:.2f} (SE, {RUNS} paired runs; "
+        f"Oracle {exact:.2f} exact)"
+    )
+    paired = _make("tutoring", {"Oracle": oracle, "BE": be})
+    runs = _measure(_stored(paired, "Oracle"), "final")
+    mean, se = _mean_se(0.9 * runs - _measure(_stored(paired, "BE"), "final"))
+    assert finding.verdict(paired).statistic == (
+        f"0.90 × Oracle − BE final: {mean:+.2f} ± {se:.2f} (SE, {RUNS} paired runs; "
+        f"Oracle {exact:.2f} exact; the Oracle's runs {runs.mean():.2f})"
+    )
+
+
+def test_where_early_ends_reaches_every_measure():
+    """A comparison's `early` moves "early" and "early window" on both sides: between agents,
+    and for the Oracle at ε (its exact values and the Oracle's paired runs)."""
+    rng = np.random.default_rng(6)
+    a, b = np.zeros((RUNS, STEPS)), np.zeros((RUNS, STEPS))
+    a[:, 30] = 1.0 + 0.1 * rng.normal(size=RUNS)  # in the first tenth (steps 0-39)
+    a[:, 60], b[:, 60] = 5.0, 7.0  # in the first quarter only
+    ds = results.make_dataset({"A": a, "B": b}, experiment="x", domain="x", seed=0, config={})
+    early = findings.Comparison("A", "B", "early", early=0.1)
+    verdict = findings.Finding("x", "A ahead early", "", (early,)).verdict(ds)
+    assert verdict.verdict == findings.AGREES
+    assert verdict.mean == pytest.approx(_stored(ds, "A")[:, 30].mean(), rel=1e-6)
+    # EGBI against the Oracle at its ε over the window that ends at half the horizon
+    # (steps 0-199, where the default quarter's holds steps 0-99).
+    egbi = 0.95 * _curve("tutoring", "EGBI") + NOISE * rng.normal(size=(RUNS, STEPS))
+    oracle = _curve("tutoring", "Oracle") + NOISE * rng.normal(size=(RUNS, STEPS))
+    ds = _make("tutoring", {"Oracle": oracle, "EGBI": egbi})
+    c = findings.Comparison(
+        "EGBI", findings.EPSILON_ORACLE, "early window", findings.AT_LEAST, 0.1, early=0.5
+    )
+    verdict = findings.Finding("tutoring", "EGBI learns quickly", "", (c,)).verdict(ds)
+    exact_e, exact_0 = (_curve("tutoring", x)[:200].sum() for x in ("EGBI", "Oracle"))
+    runs = _stored(ds, "Oracle")[:, :200].sum(-1)
+    mean, se = _mean_se(_stored(ds, "EGBI")[:, :200].sum(-1) - 0.9 * (runs + exact_e - exact_0))
+    assert verdict.verdict == findings.AGREES
+    assert verdict.mean == pytest.approx(mean, abs=1e-4)
+    assert verdict.se == pytest.approx(se, rel=1e-4)
+    assert verdict.statistic == (
+        f"EGBI − 0.90 × Oracle(ε=0.01) early window: {mean:+.2f} ± {se:.2f} (SE, {RUNS} paired "
+        f"runs; Oracle(ε=0.01) {exact_e:.2f} exact, at ε = 0 {exact_0:.2f}; the Oracle's runs "
+        f"{runs.mean():.2f})"
+    )
+
+
+def test_agent_epsilon_from_the_config():
+    """The ε an agent's config records; else 0 for an agent that is not ε-greedy, and an error
+    for one that is, also where its label is a variant of an ε-greedy registry agent."""
+    config = {
+        "agents": {"EGBI": {"epsilon": 0.05}, "EGBS-slow": {}, "BE": {}},
+        "registry_agents": {"EGBS-slow": "EGBS", "BE": "BE"},
+    }
+    rewards = {a: np.zeros((2, STEPS)) for a in ("EGBI", "EGBS-slow", "BE", "BEBI-M5")}
+    ds = results.make_dataset(rewards, experiment="x", domain="x", seed=0, config=config)
+    assert findings.agent_epsilon(ds, "EGBI") == 0.05
+    assert findings.agent_epsilon(ds, "BE") == 0.0
+    assert findings.agent_epsilon(ds, "BEBI-M5") == 0.0  # not in the config: its own name
+    with pytest.raises(ValueError, match="the results do not record the ε of EGBS-slow"):
+        findings.agent_epsilon(ds, "EGBS-slow")
+
+
+def test_epsilon_oracle_of_the_learners_own_domain_and_window():
+    """The exact Oracle at ε of the agent's learner domain: the experiment's domain
+    parameters, then the agent's own (`learner_params`), over the results' own window."""
+    config = {
+        "agents": {"EGBI": {"epsilon": 0.1}, "EGBS": {"epsilon": 0.01}},
+        "domain_params": {"slip": 0.1},
+        "learner_params": {"EGBI": {"slip": 0.3}},
+    }
+    rewards = {a: np.zeros((2, STEPS)) for a in ("EGBI", "EGBS")}
+    ds = results.make_dataset(rewards, experiment="chain", domain="chain", seed=0, config=config)
+    for agent, slip, epsilon in (("EGBI", 0.3, 0.1), ("EGBS", 0.1, 0.01)):
+        curves = [oracle_rewards(make_domain("chain", slip=slip), e, STEPS) for e in (epsilon, 0)]
+        value, greedy, e = findings.epsilon_oracle(ds, agent, "final")
+        assert e == epsilon
+        assert (value, greedy) == pytest.approx([c[-200:].sum() for c in curves], rel=1e-9)
+        assert findings.epsilon_oracle(ds, agent, "early", early=0.5) == pytest.approx(
+            (curves[0][:200].sum(), curves[1][:200].sum(), epsilon), rel=1e-9
+        )
+    window = ds.assign_attrs(window=50)  # results over a 50-step window
+    value, greedy, _ = findings.epsilon_oracle(window, "EGBS", "final")
+    curves = [oracle_rewards(make_domain("chain", slip=0.1), e, STEPS) for e in (0.01, 0)]
+    assert (value, greedy) == pytest.approx([c[-50:].sum() for c in curves], rel=1e-9)
+
+
+def _holm(ps, level=findings.LEVEL):
+    """Holm's step-down rule, plainly: the indices of the finite `ps` it rejects."""
+    finite = sorted((p, i) for i, p in enumerate(ps) if np.isfinite(p))
+    rejected = set()
+    for k, (p, i) in enumerate(finite):
+        if p > level / (len(finite) - k):
+            break
+        rejected.add(i)
+    return rejected
+
+
+def test_holm_at_its_thresholds():
+    """Holm rejects where `p ≤ level / (m − rank)`: the smallest of four at exactly 5% / 4
+    and the next at .015 (≤ 5% / 3, though > 5% / 5) are kept, and so are .02 ≤ 5% / 2 and
+    the largest at exactly 5%. A fifth p (of 1) makes m 5, and .0125 > 5% / 5 stops it at
+    once; so does a level of 1%."""
+    ps = [findings.LEVEL / 4, 0.015, 0.02, findings.LEVEL]
+    verdicts = [
+        findings.Verdict("x", str(i), "", findings.AGREES, "", 1.0, 1.0, 50, p)
+        for i, p in enumerate(ps)
+    ]
+    assert [v.holm for v in findings.holm(verdicts)] == [findings.AGREES] * 4
+    assert _holm(ps) == {0, 1, 2, 3}
+    five = verdicts + [verdicts[0]._replace(p=1.0)]
+    assert [v.holm for v in findings.holm(five)] == [findings.CANNOT_TELL] * 5
+    assert [v.holm for v in findings.holm(verdicts, level=0.01)] == [findings.CANNOT_TELL] * 4
+    assert _holm(ps + [1.0]) == _holm(ps, level=0.01) == set()
+
+
 def test_measures():
     """total: the sum; early: the first quarter; final: the last window; early window: the
     window that ends at the first quarter (or where `early` says)."""
@@ -329,8 +504,117 @@ def test_measures():
     np.testing.assert_allclose(findings.measure(ds, "A", "early"), 3.0)
     np.testing.assert_allclose(findings.measure(ds, "A", "early", early=0.05), 1.0)  # 0-49
     np.testing.assert_allclose(findings.measure(ds, "A", "early window", early=0.3), 2.0)  # 100-299
-    with pytest.raises(ValueError, match="measure"):
+    with pytest.raises(
+        ValueError, match="measure: expected one of total, early, final, early window, got 'area'"
+    ):
         findings.measure(ds, "A", "area")
+    short = np.zeros((2, 8))
+    short[:, :2] = [[1.0, 2.0], [3.0, 4.0]]
+    ds = results.make_dataset({"A": short}, experiment="x", domain="x", seed=0, config={})
+    for early in (0.1, 0.01):  # 0.8 steps rounds to 1, 0.08 to none: at least the first step
+        np.testing.assert_allclose(findings.measure(ds, "A", "early", early=early), [1.0, 3.0])
+        np.testing.assert_allclose(findings.measure(ds, "A", "early window", early=early), [1, 3])
+
+
+def test_measures_sum_in_float64():
+    """The results store float32; a measure sums them in float64, as `math.fsum` does up to
+    float64 rounding (a float32 sum of 10^5 rewards of about 0.5 keeps 7 digits of 50,000)."""
+    steps = 100_000
+    reward = np.random.default_rng(7).uniform(0.0, 1.0, size=(2, steps)).astype(np.float32)
+    ds = results.make_dataset({"A": reward}, experiment="x", domain="x", seed=0, config={})
+    stored = ds["reward"].sel(agent="A").values
+    for what, part in (("total", stored), ("early", stored[:, : steps // 4])):
+        got = findings.measure(ds, "A", what)
+        assert got.dtype == np.float64
+        np.testing.assert_allclose(got, [math.fsum(row.astype(float)) for row in part], rtol=1e-12)
+    window = ds["windowed"].sel(agent="A").values
+    assert findings.measure(ds, "A", "final").dtype == np.float64
+    np.testing.assert_array_equal(findings.measure(ds, "A", "final"), window[:, -1])
+
+
+O = findings.EPSILON_ORACLE
+_IMITATOR_PAIRS = [("BEBI", "EGBI"), ("BEBI", "EGNBI"), ("EGBI", "EGNBI")]
+_POSTERIOR_SAMPLING = [
+    ("PSBI beats PSRL", findings.BEATS, "total", [("PSBI", "PSRL")]),
+    ("BE beats PSRL", findings.BEATS, "total", [("BE", "PSRL")]),
+]
+# docs/protocol.md §4.7, written out: each finding's name, test, measure and (a, b) pairs, in
+# the registry's order; the findings beyond the paper (`paper=False`) are the last two.
+PROTOCOL = {
+    **{
+        e: [
+            ("imitators as good as the Oracle", findings.AT_LEAST, "final",
+             [("BEBI", O), ("EGBI", O), ("EGNBI", O)]),
+            ("imitators not separated", findings.REACHES, "total", _IMITATOR_PAIRS),
+        ]
+        for e in ("loop", "chain")
+    },
+    "flagworld": [
+        ("BEBI converges fastest", findings.BEATS, "total", [("BEBI", "EGBI"), ("BEBI", "EGNBI")]),
+        ("EGBI second", findings.BEATS, "total", [("EGBI", "EGNBI")]),
+        ("EGNBI ahead early", findings.BEATS, "early",
+         [("EGNBI", "BE"), ("EGNBI", "EGBS"), ("EGNBI", "EGPS")]),
+        ("EGNBI misses the optimum", findings.MISSES, "final", [("EGNBI", O)]),
+        ("BEBI reaches the optimum", findings.REACHES, "final", [("BEBI", O)]),
+        ("BE beats EGBS and EGPS", findings.BEATS, "total", [("BE", "EGBS"), ("BE", "EGPS")]),
+        ("BE below the Bayesian imitators", findings.BEATS, "total",
+         [("BEBI", "BE"), ("EGBI", "BE")]),
+        *_POSTERIOR_SAMPLING,
+    ],
+    "flagworld-moved-goal": [
+        ("imitation helps", findings.BEATS, "total", [("BEBI", "BE"), ("EGBI", "EGBS")]),
+    ],
+    "tutoring": [
+        ("BEBI and EGBI beat EGNBI", findings.BEATS, "total",
+         [("BEBI", "EGNBI"), ("EGBI", "EGNBI")]),
+        ("EGNBI sub-optimal", findings.MISSES, "final", [("EGNBI", O)]),
+        ("BE sub-optimal", findings.MISSES, "final", [("BE", O)]),
+        ("BEBI beats BE", findings.BEATS, "total", [("BEBI", "BE")]),
+        ("imitators learn quickly", findings.AT_LEAST, "early window",
+         [("BEBI", O), ("EGBI", O), ("EGNBI", O)]),
+        *_POSTERIOR_SAMPLING,
+    ],
+    "nosouth": [
+        ("imitators ahead early", findings.BEATS, "early",
+         [(a, b) for a in ("BEBI", "EGBI", "EGNBI") for b in ("BE", "EGBS", "EGPS")]),
+        ("BEBI ahead the most", findings.BEATS, "early", [("BEBI", "EGBI"), ("BEBI", "EGNBI")]),
+    ],
+}  # fmt: skip
+
+
+def test_the_registry_is_the_protocols_findings():
+    """Every finding's comparisons as docs/protocol.md §4.7 states them: margins of 10% for
+    the optimality and separation claims, none for "beats", "early" a quarter."""
+    assert (findings.LEVEL, findings.MARGIN, findings.EARLY) == (0.05, 0.1, 0.25)
+    assert list(findings.FINDINGS) == list(PROTOCOL)
+    for experiment, expected in PROTOCOL.items():
+        registered = findings.FINDINGS[experiment]
+        assert [f.name for f in registered] == [name for name, *_ in expected]
+        for finding, (name, test, what, pairs) in zip(registered, expected, strict=True):
+            margin = 0.0 if test == findings.BEATS else 0.1
+            assert finding.experiment == experiment
+            assert finding.paper == (name not in ("PSBI beats PSRL", "BE beats PSRL")), name
+            assert finding.comparisons == tuple(
+                findings.Comparison(a, b, what, test, margin, 0.25) for a, b in pairs
+            ), name
+
+
+def test_the_registrys_builders():
+    """The helpers the registry is built with (at import, so called here for each to count)."""
+    c = findings.Comparison
+    assert findings._beats("A", ("B", "C"), "early") == (
+        c("A", "B", "early", findings.BEATS, 0.0, 0.25),
+        c("A", "C", "early", findings.BEATS, 0.0, 0.25),
+    )
+    assert findings._against_oracle(("A", "B"), "final", findings.MISSES) == (
+        c("A", O, "final", findings.MISSES, 0.1, 0.25),
+        c("B", O, "final", findings.MISSES, 0.1, 0.25),
+    )
+    assert findings._not_separated(("A", "B", "C"), "total") == (
+        c("A", "B", "total", findings.REACHES, 0.1, 0.25),
+        c("A", "C", "total", findings.REACHES, 0.1, 0.25),
+        c("B", "C", "total", findings.REACHES, 0.1, 0.25),
+    )
 
 
 def test_every_paper_experiment_has_findings():
@@ -342,6 +626,81 @@ def test_every_paper_experiment_has_findings():
         "tutoring",
         "nosouth",
     }
+
+
+def test_evaluate_all_judges_beyond_the_paper_only_with_its_agents():
+    """Tutoring results of PSBI and PSRL alone: every paper finding (none can tell) and "PSBI
+    beats PSRL", whose agents are all there, not "BE beats PSRL"."""
+    rng = np.random.default_rng(8)
+    rewards = {a: rng.normal(size=(RUNS, STEPS)) for a in ("PSBI", "PSRL")}
+    verdicts = findings.evaluate_all(_make("tutoring", rewards))
+    paper = [f.name for f in findings.FINDINGS["tutoring"] if f.paper]
+    assert [v.finding for v in verdicts] == [*paper, "PSBI beats PSRL"]
+    assert {v.verdict for v in verdicts[:-1]} == {findings.CANNOT_TELL}
+    assert np.isfinite(verdicts[-1].mean)
+    assert findings.evaluate_all(_make("flagworld-ablation-prior", rewards)) == []
+
+
+def test_setting_of():
+    ds = _make("flagworld", {"BE": np.zeros((2, STEPS))})
+    assert findings.setting_of(ds) == ""  # the defaults
+    assert findings.setting_of(ds.assign_attrs(config='{"setting": "prior-0.1"}')) == "prior-0.1"
+
+
+def _verdict(verdict, mean, se, p, holm, **fields):
+    fields = {"experiment": "flagworld", "finding": "f", "claim": "", "statistic": ""} | fields
+    return findings.Verdict(
+        verdict=verdict, mean=mean, se=se, runs=20, p=p, holm=holm, index=0, **fields
+    )
+
+
+def test_format_table():
+    """Columns padded to their widest cell, two spaces apart, the statistic last unpadded,
+    a rule as long as the longest line under the header."""
+    verdicts = [
+        _verdict(findings.AGREES, 1.0, 0.5, 0.01, findings.AGREES, experiment="loop",
+                 finding="imitators not separated", statistic="S one"),
+        _verdict(findings.DIFFERS, -1.0, 0.5, 0.04, findings.CANNOT_TELL,
+                 finding="BE beats EGBS and EGPS", statistic="S two"),
+    ]  # fmt: skip
+    assert findings.format_table(verdicts).split("\n") == [
+        "experiment  finding                  verdict  Holm         statistic",
+        "-" * 68,
+        "loop        imitators not separated  agrees   agrees       S one",
+        "flagworld   BE beats EGBS and EGPS   differs  cannot tell  S two",
+    ]
+
+
+def test_sensitivity_cells_and_records():
+    """A cell: the verdict with its deciding mean ± SE, the paired shift where the verdict
+    moved, Holm's verdict where it differs (not where Holm was not run, ""); a verdict
+    without a statistic alone; the strings of cells not judged as they are. The records: one
+    per setting judged, the defaults' verdict for an unchanged one, none for one not run."""
+    default = _verdict(findings.AGREES, 1.5, 0.25, 0.001, findings.AGREES)
+    moved = _verdict(findings.DIFFERS, -2.0, 0.5, 0.01, findings.CANNOT_TELL)
+    none = findings.Verdict("flagworld", "f", "", findings.CANNOT_TELL, "no SE", np.nan, np.nan, 1)
+    same = _verdict(findings.AGREES, 0.75, 0.1, 0.02, "")
+    settings = {"s1": moved, "s2": findings.UNCHANGED, "s3": none, "s4": same,
+                "s5": findings.NOT_RUN, "s6": findings.ELSEWHERE}  # fmt: skip
+    row = findings.SensitivityRow("flagworld", "f", default, settings, {"s1": (-3.5, 0.4)})
+    names = list(settings)
+    assert findings.format_sensitivity(names, [row]).split("\n") == [
+        "| experiment | finding | defaults | s1 | s2 | s3 | s4 | s5 | s6 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| flagworld | f | agrees (+1.50 ± 0.25) | differs (-2.00 ± 0.50; Δ -3.50 ± 0.40); "
+        "Holm: cannot tell | unchanged | cannot tell | agrees (+0.75 ± 0.10) | not run | n/a |",
+    ]
+    records = findings.sensitivity_records(names, [row])
+    assert [(r["setting"], r["changed"], r["verdict"], r["holm"]) for r in records] == [
+        ("defaults", False, findings.AGREES, findings.AGREES),
+        ("s1", True, findings.DIFFERS, findings.CANNOT_TELL),
+        ("s2", False, findings.AGREES, findings.AGREES),
+        ("s3", True, findings.CANNOT_TELL, ""),
+        ("s4", True, findings.AGREES, ""),
+    ]
+    assert (records[1]["shift"], records[1]["shift_se"]) == (-3.5, 0.4)
+    assert all(np.isnan([r["shift"], r["shift_se"]]).all() for r in records[:1] + records[2:])
+    assert all(set(findings.SENSITIVITY_COLUMNS) <= set(r) for r in records)
 
 
 def test_findings_command(tmp_path, capsys):
@@ -421,6 +780,11 @@ def test_judgings_change_only_margins_and_early():
     tight, half = findings.JUDGINGS["margin-0.05"], findings.JUDGINGS["early-0.5"]
     assert tight.applies(misses) and not tight.applies(early)
     assert half.applies(early) and not half.applies(misses)
+    quickly = next(f for f in findings.FINDINGS["tutoring"] if f.name == "imitators learn quickly")
+    assert half.applies(quickly) and tight.applies(quickly)  # "early window", a margin
+    assert {c.early for c in half.apply(quickly).comparisons} == {0.5}
+    beats = next(f for f in findings.FINDINGS["tutoring"] if f.name == "BEBI beats BE")
+    assert not any(j.applies(beats) for j in findings.JUDGINGS.values())
     assert {c.margin for c in tight.apply(misses).comparisons} == {0.05}
     assert {c.early for c in half.apply(early).comparisons} == {0.5}
     assert tight.apply(early) == early

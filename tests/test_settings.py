@@ -11,6 +11,7 @@ import pytest
 
 from ppl_imitation import cli, experiments, findings, reproduce, results
 from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
+from tests.test_findings import _holm
 
 RUNS, STEPS = 20, 400
 
@@ -133,19 +134,71 @@ def test_sensitivity_replaces_the_settings_agents():
     assert {r.settings["redraw-50"] for r in rows if r.experiment == "loop"} == {findings.ELSEWHERE}
 
 
+def test_sensitivity_merges_agents_run_apart_shifts_where_verdicts_move_holm_over_all():
+    """Results of one experiment and setting in parts (agents run apart) are merged first, so
+    the table is the one of the whole results; a cell has a shift exactly where its verdict
+    differs from the defaults'; Holm runs over the defaults' verdicts and every cell judged
+    (plain Holm here), not over the strings of cells not judged."""
+    base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
+    changed = _dataset({"BE": 0.5, "EGBS": 1.0, "EGPS": 1.0}, setting="prior-0.1", seed=1)
+    whole = findings.sensitivity([base, changed])
+    agents = [str(a) for a in base["agent"].values]
+    parts = [base.sel(agent=agents[:3]), base.sel(agent=agents[3:])]
+    assert findings.sensitivity([*parts, changed]) == whole
+    names, rows = whole
+    judged = [(r, c) for r in rows for c in r.settings.values() if isinstance(c, findings.Verdict)]
+    for row in rows:
+        verdict = row.default.verdict
+        moved = {
+            s
+            for s, c in row.settings.items()
+            if isinstance(c, findings.Verdict) and c.verdict != verdict
+        }
+        assert set(row.shifts) == moved, row.finding
+    assert any(c.verdict == r.default.verdict and c.index >= 0 for r, c in judged)
+    assert any(c.verdict != r.default.verdict for r, c in judged)
+    verdicts = [r.default for r in rows] + [c for _, c in judged]
+    kept = _holm([v.p for v in verdicts])
+    assert [v.holm for v in verdicts] == [
+        v.verdict if i in kept else findings.CANNOT_TELL for i, v in enumerate(verdicts)
+    ]
+    assert {v.holm for v in verdicts} > {findings.CANNOT_TELL}  # some kept, some not
+
+
 def test_sensitivity_errors():
     base = _dataset(BASE)
     with pytest.raises(ValueError, match="needs that experiment's results under the defaults"):
         findings.sensitivity([_dataset({"BE": 1.0}, setting="prior-0.1")])
     with pytest.raises(ValueError, match="holds other runs"):
         findings.under_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
-    with pytest.raises(ValueError, match="expected the defaults' results and a setting's"):
-        findings.under_setting(base, base)
     changed = _dataset({"BE": 1.0}, setting="prior-0.1")
-    for what, value in (("commit", "0" * 40), ("versions", '{"jax": "0.1"}')):
+    for defaults, setting, names in (
+        (base, base, "'none' and 'none'"),
+        (changed, changed, "'prior-0.1' and 'prior-0.1'"),
+    ):
+        with pytest.raises(ValueError) as error:
+            findings.under_setting(defaults, setting)
+        assert str(error.value) == (
+            f"results: expected the defaults' results and a setting's, got settings {names}"
+        )
+    for what, value in (
+        ("experiment", "tutoring"), ("domain", "tutoring"), ("seed", 1), ("window", 100),
+        ("commit", "0" * 40), ("versions", '{"jax": "0.1"}'),
+    ):  # fmt: skip
         other = changed.assign_attrs({what: value})  # not the same bits for the others
         with pytest.raises(ValueError, match=f"results: {what} differs between the defaults"):
             findings.under_setting(base, other)
+    # A file without the attribute (commit is not required to load) is refused the same way.
+    missing = changed.copy()
+    missing.attrs = {k: v for k, v in changed.attrs.items() if k != "commit"}
+    with pytest.raises(ValueError) as error:
+        findings.under_setting(base, missing)
+    assert str(error.value).startswith("results: commit differs between the defaults")
+    assert str(error.value).endswith(" vs None)")
+    shorter = _dataset({"BE": 1.0}, setting="prior-0.1").isel(step=slice(0, STEPS // 2))
+    with pytest.raises(ValueError) as error:
+        findings.under_setting(base, shorter)
+    assert str(error.value) == "results: setting 'prior-0.1' holds another number of steps"
     with pytest.raises(ValueError, match="setting: unknown name"):
         findings.sensitivity([base, _dataset({"BE": 1.0}, setting="prior-7")])
 
