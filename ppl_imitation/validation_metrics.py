@@ -10,12 +10,13 @@ the tests and the notebooks import it as installed.
 import argparse
 import json
 import math
+import time
 from pathlib import Path
 from typing import NamedTuple
 
 import arviz as az
 import numpy as np
-from scipy.stats import norm
+from scipy.stats import genpareto, norm
 
 from ppl_imitation import posterior
 from ppl_imitation.problem import Problem
@@ -26,19 +27,30 @@ __all__ = [
     "MAX_RHAT",
     "MIN_ESS_BULK",
     "MOMENTS",
+    "TAIL_CUTS",
+    "TAIL_FROM",
     "ExactMoments",
+    "Tail",
     "closed_form",
     "diagnostics_within_limits",
     "entry_errors",
+    "exceedance",
+    "fit_tail",
     "exact_moments",
     "finite",
     "frequency_indicators",
     "mcse_errors",
+    "measured_tail",
+    "miss_chance",
     "nuts_record",
     "plot_errors",
+    "plot_tail",
+    "replicate_errors",
     "report_arguments",
+    "report_verdict",
     "quantity_order",
     "signed_summary",
+    "tail_record",
     "threshold",
     "varying",
     "write_report",
@@ -282,10 +294,218 @@ def signed_summary(errors):
     }
 
 
-def threshold(num_entries):
-    """The error threshold for a problem: 4 MCSE, or the Bonferroni bound of a 5% family-wise
-    test over `num_entries` errors when that is larger (the max of many |N(0, 1)| grows)."""
-    return max(MAX_MCSE, float(norm.isf(0.05 / (2 * num_entries))))
+class Tail(NamedTuple):
+    """The measured tail of the errors `z` of NUTS runs (MCSE units), peaks over a cut: the
+    share `rate` of `|z|` above `cut`, and a generalised Pareto distribution (`shape`,
+    `scale`) of the excess `|z| - cut` there, fitted to `num_errors` errors of independent
+    NUTS replicates (`fit_tail`). So `P(|z| > c) = rate * GPD.sf(c - cut)` for `c >= cut`:
+    the extreme-value model of a tail, which extrapolates from the largest errors measured
+    rather than from the bulk (a normal tail has `shape` near 0 or below it, a heavier one
+    above)."""
+
+    cut: float
+    rate: float
+    shape: float
+    scale: float
+    num_errors: int
+
+    def sf(self, c):
+        """`P(|z| > c)` under the tail, for `c >= cut`."""
+        return self.rate * genpareto.sf(np.asarray(c) - self.cut, self.shape, scale=self.scale)
+
+
+TAIL_FROM = 2.0  # the cut of the peaks-over-threshold fit (about 4.6% of normal errors)
+MIN_EXCEEDANCES = 30  # the fewest errors above the cut a fit may use
+
+
+def replicate_errors(key, problem, errors_of, num_replicates, nuts, **run_kwargs):
+    """The errors of `num_replicates` independent NUTS runs of 2 chains each on `problem`.
+
+    The runs are one vectorised `model.run_nuts` call with `C * num_replicates` chains (each
+    chain has its own warm-up and adaptation; `C`: `nuts["num_chains"]`, 2 if not given),
+    split into runs of `C` chains; `errors_of` maps one run (a `NutsResult`; its `idata` and
+    `diagnostics` are the whole call's) to a dict quantity -> 1-D signed errors, as a report
+    measures one run.
+
+    Returns:
+      dict quantity -> 1-D errors of all replicates, concatenated.
+    """
+    if num_replicates < 1:
+        raise ValueError(f"num_replicates: expected at least 1, got {num_replicates}")
+    from ppl_imitation import model  # NumPyro: imported by the reports only, not by the kit
+
+    nuts = dict(nuts)
+    C = nuts.pop("num_chains", 2)
+    result = model.run_nuts(key, **problem, num_chains=C * num_replicates, **nuts, **run_kwargs)
+    out = {}
+    for r in range(num_replicates):
+        pair = slice(C * r, C * r + C)
+        one = result._replace(
+            D=result.D[pair],
+            D_none=None if result.D_none is None else result.D_none[pair],
+            mentor_action=result.mentor_action[pair],
+        )
+        for q, e in errors_of(one).items():
+            out.setdefault(q, []).append(np.ravel(e))
+    return {q: np.concatenate(e) for q, e in out.items()}
+
+
+def fit_tail(errors, cut=TAIL_FROM):
+    """The `Tail` of pooled NUTS replicate errors: the share of `|z|` above `cut` and the
+    maximum-likelihood generalised Pareto distribution of the excess (`scipy.stats.genpareto`,
+    location 0)."""
+    z = np.abs(np.asarray(errors, np.float64))
+    if z.ndim != 1 or not np.all(np.isfinite(z)):
+        raise ValueError("errors: expected a 1-D array of finite errors")
+    excess = z[z > cut] - cut
+    if excess.size < MIN_EXCEEDANCES:
+        raise ValueError(
+            f"errors: {excess.size} of {z.size} errors above {cut}, fewer than the "
+            f"{MIN_EXCEEDANCES} a tail fit needs: run more replicates"
+        )
+    shape, _, scale = genpareto.fit(excess, floc=0)
+    return Tail(float(cut), excess.size / z.size, float(shape), float(scale), int(z.size))
+
+
+def measured_tail(replicates, num_replicates):
+    """The measured tail of a report: `replicates` yields `(label, errors [E])`, the pooled
+    errors of `num_replicates` independent NUTS runs of one problem at a time (printed as
+    they come); all are pooled and their tail fitted (`fit_tail`).
+
+    Returns:
+      `(errors [E], tail, record)`: the pooled errors, their `Tail` and the report's record
+      (`tail_record`, with the number of replicates and the seconds taken).
+    """
+    start, pooled = time.perf_counter(), []
+    last = start
+    for label, z in replicates:
+        now = time.perf_counter()
+        print(
+            f"  [replicates] {label}: {num_replicates} runs, {z.size} errors, sd {z.std():.3f}, "
+            f"max |z| {np.abs(z).max():.2f}; {now - last:.0f} s",
+            flush=True,
+        )
+        pooled.append(z)
+        last = now
+    errors = np.concatenate(pooled)
+    tail = fit_tail(errors)
+    record = dict(
+        tail_record(errors, tail),
+        replicates=num_replicates,
+        seconds=time.perf_counter() - start,
+    )
+    print(
+        f"[replicates] {record['num_errors']} errors: sd {record['sd']:.3f}, excess kurtosis "
+        f"{record['excess_kurtosis']:+.3f}, max |z| {record['max_abs']:.2f}; "
+        f"{tail.rate:.2%} over {tail.cut:g}, GPD shape {tail.shape:+.3f}, scale "
+        f"{tail.scale:.3f}; threshold of 1,000 entries {threshold(1000, tail):.2f}; "
+        f"{record['seconds']:.0f} s",
+        flush=True,
+    )
+    return errors, tail, record
+
+
+TAIL_CUTS = (2.0, 3.0, 4.0, 5.0)
+
+
+def tail_record(errors, tail):
+    """The tail table of pooled replicate errors: per cut `c` in `TAIL_CUTS` the counts below
+    `-c` and above `c`, and the count of `|z| > c` expected of the normal and of the fitted
+    `tail`; with the errors' number, mean, sd, excess kurtosis and largest |error|, and the
+    fit."""
+    z = np.asarray(errors, np.float64)
+    n = z.size
+    tails = [
+        dict(
+            cut=c,
+            below=int(np.sum(z < -c)),
+            above=int(np.sum(z > c)),
+            normal=float(2 * n * norm.sf(c)),
+            fitted=float(n * tail.sf(c)),
+        )
+        for c in TAIL_CUTS
+    ]
+    centred = z - z.mean()
+    return dict(
+        num_errors=int(n),
+        mean=float(z.mean()),
+        sd=float(z.std()),
+        excess_kurtosis=float(np.mean(centred**4) / np.mean(centred**2) ** 2 - 3),
+        max_abs=float(np.abs(z).max()),
+        fit=tail._asdict(),
+        tails=tails,
+    )
+
+
+def exceedance(c, tail):
+    """`P(|z| > c)` for `c >= tail.cut`: under the measured `tail`, or under the normal where
+    that is larger (a measured tail may widen the yardstick's nominal one, never narrow it)."""
+    return np.maximum(2 * norm.sf(c), tail.sf(np.maximum(c, tail.cut)))
+
+
+def threshold(num_entries, tail):
+    """The error threshold of a NUTS run over `num_entries` compared entries: the bound `c` of
+    a 5% family-wise test (Bonferroni), `num_entries * exceedance(c) = 0.05`, and at least 4
+    MCSE."""
+    level = 0.05 / num_entries
+    bound = float(norm.isf(level / 2))
+    if level < tail.rate:
+        measured = tail.cut + genpareto.isf(level / tail.rate, tail.shape, scale=tail.scale)
+        bound = max(bound, float(measured))
+    return max(MAX_MCSE, bound)
+
+
+def miss_chance(error, num_entries, tail):
+    """The chance that a right sampler's run over `num_entries` independent entries has an
+    error of at least `error` (`>= tail.cut`) somewhere: `1 - (1 - exceedance)^n`, the
+    p-value of a run's largest error."""
+    return float(-np.expm1(num_entries * np.log1p(-exceedance(error, tail))))
+
+
+def plot_tail(errors, tail, path, title):
+    """The tail frequency `P(|z| > c)` of pooled NUTS replicate errors against the normal's and
+    the fitted tail's, log scale, with the thresholds of runs of 100 to 10,000 entries."""
+    import matplotlib.pyplot as plt  # the reports choose the backend
+
+    z = np.sort(np.abs(np.asarray(errors, np.float64)))
+    grid = np.linspace(0, max(6.0, z[-1] + 0.5), 241)
+    fig, ax = plt.subplots(figsize=(6.6, 4.2))
+    ax.step(grid, 1 - np.searchsorted(z, grid, side="right") / z.size, where="post",
+            label="NUTS replicates")  # fmt: skip
+    ax.plot(grid, 2 * norm.sf(grid), "k-", lw=0.8, label="normal")
+    above = grid[grid >= tail.cut]
+    ax.plot(above, tail.sf(above), "C3--", lw=1,
+            label=f"fitted tail (GPD over {tail.cut:g}: shape {tail.shape:+.2f})")  # fmt: skip
+    for n, y in ((100, 0.3), (1000, 0.03), (10_000, 0.003)):
+        ax.axvline(threshold(n, tail), color="0.6", lw=0.6, ls=":")
+        ax.text(threshold(n, tail), y, f" n = {n:,}", fontsize=7, color="0.4")
+    ax.set(yscale="log", xlabel="c (MCSE)", ylabel="P(|z| > c)", ylim=(1e-7, 1))
+    ax.set_title(
+        f"{title}\n{z.size:,} errors of independent NUTS replicates "
+        "(dotted: the threshold of a run of n entries)",
+        fontsize=9,
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def report_verdict(records, tail):
+    """The report's own 5% family-wise test over all its runs' entries: the largest error of
+    all runs against the threshold of their total number of entries, and its p-value
+    (`miss_chance`). Each run's own test is at 5%, so among many runs one over its threshold
+    is expected now and then; this is the verdict on the report as a whole."""
+    n = sum(sum(r["num_entries"].values()) for r in records)
+    largest = max(r["max_error"] for r in records)
+    bound = threshold(n, tail)
+    return dict(
+        num_entries=n,
+        max_error=largest,
+        threshold=bound,
+        within_threshold=largest < bound,
+        p_value=miss_chance(max(largest, tail.cut), n, tail),
+    )
 
 
 def diagnostics_within_limits(diagnostics):
@@ -297,8 +517,9 @@ def diagnostics_within_limits(diagnostics):
     )
 
 
-def nuts_record(kind, problem, result, errors, seconds):
-    """The report's entry for one NUTS run (`errors`: quantity -> 1-D signed errors)."""
+def nuts_record(kind, problem, result, errors, seconds, tail):
+    """The report's entry for one NUTS run (`errors`: quantity -> 1-D signed errors), judged
+    against the threshold under the measured `tail` (`threshold`)."""
     signed = signed_summary(errors)
     S = len(result.states)
     _, A, T = problem["prior"].shape
@@ -311,7 +532,12 @@ def nuts_record(kind, problem, result, errors, seconds):
         signed_errors=signed,
         num_entries={q: v["num_entries"] for q, v in signed.items()},
         max_error=max(v["max_abs"] for v in signed.values()),
-        threshold=threshold(sum(v["num_entries"] for v in signed.values())),
+        threshold=threshold(sum(v["num_entries"] for v in signed.values()), tail),
+        p_value=miss_chance(
+            max(tail.cut, max(v["max_abs"] for v in signed.values())),
+            sum(v["num_entries"] for v in signed.values()),
+            tail,
+        ),
         diagnostics=d._asdict(),
         diagnostics_within_limits=diagnostics_within_limits(d),
         seconds=seconds,
@@ -319,7 +545,7 @@ def nuts_record(kind, problem, result, errors, seconds):
     record["within_threshold"] = record["max_error"] < record["threshold"]
     print(
         f"  {kind} S={S} A={A} T={T} J={J}: max |error| {record['max_error']:.2f} MCSE "
-        f"(threshold {record['threshold']:.2f}; "
+        f"(threshold {record['threshold']:.2f}, p-value {record['p_value']:.2g}; "
         + ", ".join(f"{q} {v['min']:+.2f}..{v['max']:+.2f}" for q, v in signed.items())
         + f"); R-hat {d.max_rhat:.3f}, bulk ESS {d.min_ess_bulk:.0f}, "
         f"{d.num_divergences} divergences; {seconds:.1f} s",

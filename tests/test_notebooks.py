@@ -50,6 +50,7 @@ NOTEBOOKS = sorted(path for name in NOTEBOOK_DIRS for path in (ROOT / name).glob
 QUICK_SWITCH = "PPL_IMITATION_QUICK"
 KERNEL_NAME = "ppl-imitation-test"
 CELL_TIMEOUT_S = 600  # per cell; QUICK notebooks take well under a minute in all
+FULL_CELL_TIMEOUT_S = 3600  # per cell at full parameters: the validation reports' NUTS replicates
 THUMBNAIL_DIR = ROOT / "docs" / "figures" / "notebooks"
 THUMBNAILS = {  # notebook -> index of its key figure among its PNG outputs
     "01_dirichlet_updates.ipynb": 1,
@@ -122,7 +123,7 @@ def _execute(path: Path, jupyter_path: Path, *, quick: bool):
     client = NotebookClient(
         nb,
         kernel_name=KERNEL_NAME,
-        timeout=CELL_TIMEOUT_S,
+        timeout=CELL_TIMEOUT_S if quick else FULL_CELL_TIMEOUT_S,
         resources={"metadata": {"path": str(path.parent)}},
     )
     # JUPYTER_PATH comes first in the kernel spec search path. The client owns its kernel

@@ -89,3 +89,86 @@ def test_exact_moments_match_beta_moments():
     one = metrics.exact_moments(np.array([[[1.0, 8.0]]]), np.zeros((1, 1, 2)), np.zeros((1, 2)),
                               np.ones((1, 1)))  # fmt: skip
     assert one.mean_skewness[0, 0, 0] == pytest.approx(14 * np.sqrt(10) / (11 * np.sqrt(8)))
+
+
+def _family_wise_rate(num_entries, bound, sf):
+    """`P(some |z| of num_entries independent errors > bound)`, exactly, for `P(|z| > c) = sf`."""
+    return 1 - (1 - sf(bound)) ** num_entries
+
+
+@pytest.mark.parametrize("num_entries", [300, 1500, 10_000])
+def test_the_threshold_holds_its_level_on_a_measured_tail(num_entries):
+    """The threshold from a tail fitted to 50,000 pooled errors keeps a run's chance of one
+    error over it near the nominal 5%, exactly computed from the true distribution: for normal
+    errors at most 5% (the normal's bound is a floor), and at least 3% where 4 MCSE is not
+    the bound; for Student t(6) errors, whose tail a normal bound badly underrates (over 20%
+    at these sizes), between 2.5% and 12% (the peaks-over-threshold fit extrapolates from
+    |z| > 2 to 8-13 MCSE, and a little short of the t's polynomial tail there)."""
+    rng = np.random.default_rng(3)
+    normal_sf = lambda c: 2 * scipy.stats.norm.sf(c)  # noqa: E731
+    t6_sf = lambda c: 2 * scipy.stats.t.sf(c, 6)  # noqa: E731
+    normal_tail = metrics.fit_tail(rng.standard_normal(50_000))
+    bound = metrics.threshold(num_entries, normal_tail)
+    rate = _family_wise_rate(num_entries, bound, normal_sf)
+    assert rate <= 0.05
+    assert bound == MAX_MCSE or rate >= 0.03
+    t6_tail = metrics.fit_tail(rng.standard_t(6, 50_000))
+    assert t6_tail.shape > normal_tail.shape  # the heavier tail is measured as heavier
+    rate = _family_wise_rate(num_entries, metrics.threshold(num_entries, t6_tail), t6_sf)
+    assert 0.025 <= rate <= 0.12
+    normal_bound = scipy.stats.norm.isf(0.05 / (2 * num_entries))
+    assert _family_wise_rate(num_entries, normal_bound, t6_sf) > 0.2
+
+
+def test_the_threshold_is_at_least_4_mcse_and_the_normal_bound():
+    """A tail lighter than the normal's (negative shape, small rate) does not narrow the
+    yardstick: the normal's Bonferroni bound, and 4 MCSE for small runs."""
+    light = metrics.Tail(cut=2.0, rate=0.01, shape=-0.5, scale=0.2, num_errors=1000)
+    assert metrics.threshold(10, light) == MAX_MCSE
+    assert metrics.threshold(10_000, light) == pytest.approx(scipy.stats.norm.isf(0.05 / 20_000))
+    # P(|z| > c) = rate * (1 + shape (c - cut) / scale)^(-1 / shape): solved by hand.
+    heavy = metrics.Tail(cut=2.0, rate=0.05, shape=0.25, scale=0.5, num_errors=1000)
+    level = 0.05 / 1000
+    by_hand = 2.0 + 0.5 / 0.25 * ((level / 0.05) ** -0.25 - 1)
+    assert metrics.threshold(1000, heavy) == pytest.approx(by_hand)
+    assert heavy.sf(by_hand) == pytest.approx(level)
+
+
+def test_fit_tail_refuses_too_few_exceedances_and_bad_errors():
+    with pytest.raises(ValueError, match="fewer than the 30"):
+        metrics.fit_tail(np.random.default_rng(0).standard_normal(200))
+    with pytest.raises(ValueError, match="finite"):
+        metrics.fit_tail(np.r_[np.random.default_rng(0).standard_normal(5000), np.nan])
+
+
+def test_tail_record_counts_by_hand():
+    z = np.r_[np.zeros(995), -2.5, 3.5, 4.5, -5.5, 2.1]
+    tail = metrics.Tail(cut=2.0, rate=0.005, shape=0.0, scale=1.0, num_errors=z.size)
+    record = metrics.tail_record(z, tail)
+    by_cut = {t["cut"]: t for t in record["tails"]}
+    assert (by_cut[2.0]["below"], by_cut[2.0]["above"]) == (2, 3)
+    assert (by_cut[4.0]["below"], by_cut[4.0]["above"]) == (1, 1)
+    assert (by_cut[5.0]["below"], by_cut[5.0]["above"]) == (1, 0)
+    assert by_cut[3.0]["normal"] == pytest.approx(1000 * 2 * scipy.stats.norm.sf(3.0))
+    assert by_cut[3.0]["fitted"] == pytest.approx(1000 * 0.005 * np.exp(-1.0))  # shape 0
+    assert record["max_abs"] == 5.5
+
+
+def test_miss_chance_and_the_report_verdict_by_hand():
+    """A run's p-value is `1 - (1 - P(|z| > e))^n`; at the threshold it is 5% to first order
+    (Bonferroni: `n P = 0.05`, so `1 - (1 - 0.05 / n)^n`), and the report's verdict pools the
+    runs' entries."""
+    normal = metrics.Tail(cut=2.0, rate=0.0, shape=0.0, scale=1.0, num_errors=0)  # normal only
+    p = 2 * scipy.stats.norm.sf(4.5)
+    assert metrics.miss_chance(4.5, 1000, normal) == pytest.approx(1 - (1 - p) ** 1000)
+    bound = metrics.threshold(5000, normal)
+    assert metrics.miss_chance(bound, 5000, normal) == pytest.approx(1 - (1 - 0.05 / 5000) ** 5000)
+    records = [
+        dict(num_entries={"mean": 600, "var": 400}, max_error=3.1),
+        dict(num_entries={"mean": 2000}, max_error=4.6),
+    ]
+    verdict = metrics.report_verdict(records, normal)
+    assert verdict["num_entries"] == 3000 and verdict["max_error"] == 4.6
+    assert verdict["threshold"] == pytest.approx(scipy.stats.norm.isf(0.05 / 6000))
+    assert verdict["within_threshold"] == (4.6 < verdict["threshold"])
+    assert verdict["p_value"] == pytest.approx(1 - (1 - 2 * scipy.stats.norm.sf(4.6)) ** 3000)

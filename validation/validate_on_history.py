@@ -49,15 +49,20 @@ candidates' share of the variance, `p_min (var_min + Δ^2)`, grows with the ment
 entries are rare events there, counted but not compared).
 
 Errors are signed (`validation_metrics.mcse_errors`, MCSE from the exact moments); the
-threshold, per NUTS run, is on the largest |error|: 4 MCSE or the Bonferroni bound of a 5%
-family-wise test over the run's compared entries, `z_{1 - 0.05 / (2 n)}`, when that is
-larger (`validation_metrics.threshold`). Diagnostic limits: `validation_metrics`'
-(`diagnostics_within_limits`), those of `validate_posterior` too.
+threshold, per NUTS run, is on the largest |error|: the Bonferroni bound of a 5%
+family-wise test over the run's compared entries under the measured tail of the yardstick
+under NUTS, or under the normal where that is larger, and at least 4 MCSE
+(`validation_metrics.threshold`). The tail is measured first: independent NUTS runs (the
+report's chains and draws, `nuts_replicates` of them, one vectorised call) of each case's
+last check, their errors pooled and fitted over 2 MCSE (`validation_metrics.fit_tail`).
+Diagnostic limits: `validation_metrics`' (`diagnostics_within_limits`), those of
+`validate_posterior` too.
 
 Writes to `--out`: `report.json` (per domain and step: the states and their categories, the
 errors, the NUTS diagnostics, the agent's weight errors), `oracle_errors.png` (the error
 table in MCSE units, one row per domain and step) and `agent_weights.png` (the agent's
-sampled weights and the NUTS frequencies against the exact weights).
+sampled weights and the NUTS frequencies against the exact weights) and `nuts_tail.png` (the
+tail of the replicates' errors against the normal's and the fitted one).
 """
 
 import dataclasses
@@ -111,6 +116,7 @@ class Settings(NamedTuple):
     max_states: int  # states per NUTS run
     max_observer_only: int  # of which at most this many with observer data only
     nuts: dict  # num_warmup, num_samples, num_chains (vectorised)
+    nuts_replicates: int  # independent NUTS runs of each case's last check, for the tail
 
 
 DEFAULT = Settings(
@@ -123,6 +129,7 @@ DEFAULT = Settings(
     max_states=24,
     max_observer_only=4,
     nuts=dict(num_warmup=500, num_samples=1000, num_chains=4),
+    nuts_replicates=6,
 )
 QUICK = Settings(  # about a minute of CPU, for the tests: FlagWorld, short histories
     cases=(
@@ -133,6 +140,7 @@ QUICK = Settings(  # about a minute of CPU, for the tests: FlagWorld, short hist
     max_states=6,
     max_observer_only=2,
     nuts=dict(num_warmup=300, num_samples=1000, num_chains=2),  # tests/test_model.py's draws
+    nuts_replicates=2,
 )
 
 
@@ -454,10 +462,12 @@ def state_rhat(result, prior):
     return rhat
 
 
-def compare_step(key, history, p, settings):
-    """NUTS and the agent's weights against the closed form at `history.steps[p]`."""
-    domain, case = history.domain, history.case
-    t = int(history.steps[p])
+def step_problem(history, p, settings):
+    """The NUTS check at `history.steps[p]`: `(problem, exact, states, category, at_states)`,
+    the counts, the closed form at all states, the states run and every state's category,
+    and the closed form NUTS is compared with at those states (at `decided` states the
+    moments given the top assignment)."""
+    domain = history.domain
     problem = dict(
         prior=domain.prior,
         observer_counts=history.observer_counts[p],
@@ -467,7 +477,6 @@ def compare_step(key, history, p, settings):
         problem["none_prior"] = history.none_prior
     exact = metrics.closed_form(problem)  # all states: weights [J, S, A'], mean, var [S, A, T], ...
     weights = exact["weights"]
-    num_mentors, num_states = weights.shape[:2]
     states, category = choose_states(
         problem["observer_counts"],
         problem["mentor_counts"],
@@ -476,15 +485,6 @@ def compare_step(key, history, p, settings):
         settings.max_observer_only,
         none_of_the_above=history.none_prior is not None,
     )
-    print(
-        f"[{case.label} t={t}] "
-        + ", ".join(f"{c} {np.sum(category == c)}" for c in CATEGORIES)
-        + f"; NUTS on {len(states)} states",
-        flush=True,
-    )
-    start = time.perf_counter()
-    result = model.run_nuts(key, **problem, states=states, **settings.nuts)
-    seconds = time.perf_counter() - start
     # Decided states: the moments given the top assignment, the mode NUTS stays in (the
     # minority's share of the variance grows with the mentor's counts); weights stay exact.
     given_top = metrics.closed_form(problem, given_top=category == "decided")
@@ -495,9 +495,69 @@ def compare_step(key, history, p, settings):
     for q in per_entry:
         if f"{q}_none" in given_top:
             at_states[f"{q}_none"] = given_top[f"{q}_none"][:, states]
+    return problem, exact, states, category, at_states
+
+
+def step_tail_errors(key, history, settings, num_replicates):
+    """The errors of `num_replicates` independent NUTS runs (the report's chains and draws) of
+    the check at the history's last step, pooled over quantities: `[E]`."""
+    problem, _, states, _, at_states = step_problem(history, len(history.steps) - 1, settings)
+    errors = metrics.replicate_errors(
+        key,
+        problem,
+        lambda result: state_errors(result, at_states)[1],
+        num_replicates,
+        settings.nuts,
+        states=states,
+    )
+    return np.concatenate(list(errors.values()))
+
+
+def measure_tail(key, histories, settings):
+    """The yardstick under NUTS: `settings.nuts_replicates` independent runs of the check at
+    each history's last step (`step_tail_errors`), pooled, and their tail.
+
+    Args:
+      key: PRNG key.
+      histories: dict label -> `History`.
+      settings: `Settings`.
+
+    Returns:
+      `(errors [E], tail, record)`: the `validation_metrics.Tail` fitted to them and the
+      report's record (`validation_metrics.tail_record`, with the replicates and seconds).
+    """
+    R = settings.nuts_replicates
+    print(f"The yardstick under NUTS: {R} independent runs of each case's last check", flush=True)
+    replicates = (
+        (
+            f"{history.case.label} t={history.steps[-1]}",
+            step_tail_errors(jax.random.fold_in(key, d), history, settings, R),
+        )
+        for d, history in enumerate(histories.values())
+    )
+    return metrics.measured_tail(replicates, R)
+
+
+def compare_step(key, history, p, settings, tail):
+    """NUTS and the agent's weights against the closed form at `history.steps[p]`, judged
+    against the threshold under the measured `tail`."""
+    domain, case = history.domain, history.case
+    t = int(history.steps[p])
+    problem, exact, states, category, at_states = step_problem(history, p, settings)
+    weights = exact["weights"]
+    num_mentors, num_states = weights.shape[:2]
+    print(
+        f"[{case.label} t={t}] "
+        + ", ".join(f"{c} {np.sum(category == c)}" for c in CATEGORIES)
+        + f"; NUTS on {len(states)} states",
+        flush=True,
+    )
+    start = time.perf_counter()
+    result = model.run_nuts(key, **problem, states=states, **settings.nuts)
+    seconds = time.perf_counter() - start
     errors, signed, rare = state_errors(result, at_states)
     rhat = state_rhat(result, domain.prior[states])
-    record = metrics.nuts_record(f"{case.label} t={t}", problem, result, signed, seconds)
+    record = metrics.nuts_record(f"{case.label} t={t}", problem, result, signed, seconds, tail)
     record["rare_frequencies"] = rare
     worst = int(np.argmax(np.max(np.stack(list(errors.values())), 0)))
     print(
@@ -621,29 +681,37 @@ def main(argv=None):
     settings = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
     key_runs, key_nuts = jax.random.split(jax.random.key(args.seed))
+    key_tail = jax.random.fold_in(key_nuts, 1_000)  # apart from the cases' keys, 0, 1, ...
 
-    records, scatters, histories = [], {}, {}
+    runs, histories = {}, {}
     for d, case in enumerate(settings.cases):
-        steps = case.steps
-        print(f"{case.label}: one run of {max(steps)} steps", flush=True)
+        print(f"{case.label}: one run of {max(case.steps)} steps", flush=True)
         run_start = time.perf_counter()
-        history = make_history(jax.random.fold_in(key_runs, d), case)
+        history = runs[case.label] = make_history(jax.random.fold_in(key_runs, d), case)
         histories[case.label] = dict(
             experiment=case.experiment,
             agent=case.agent,
             num_mentors=int(history.mentor_counts.shape[1]),
             none_of_the_above=history.none_prior is not None,
-            steps=list(steps),
+            steps=list(case.steps),
             total_reward=history.total_reward,
             observer_transitions=[int(c.sum()) for c in history.observer_counts],
             mentor_transitions=[int(c.sum()) for c in history.mentor_counts],
             seconds=time.perf_counter() - run_start,
         )
-        for p, t in enumerate(steps):
+
+    tail_errors, tail, tails = measure_tail(key_tail, runs, settings)
+    metrics.plot_tail(
+        tail_errors, tail, args.out / "nuts_tail.png", "The yardstick under NUTS (BEBI histories)"
+    )
+
+    records, scatters = [], {}
+    for d, history in enumerate(runs.values()):
+        for p, t in enumerate(history.case.steps):
             key = jax.random.fold_in(jax.random.fold_in(key_nuts, d), p)
-            record, scatter = compare_step(key, history, p, settings)
+            record, scatter = compare_step(key, history, p, settings, tail)
             records.append(record)
-            scatters[(case.label, t)] = scatter
+            scatters[(history.case.label, t)] = scatter
 
     metrics.plot_errors(records, args.out / "oracle_errors.png")
     plot_weights(scatters, args.out / "agent_weights.png")
@@ -667,21 +735,27 @@ def main(argv=None):
             decided_mass=DECIDED_MASS,
             overlap_counts=OVERLAP_COUNTS,
             threshold_mcse=metrics.MAX_MCSE,
+            nuts_replicates=settings.nuts_replicates,
             float64=bool(jnp.result_type(float) == jnp.float64),
             versions=results.package_versions(),
         ),
         histories=histories,
+        nuts_tail=tails,
         oracle=records,
         max_error_mcse=max(r["max_error"] for r in records),
         all_within_threshold=all(r["within_threshold"] for r in records),
+        report_verdict=metrics.report_verdict(records, tail),
         agent_max_tv=max(r["agent_weights"].get("max_tv", 0.0) for r in records),
-        figures=["oracle_errors.png", "agent_weights.png"],
+        figures=["oracle_errors.png", "agent_weights.png", "nuts_tail.png"],
         seconds=seconds,
     )
     metrics.write_report(args.out, report)
     print(
         f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} NUTS runs "
-        f"(all within threshold: {report['all_within_threshold']}); the agent's weights up "
+        f"(all within threshold: {report['all_within_threshold']}; over all "
+        f"{report['report_verdict']['num_entries']} entries: threshold "
+        f"{report['report_verdict']['threshold']:.2f}, p-value "
+        f"{report['report_verdict']['p_value']:.3g}); the agent's weights up "
         f"to TV {report['agent_max_tv']:.3f} from exact; report in {args.out} ({seconds:.0f} s)",
         flush=True,
     )

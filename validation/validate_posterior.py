@@ -20,6 +20,14 @@ Writes to `--out`:
 * `yardstick.png`: the tails of the errors of exact independent draws (no NUTS) in MCSE
   units against a normal's: the MCSE from the draws' sample sd, from the exact sd, and from
   the exact sd and skewness.
+* `nuts_tail.png`: the tail `P(|z| > c)` of the errors of independent NUTS replicates (2
+  chains each, the report's draws, on every random problem of the report and on 12 of the
+  SBC datasets) against the normal's and the tail fitted to them
+  (`validation_metrics.fit_tail`: a generalised Pareto distribution over 2 MCSE). That fit is
+  the measured tail of the yardstick under NUTS: each NUTS run's threshold is the 5%
+  Bonferroni bound over its compared entries under it (or under the normal where larger), at
+  least 4 MCSE (`validation_metrics.threshold`), and `report_verdict` is the same test over
+  all the report's entries.
 
 Errors in MCSE units (`validation_metrics.mcse_errors`) use the exact standard deviations of
 the closed form (`validation_metrics.exact_moments`): `sqrt(var)` for a mean, the sd of the
@@ -35,6 +43,7 @@ SBC with NUTS is vectorised over datasets: the posterior factorises over states,
 single-state datasets are one `N`-state problem and one NUTS run.
 """
 
+import functools
 import time
 from typing import NamedTuple
 
@@ -71,18 +80,20 @@ class Settings(NamedTuple):
     sample_sizes: tuple[int, ...]  # K of Eq. 5
     yardstick_datasets: int  # single-state SBC-like datasets for the yardstick's calibration
     yardstick_replicates: int  # replicates of exact draws (the NUTS draws' size) per dataset
+    nuts_replicates: int  # independent NUTS runs per oracle problem for the measured tail
 
 
 DEFAULT = Settings(
     kinds=KINDS,
     nuts=dict(num_warmup=500, num_samples=1000),
     sbc_closed_form=1000,
-    sbc_nuts=50,
+    sbc_nuts=200,
     sbc_posterior_draws=99,
     weight_replicates=200,
     sample_sizes=SAMPLE_SIZES,
     yardstick_datasets=100,
     yardstick_replicates=200,
+    nuts_replicates=20,
 )
 QUICK = Settings(  # about 2 minutes of CPU, for the tests: NUTS only on the SBC datasets
     kinds=(),
@@ -94,6 +105,7 @@ QUICK = Settings(  # about 2 minutes of CPU, for the tests: NUTS only on the SBC
     sample_sizes=(1, 10, 10_000),
     yardstick_datasets=50,
     yardstick_replicates=40,
+    nuts_replicates=3,
 )
 
 
@@ -173,23 +185,47 @@ def oracle_errors(result, exact):
     return dict(sorted(errors.items(), key=lambda item: metrics.quantity_order(item[0])))
 
 
-def oracle_record(kind, problem, result, seconds):
+def oracle_record(kind, problem, result, seconds, tail):
     """The report's entry for one NUTS run, printed as a progress line."""
     errors = oracle_errors(result, metrics.closed_form(problem))
-    return metrics.nuts_record(kind, problem, result, errors, seconds)
+    return metrics.nuts_record(kind, problem, result, errors, seconds, tail)
 
 
-def run_oracle(key, rng, settings):
-    """NUTS on random problems of every kind; returns one record per problem."""
+def run_oracle(key, problems, nuts_settings, tail):
+    """NUTS on the random problems (`kind -> problem`); returns one record per problem."""
     records = []
-    jobs = settings.kinds
-    for n, (kind, key_run) in enumerate(zip(jobs, jax.random.split(key, len(jobs)), strict=True)):
-        problem = random_problem(rng, kind)
-        print(f"[oracle {n + 1}/{len(jobs)}]", flush=True)
+    keys = jax.random.split(key, len(problems))
+    for n, ((kind, problem), key_run) in enumerate(zip(problems.items(), keys, strict=True)):
+        print(f"[oracle {n + 1}/{len(problems)}]", flush=True)
         start = time.perf_counter()
-        result = model.run_nuts(key_run, **problem, num_chains=2, **settings.nuts)
-        records.append(oracle_record(kind, problem, result, time.perf_counter() - start))
+        result = model.run_nuts(key_run, **problem, num_chains=2, **nuts_settings)
+        records.append(oracle_record(kind, problem, result, time.perf_counter() - start, tail))
     return records
+
+
+def measure_tail(key, problems, sbc_problem, num_replicates, nuts_settings):
+    """The yardstick under NUTS: the errors of `num_replicates` independent runs (2 chains,
+    the report's draws) on each of the report's random problems (`kind -> problem`) and on
+    the first `TAIL_SBC_DATASETS` of the SBC datasets `sbc_problem`, pooled over problems
+    and quantities (`validation_metrics.replicate_errors`), and their tail.
+
+    Returns:
+      `(errors [E], tail, record)`: the `validation_metrics.Tail` fitted to them and the
+      report's record (`validation_metrics.tail_record`, with the replicates and seconds).
+    """
+    problems = {**problems, "sbc datasets": sbc_subset(sbc_problem, TAIL_SBC_DATASETS)}
+
+    def replicates():
+        keys = jax.random.split(key, len(problems))
+        for (label, problem), key_p in zip(problems.items(), keys, strict=True):
+            exact = metrics.closed_form(problem)
+            errors_of = functools.partial(oracle_errors, exact=exact)
+            errors = metrics.replicate_errors(
+                key_p, problem, errors_of, num_replicates, nuts_settings
+            )
+            yield label, np.concatenate(list(errors.values()))
+
+    return metrics.measured_tail(replicates(), num_replicates)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -263,13 +299,14 @@ def sbc_closed_form(key, rng, num_datasets, num_draws):
     return pit
 
 
-def sbc_nuts(key, rng, num_datasets, num_draws, nuts_settings):
-    """PIT values `[N, Q]` of NUTS (one run over `N` single-state datasets), and the run's
-    oracle record (its draws against the closed form)."""
-    problem, truth = simulate_datasets(rng, num_datasets)
+def sbc_nuts(key, rng, datasets, num_draws, nuts_settings, tail):
+    """PIT values `[N, Q]` of NUTS (one run over the `N` single-state datasets `(problem,
+    truth)` of `simulate_datasets`), and the run's oracle record (its draws against the
+    closed form)."""
+    problem, truth = datasets
     start = time.perf_counter()
     result = model.run_nuts(key, **problem, num_chains=2, **nuts_settings)
-    record = oracle_record("sbc datasets", problem, result, time.perf_counter() - start)
+    record = oracle_record("sbc datasets", problem, result, time.perf_counter() - start, tail)
     D = result.D.reshape((-1,) + result.D.shape[2:])  # both chains, one after the other
     mentor_action = result.mentor_action.reshape((-1,) + result.mentor_action.shape[2:])
     thin = np.linspace(0, len(D) - 1, num_draws).round().astype(int)  # across both chains
@@ -277,6 +314,18 @@ def sbc_nuts(key, rng, num_datasets, num_draws, nuts_settings):
     truth_q = _quantities(truth["D"], truth["mentor_action"])
     return randomised_pit(rng, draws, truth_q), record
 
+
+def sbc_subset(problem, num_datasets):
+    """The first `num_datasets` of the SBC datasets `problem` (states are datasets)."""
+    return {
+        k: v[:, :num_datasets] if k == "mentor_counts" else v[:num_datasets]
+        for k, v in problem.items()
+    }
+
+
+# The SBC datasets the replicates measure the tail on: the same kind of one-state problems
+# as the SBC run, fewer (the replicates of 200 datasets would take most of the report).
+TAIL_SBC_DATASETS = 12
 
 SBC_ALPHA = 0.05 / 8  # 5% family-wise over 4 quantities x 2 methods (Bonferroni)
 SBC_NAMES = ("D_0_0", "D_1_2", "D_2_3", "pi_m")  # SBC_QUANTITIES as variable names
@@ -541,15 +590,10 @@ def main(argv=None):
     args = metrics.report_arguments(__doc__, "results/validation", "the < 1 minute version", argv)
     settings = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
-    keys = jax.random.split(jax.random.key(args.seed), 5)
-    key_oracle, key_sbc, key_sbc_nuts, key_weights, key_yardstick = keys
+    keys = jax.random.split(jax.random.key(args.seed), 6)
+    key_oracle, key_sbc, key_sbc_nuts, key_weights, key_yardstick, key_tail = keys
     rng = np.random.default_rng(args.seed)
-
-    print(
-        f"Oracle: NUTS on {len(settings.kinds)} random problems (and on the SBC datasets)",
-        flush=True,
-    )
-    records = run_oracle(key_oracle, rng, settings)
+    problems = {kind: random_problem(rng, kind) for kind in settings.kinds}
 
     print(f"SBC: closed form on {settings.sbc_closed_form} datasets", flush=True)
     pits = {
@@ -557,10 +601,27 @@ def main(argv=None):
             key_sbc, rng, settings.sbc_closed_form, settings.sbc_posterior_draws
         )
     }
-    print(f"SBC: NUTS on {settings.sbc_nuts} datasets (one vectorised run)", flush=True)
-    pits["NUTS"], sbc_record = sbc_nuts(
-        key_sbc_nuts, rng, settings.sbc_nuts, settings.sbc_posterior_draws, settings.nuts
+    datasets = simulate_datasets(rng, settings.sbc_nuts)
+
+    R = settings.nuts_replicates
+    print(
+        f"The yardstick under NUTS: {R} independent runs of 2 chains on each of the "
+        f"{len(problems)} random problems and {TAIL_SBC_DATASETS} of the SBC datasets",
+        flush=True,
     )
+    tail_errors, tail, tails = measure_tail(key_tail, problems, datasets[0], R, settings.nuts)
+    metrics.plot_tail(
+        tail_errors, tail, args.out / "nuts_tail.png", "The yardstick under NUTS (random problems)"
+    )
+
+    print(f"Oracle: NUTS on {len(problems)} random problems (and on the SBC datasets)", flush=True)
+    records = run_oracle(key_oracle, problems, settings.nuts, tail)
+    print(f"SBC: NUTS on {settings.sbc_nuts} datasets (one vectorised run)", flush=True)
+    start_sbc = time.perf_counter()
+    pits["NUTS"], sbc_record = sbc_nuts(
+        key_sbc_nuts, rng, datasets, settings.sbc_posterior_draws, settings.nuts, tail
+    )
+    sbc_seconds = time.perf_counter() - start_sbc
     records.append(sbc_record)
     metrics.plot_errors(records, args.out / "oracle_errors.png")
     sbc = {
@@ -568,6 +629,7 @@ def main(argv=None):
         for label, pit in pits.items()
     }
     sbc["NUTS"]["diagnostics"] = sbc_record["diagnostics"]
+    sbc["NUTS"]["seconds"] = sbc_seconds
     for label, summary in sbc.items():
         good = [name for name, s in summary["quantities"].items() if s["calibrated"]]
         print(
@@ -599,10 +661,10 @@ def main(argv=None):
     )
     yardstick = tail_summary(errors, SBC_SLOTS)
     for label, summary in yardstick.items():
-        tail = {t["cut"]: t for t in summary["tails"]}[3.0]
+        at_3 = {t["cut"]: t for t in summary["tails"]}[3.0]
         print(
-            f"[yardstick] {label}: P(z < -3) {tail['below']:.2e}, P(z > 3) {tail['above']:.2e} "
-            f"(normal {tail['normal']:.2e}); normal tails: {summary['normal_tails']}",
+            f"[yardstick] {label}: P(z < -3) {at_3['below']:.2e}, P(z > 3) {at_3['above']:.2e} "
+            f"(normal {at_3['normal']:.2e}); normal tails: {summary['normal_tails']}",
             flush=True,
         )
     plot_yardstick(errors, args.out / "yardstick.png")
@@ -614,13 +676,16 @@ def main(argv=None):
             quick=args.quick,
             nuts=dict(settings.nuts, num_chains=2),
             threshold_mcse=metrics.MAX_MCSE,
+            nuts_replicates=R,
             float64=bool(jnp.result_type(float) == jnp.float64),
             versions=results.package_versions(),
         ),
         oracle=records,
         max_error_mcse=max(r["max_error"] for r in records),
         all_within_threshold=all(r["within_threshold"] for r in records),
+        report_verdict=metrics.report_verdict(records, tail),
         all_diagnostics_within_limits=all(r["diagnostics_within_limits"] for r in records),
+        nuts_tail=tails,
         sbc=sbc,
         yardstick=dict(
             num_datasets=n,
@@ -641,12 +706,16 @@ def main(argv=None):
             *SBC_FIGURES.values(),
             "sampled_weights.png",
             "yardstick.png",
+            "nuts_tail.png",
         ],
         seconds=seconds,
     )
     metrics.write_report(args.out, report)
     print(
-        f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} problems; "
+        f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} problems (over all "
+        f"{report['report_verdict']['num_entries']} entries: threshold "
+        f"{report['report_verdict']['threshold']:.2f}, p-value "
+        f"{report['report_verdict']['p_value']:.3g}); "
         f"report in {args.out} ({seconds:.0f} s)",
         flush=True,
     )

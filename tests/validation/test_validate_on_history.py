@@ -2,15 +2,16 @@
 
 BEBI runs on FlagWorld (120 steps): the paper's agent (NUTS at steps 60 and 120), BEBI with ⊥
 watching the diagonal mentor, and BEBI watching two mentors (step 120). NUTS on 6 states of
-each history must match the closed form within the threshold of each run: 4 MCSE, or the Bonferroni
-bound of a 5% family-wise test over the run's entries when larger
+each history must match the closed form within the threshold of each run: the Bonferroni
+bound of a 5% family-wise test over the run's entries under the tail measured on NUTS
+replicates of each case's last check, at least the normal's and 4 MCSE
 (`validation_metrics.threshold`), with the diagnostic limits of `tests/test_model.py`
 (R-hat < 1.01, bulk ESS > 400 of 2,000 draws, no divergences). The report's history checks
-(counts, replay) raise inside the script, so a zero exit status means they passed.
-"""
+(counts, replay) raise inside the script, so a zero exit status means they passed."""
 
 import math
 
+from ppl_imitation.validation_metrics import Tail, threshold
 from tests.reports import run_quick_report
 
 MAX_MCSE = 4.0
@@ -18,7 +19,11 @@ MAX_MCSE = 4.0
 
 def test_quick_report_on_a_bebi_history(tmp_path):
     report = run_quick_report("validation.validate_on_history", tmp_path / "on_history", seed=0)
-    assert set(report["figures"]) == {"oracle_errors.png", "agent_weights.png"}
+    assert set(report["figures"]) == {"oracle_errors.png", "agent_weights.png", "nuts_tail.png"}
+    tail = report["nuts_tail"]
+    assert tail["replicates"] == 2 and tail["num_errors"] > 1000
+    assert 0.85 < tail["sd"] < 1.15 and abs(tail["mean"]) < 0.1
+    fit = Tail(**tail["fit"])
 
     histories = report["histories"]
     assert list(histories) == [
@@ -53,7 +58,8 @@ def test_quick_report_on_a_bebi_history(tmp_path):
             assert signed["min"] <= signed["mean"] <= signed["max"]
             assert signed["max_abs"] == max(-signed["min"], signed["max"]) == record["errors"][q]
         # NUTS on the agent's history matches the closed form (fixed keys; the threshold
-        # is 4 MCSE or the Bonferroni bound over the run's entries, whichever is larger).
+        # is the Bonferroni bound over the run's entries under the measured tail).
+        assert record["threshold"] == threshold(sum(record["num_entries"].values()), fit)
         assert record["threshold"] >= MAX_MCSE
         assert record["max_error"] < record["threshold"], record["errors"]
         assert record["within_threshold"]

@@ -1,5 +1,8 @@
 """The posterior validation report (`validation/validate_posterior.py`) end to end, `--quick`."""
 
+from scipy.stats import norm
+
+from ppl_imitation.validation_metrics import Tail, threshold
 from tests.reports import run_quick_report
 
 
@@ -11,7 +14,21 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         "sbc_nuts.png",
         "sampled_weights.png",
         "yardstick.png",
+        "nuts_tail.png",
     }
+
+    # The yardstick under NUTS, measured on independent replicates of the report's NUTS runs:
+    # errors of unit spread (a replicate of a right sampler), and every threshold from that
+    # tail: at least the normal's Bonferroni bound and 4 MCSE.
+    tail = report["nuts_tail"]
+    assert tail["replicates"] == 3 and tail["num_errors"] > 1000
+    assert 0.85 < tail["sd"] < 1.15 and abs(tail["mean"]) < 0.1
+    assert {t["cut"] for t in tail["tails"]} == {2.0, 3.0, 4.0, 5.0}
+    fit = Tail(**tail["fit"])
+    for record in report["oracle"]:
+        n = sum(record["num_entries"].values())
+        assert record["threshold"] == threshold(n, fit)
+        assert record["threshold"] >= max(4.0, norm.isf(0.05 / (2 * n)))
 
     assert len(report["oracle"]) >= 1
     for record in report["oracle"]:
@@ -19,8 +36,8 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         assert record["max_error"] == max(record["errors"].values())
         for q, signed in record["signed_errors"].items():  # signed errors, |max| reported
             assert signed["max_abs"] == max(-signed["min"], signed["max"]) == record["errors"][q]
-        # The report's claims: NUTS within the threshold of the run (4 MCSE or the
-        # Bonferroni bound), diagnostics within the limits of tests/test_model.py.
+        # The report's claims: NUTS within the threshold of the run (the Bonferroni bound
+        # under the measured tail), diagnostics within the limits of tests/test_model.py.
         assert record["max_error"] < record["threshold"], record["errors"]
         diagnostics = record["diagnostics"]
         assert diagnostics["max_rhat"] < 1.01 and diagnostics["min_ess_bulk"] > 400
