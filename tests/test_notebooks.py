@@ -7,11 +7,12 @@ in two lines (`test_notebook_has_the_switch`):
     QUICK = QUICK or os.environ.get("PPL_IMITATION_QUICK") == "1"  # the tests set it
 
 so a student flips the first line by hand, and the environment variable `PPL_IMITATION_QUICK=1`
-turns it on without editing. The default test runs each notebook in QUICK mode; the `slow` test
-(`make test-slow`) runs them with their full parameters. The first Markdown cell of every
-notebook states its run time in both modes and shows its key figure, the thumbnail below
-(`test_notebook_states_its_run_time_and_figure`), so that the site's page of a notebook
-committed without outputs shows a figure.
+turns it on without editing. The default test runs each notebook of `notebooks/` in QUICK mode
+(those of `validation/` in QUICK mode are slow tests: the reports' own `--quick` tests cover
+their functions); the `slow` tests (`make test-slow`) run them all with their full parameters.
+The first Markdown cell of every notebook states its run time in both modes and shows its key
+figure, the thumbnail below (`test_notebook_states_its_run_time_and_figure`), so that the
+site's page of a notebook committed without outputs shows a figure.
 
 The kernel is the Python running pytest (`sys.executable`, i.e. the project's venv), through a
 kernel spec written to a temporary directory put first on `JUPYTER_PATH`, so nothing is
@@ -188,7 +189,16 @@ def test_notebook_states_its_run_time_and_figure(path):
     assert thumbnail.is_file(), f"{path.name}: no thumbnail {thumbnail} (see `--thumbnails`)"
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
+# The validation notebooks run the validation reports' own functions, whose `--quick` reports
+# `tests/validation/` runs by default; their QUICK runs (7 min of CPU together, most of it the
+# NUTS replicates) are slow tests, beside their full runs.
+QUICK_RUNS = [
+    pytest.param(path, marks=pytest.mark.slow) if path.parent.name == "validation" else path
+    for path in NOTEBOOKS
+]
+
+
+@pytest.mark.parametrize("path", QUICK_RUNS, ids=_ids(NOTEBOOKS))
 def test_notebook_runs_quick(path, jupyter_path):
     _execute(path, jupyter_path, quick=True)
 
