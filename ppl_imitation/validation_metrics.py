@@ -623,5 +623,10 @@ def report_arguments(doc, default_out, quick_help, argv=None):
 
 
 def write_report(out, report):
-    """`out/report.json`: `report` as strict JSON (`finite`)."""
-    (Path(out) / "report.json").write_text(json.dumps(finite(report), indent=2, allow_nan=False))
+    """`out/report.json`: `report` as strict JSON (`finite`), written to a temporary file
+    beside it and renamed, so an earlier report is replaced whole or not at all."""
+    text = json.dumps(finite(report), indent=2, allow_nan=False)
+    path = Path(out) / "report.json"
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    partial.replace(path)
