@@ -546,11 +546,13 @@ def docs_test_file():
 
 def test_the_docs_test_file_passes_a_numpy_one_mentor_implementation(tmp_path):
     # The docs' file as a user runs it (pytest, from their folder), on the plain NumPy
-    # one-mentor functions above; the hypothesis examples are seeded.
+    # one-mentor functions above. Hypothesis's built-in "ci" profile (derandomize=True)
+    # fixes the examples here and on a CI machine alike, where it is loaded by itself and
+    # a --hypothesis-seed would be a warning, an error under -W error.
     (tmp_path / "my_posterior.py").write_text(MY_POSTERIOR)
     (tmp_path / "test_my_posterior.py").write_text(docs_test_file())
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-W", "error"]
-    command += ["--hypothesis-seed=0", "test_my_posterior.py"]
+    command += ["--hypothesis-profile=ci", "test_my_posterior.py"]
     result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
     assert "2 passed" in result.stdout
