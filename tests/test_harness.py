@@ -157,13 +157,12 @@ def test_bad_run_sizes_are_rejected(chain):
 
 
 def test_chunks_and_run_slices_leave_the_runs_unchanged():
-    # BEBI: the agent with the most state (sampled MDPs, weights, full redraws).
+    # BEBI: the agent with the most state (sampled MDPs, weights, full redraws). Each BEBI
+    # program takes a while to compile, so the test needs few: 4 runs in chunks, single runs
+    # of one length, a slice of 2 runs in one chunk.
     chain = domains.make_domain("chain")
     agent = agents.make_agent("BEBI", chain, resample_every=40)
     key, num_runs, num_steps = jax.random.key(5), 4, 130
-    whole = harness.run_many(
-        key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps, chunk_steps=130
-    )
     done, internals = [], []
 
     def on_chunk(steps_done, record):
@@ -181,30 +180,40 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
         on_chunk=on_chunk,
     )
     assert done == [50, 100, 130]
-    np.testing.assert_array_equal(chunked, whole)
+    rollouts = [
+        harness.rollout(run_key, agent, chain, chain, num_steps)
+        for run_key in harness.run_keys(key, num_runs)
+    ]
+    np.testing.assert_array_equal(chunked, np.stack([t.r for _, t in rollouts]))
     # The record after each chunk is the agent's state after that many steps: its observer
-    # counts are those of the run's own transitions, counted here from a rollout.
-    run_key = harness.run_keys(key, num_runs)[2]
+    # counts are those of the run's own first transitions, and after the last chunk it is
+    # the rollout's final record.
+    carry, trajectory = rollouts[2]
+    obs = jax.tree.map(np.asarray, trajectory.obs)
     for steps_done, record in zip(done, internals, strict=True):
-        carry, trajectory = harness.rollout(run_key, agent, chain, chain, steps_done)
-        obs = jax.tree.map(np.asarray, trajectory.obs)
         counts = np.zeros(chain.prior.shape)
-        np.add.at(counts, (obs.s, obs.a, obs.slot), obs.observer_valid)
+        seen = slice(0, steps_done)
+        np.add.at(counts, (obs.s[seen], obs.a[seen], obs.slot[seen]), obs.observer_valid[seen])
         np.testing.assert_array_equal(record["observer_counts"][2], counts)
-        expected = agent.internals(carry.agent_state)
-        assert (
-            record.keys()
-            == expected.keys()
-            == {"observer_counts", "mentor_counts", "weights", "values"}
-        )
-        for name, value in expected.items():
-            np.testing.assert_array_equal(record[name][2], value, err_msg=name)
-    part = harness.run_many(
-        key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps, runs=range(1, 3)
+    expected = agent.internals(carry.agent_state)
+    assert (
+        internals[-1].keys()
+        == expected.keys()
+        == {"observer_counts", "mentor_counts", "weights", "values"}
     )
-    np.testing.assert_array_equal(part, whole[1:3])
-    one = harness.run(harness.run_keys(key, num_runs)[3], agent, chain, chain, num_steps)
-    np.testing.assert_array_equal(one, whole[3])
+    for name, value in expected.items():
+        np.testing.assert_array_equal(internals[-1][name][2], value, err_msg=name)
+    part = harness.run_many(
+        key,
+        agent,
+        chain,
+        chain,
+        num_runs=num_runs,
+        num_steps=num_steps,
+        runs=range(1, 3),
+        chunk_steps=num_steps,
+    )
+    np.testing.assert_array_equal(part, chunked[1:3])
 
 
 SHARDED = """
