@@ -10,6 +10,7 @@ the tests and the notebooks import it as installed.
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -487,7 +488,7 @@ def plot_tail(errors, tail, path, title):
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -587,7 +588,7 @@ def plot_errors(records, path):
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -620,6 +621,28 @@ def report_arguments(doc, default_out, quick_help, argv=None):
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     return args
+
+
+def save_figure(fig, path, **kwargs):
+    """`fig` saved to `path` (PNG) through a temporary file beside it, renamed: an earlier
+    figure is replaced whole or not at all. `kwargs` go to `savefig`."""
+    path = Path(path)
+    partial = path.with_name(f".{path.name}.partial")
+    fig.savefig(partial, format="png", **kwargs)
+    partial.replace(path)
+
+
+def run_report(main, argv=None):
+    """Run a report's `main(argv)`; on Ctrl-C, one line saying what was kept and exit 130."""
+    try:
+        main(argv)
+    except KeyboardInterrupt:
+        print(
+            "\ninterrupted: no report.json written (an earlier one is kept whole); the figures "
+            "written before the interrupt are this run's",
+            file=sys.stderr,
+        )
+        raise SystemExit(130) from None
 
 
 def write_report(out, report):

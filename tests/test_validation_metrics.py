@@ -1,5 +1,11 @@
 """`ppl_imitation.validation_metrics`: errors in MCSE units and the exact moments they use."""
 
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.stats
@@ -172,3 +178,60 @@ def test_miss_chance_and_the_report_verdict_by_hand():
     assert verdict["threshold"] == pytest.approx(scipy.stats.norm.isf(0.05 / 6000))
     assert verdict["within_threshold"] == (4.6 < verdict["threshold"])
     assert verdict["p_value"] == pytest.approx(1 - (1 - 2 * scipy.stats.norm.sf(4.6)) ** 3000)
+
+
+def test_a_figure_or_report_interrupted_while_written_leaves_the_earlier_one_whole(
+    tmp_path, monkeypatch
+):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure_path, report_path = tmp_path / "errors.png", tmp_path / "report.json"
+    figure_path.write_bytes(b"the earlier figure")
+    report_path.write_text('{"earlier": true}')
+    fig = plt.figure()
+
+    def interrupted(path, **kwargs):  # half a file, then Ctrl-C
+        Path(path).write_bytes(b"\x89PNG half")
+        raise KeyboardInterrupt
+
+    fig.savefig = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        metrics.save_figure(fig, figure_path)
+    assert figure_path.read_bytes() == b"the earlier figure"
+    write_text = Path.write_text
+
+    def half_then_interrupted(self, text, *args, **kwargs):
+        write_text(self, text[: len(text) // 2], *args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", half_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        metrics.write_report(tmp_path, {"new": 1})
+    monkeypatch.undo()
+    assert report_path.read_text() == '{"earlier": true}'
+    fig = plt.figure()
+    metrics.save_figure(fig, figure_path)
+    assert figure_path.read_bytes()[:4] == b"\x89PNG"
+    plt.close("all")
+
+
+def test_a_report_stopped_by_sigint_says_what_was_kept_and_exits_130(tmp_path):
+    # The real report process: SIGINT while it computes gives one line and exit status 130,
+    # no traceback, and the earlier report.json is untouched.
+    (tmp_path / "report.json").write_text('{"earlier": true}')
+    command = [sys.executable, "-m", "validation.replicate_study", "--quick", "--out", tmp_path]
+    process = subprocess.Popen(
+        command, cwd=Path(__file__).parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert process.stdout.readline().startswith(b"1. ")  # its first step has begun
+    time.sleep(1)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130, stderr.decode()[-2000:]
+    lines = stderr.decode().strip().splitlines()
+    assert lines[-1].startswith("interrupted: no report.json written"), lines[-5:]
+    assert "Traceback" not in stderr.decode()
+    assert (tmp_path / "report.json").read_text() == '{"earlier": true}'

@@ -185,7 +185,7 @@ def plot_rows(rows, path):
     right.legend(fontsize=8)
     fig.suptitle("NUTS on one Dir(1, ..., 1) row without data, independent replicates", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    metrics.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -267,4 +267,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    metrics.run_report(main)

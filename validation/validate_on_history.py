@@ -665,7 +665,7 @@ def plot_weights(scatters, path):
         ax.set_title(f"{name}\n{title} weights at mentor states", fontsize=10)
         ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    metrics.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -763,4 +763,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    metrics.run_report(main)

@@ -376,7 +376,7 @@ def plot_sbc(pit, label, path):
         f"{1 - SBC_ALPHA:.1%} simultaneous envelope",
         y=1.04,
     )
-    collection.savefig(path, dpi=110, bbox_inches="tight")
+    metrics.save_figure(figure, path, dpi=110, bbox_inches="tight")
     plt.close(figure)
 
 
@@ -465,7 +465,7 @@ def plot_yardstick(errors, path):
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    metrics.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -577,7 +577,7 @@ def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
     right.set(ylabel="|E[log L̂] − log L| (nats)", title="Bias of the Eq. 5 estimator in log space")
     right.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    metrics.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -723,4 +723,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    metrics.run_report(main)
