@@ -55,6 +55,7 @@ strip: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest -n 2 --dist worksteal
 
