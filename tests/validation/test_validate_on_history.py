@@ -7,9 +7,15 @@ bound of a 5% family-wise test over the run's entries under the tail measured on
 replicates of each case's last check, at least the normal's and 4 MCSE
 (`validation_metrics.threshold`), with the diagnostic limits of `tests/test_model.py`
 (R-hat < 1.01, bulk ESS > 400 of 2,000 draws, no divergences). The report's history checks
-(counts, replay) raise inside the script, so a zero exit status means they passed."""
+(counts, replay) raise inside the script, so a zero exit status means they passed.
+
+A slow test (`make test-slow`): about 4 minutes in a fresh process on this project's 2-core
+machine (three BEBI programs, then NUTS for the tail and the checks), the longest of
+`make test` before it moved."""
 
 import math
+
+import pytest
 
 from ppl_imitation.validation_metrics import Tail, threshold
 from tests.reports import run_quick_report
@@ -17,6 +23,7 @@ from tests.reports import run_quick_report
 MAX_MCSE = 4.0
 
 
+@pytest.mark.slow
 def test_quick_report_on_a_bebi_history(tmp_path):
     report = run_quick_report("validation.validate_on_history", tmp_path / "on_history", seed=0)
     assert set(report["figures"]) == {"oracle_errors.png", "agent_weights.png", "nuts_tail.png"}
