@@ -526,19 +526,17 @@ def nuts_record(kind, problem, result, errors, seconds, tail):
     _, A, T = problem["prior"].shape
     J = problem["mentor_counts"].shape[0]
     d = result.diagnostics
+    largest = max(v["max_abs"] for v in signed.values())
+    n = sum(v["num_entries"] for v in signed.values())
     record = dict(
         kind=kind,
         sizes=dict(S=S, A=A, T=T, J=J),
         errors={q: v["max_abs"] for q, v in signed.items()},
         signed_errors=signed,
         num_entries={q: v["num_entries"] for q, v in signed.items()},
-        max_error=max(v["max_abs"] for v in signed.values()),
-        threshold=threshold(sum(v["num_entries"] for v in signed.values()), tail),
-        p_value=miss_chance(
-            max(tail.cut, max(v["max_abs"] for v in signed.values())),
-            sum(v["num_entries"] for v in signed.values()),
-            tail,
-        ),
+        max_error=largest,
+        threshold=threshold(n, tail),
+        p_value=miss_chance(max(tail.cut, largest), n, tail),
         diagnostics=d._asdict(),
         diagnostics_within_limits=diagnostics_within_limits(d),
         seconds=seconds,
@@ -624,12 +622,15 @@ def report_arguments(doc, default_out, quick_help, argv=None):
 
 
 def save_figure(fig, path, **kwargs):
-    """`fig` saved to `path` (PNG) through a temporary file beside it, renamed: an earlier
-    figure is replaced whole or not at all. `kwargs` go to `savefig`."""
+    """`fig` saved to `path` (PNG) by `outputs.write_files`: through a temporary file beside
+    it, renamed, so an earlier figure is replaced whole or not at all. `kwargs` go to
+    `savefig`."""
+    from ppl_imitation import outputs  # xarray and the plots: for the reports only
+
     path = Path(path)
-    partial = path.with_name(f".{path.name}.partial")
-    fig.savefig(partial, format="png", **kwargs)
-    partial.replace(path)
+    outputs.write_files(
+        path.parent, {path.name: lambda temp: fig.savefig(temp, format="png", **kwargs)}
+    )
 
 
 def run_report(main, argv=None):
@@ -646,10 +647,10 @@ def run_report(main, argv=None):
 
 
 def write_report(out, report):
-    """`out/report.json`: `report` as strict JSON (`finite`), written to a temporary file
-    beside it and renamed, so an earlier report is replaced whole or not at all."""
+    """`out/report.json`: `report` as strict JSON (`finite`), written by `outputs.write_files`
+    (a temporary file beside it, renamed), so an earlier report is replaced whole or not at
+    all."""
+    from ppl_imitation import outputs
+
     text = json.dumps(finite(report), indent=2, allow_nan=False)
-    path = Path(out) / "report.json"
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(text)
-    partial.replace(path)
+    outputs.write_files(Path(out), {"report.json": lambda path: path.write_text(text)})

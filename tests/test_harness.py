@@ -1,6 +1,7 @@
 """The harness: determinism and pairing, chunks, slices and shards, mentors, windows, the
 Oracle's figure."""
 
+import functools
 import os
 import subprocess
 import sys
@@ -169,16 +170,10 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
         done.append(steps_done)
         internals.append(record())
 
-    chunked = harness.run_many(
-        key,
-        agent,
-        chain,
-        chain,
-        num_runs=num_runs,
-        num_steps=num_steps,
-        chunk_steps=50,  # 3 chunks, the last shorter
-        on_chunk=on_chunk,
+    run_many = functools.partial(
+        harness.run_many, key, agent, chain, chain, num_runs=num_runs, num_steps=num_steps
     )
+    chunked = run_many(chunk_steps=50, on_chunk=on_chunk)  # 3 chunks, the last shorter
     assert done == [50, 100, 130]
     rollouts = [
         harness.rollout(run_key, agent, chain, chain, num_steps)
@@ -203,16 +198,7 @@ def test_chunks_and_run_slices_leave_the_runs_unchanged():
     )
     for name, value in expected.items():
         np.testing.assert_array_equal(internals[-1][name][2], value, err_msg=name)
-    part = harness.run_many(
-        key,
-        agent,
-        chain,
-        chain,
-        num_runs=num_runs,
-        num_steps=num_steps,
-        runs=range(1, 3),
-        chunk_steps=num_steps,
-    )
+    part = run_many(runs=range(1, 3), chunk_steps=num_steps)
     np.testing.assert_array_equal(part, chunked[1:3])
 
 
