@@ -12,7 +12,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LAB_STAMP := $(VENV)/.installed-lab
 
-.PHONY: main test test-slow mutation validate benchmark venv docs lab strip
+.PHONY: main test test-slow mutation validate benchmark venv docs lab strip tables
 
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "error: no Python 3.12 or newer found (tried python3.12, \
@@ -40,6 +40,11 @@ validate: $(STAMP)
 
 benchmark: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_agents
+
+# The README's result tables and docs/figures/NAME_summary.txt, from the shipped results
+# (docs/results/NAME.nc, written by `ppl-imitation study`).
+tables: $(STAMP)
+	$(BIN)/python docs/results/generate.py
 
 # The site (docs/ pages, API reference from the docstrings, notebooks as committed) in site/;
 # strict: any warning fails the build.

@@ -24,6 +24,7 @@ nav:
       - The domains: domains.md
       - The agents: agents.md
       - The protocol: protocol.md
+      - The whole study: study.md
   - Architecture: ARCHITECTURE.md
   - Using your own code:
       - The testing kit: testing.md
@@ -57,6 +58,7 @@ nav:
       - gridplot: api/gridplot.md
       - testing: api/testing.md
       - findings: api/findings.md
+      - study: api/study.md
 
 exclude_docs: |
   *.py

@@ -2,7 +2,8 @@
 
 Modules: `posterior` (closed-form imitation posterior), `model` (NumPyro oracle),
 `domains`, `environment` (the domains as pure environments), `gym` (as Gymnasium
-environments), `planning`, `agents`, `harness`, `experiments`, `results`, `plots`, `cli`.
+environments), `planning`, `agents`, `harness`, `experiments`, `results`, `plots`, `study`
+(the whole study on a Dask cluster), `cli`.
 
 Importing the package registers the Gymnasium environments `ppl_imitation/<domain>-v0`, one
 per name of `domains.DOMAIN_NAMES` (nothing of JAX is imported until `gymnasium.make`).

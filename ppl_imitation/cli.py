@@ -1,15 +1,17 @@
-"""The `ppl-imitation` command line: list, reproduce, tune, use-epsilons, merge, summarize,
-findings, render.
+"""The `ppl-imitation` command line: list, reproduce, study, tune, use-epsilons, merge,
+summarize, findings, sensitivity, render.
 
 Every failure a user can cause (bad names or values, paths that cannot be read or written,
 damaged result files, a run that will not fit in memory) prints one line
 (`ppl-imitation: error: ...`) and exits with status 2. Ctrl-C stops within a second or two
 (the work runs in a worker thread that checks for a stop between chunks), prints one line
-saying what was kept, and exits with status 130; SIGTERM (what batch schedulers send) does
-the same with status 143.
+saying what was kept, and exits with status 130 (killing the processes it started, such as a
+study's local Dask workers); SIGTERM (what batch schedulers send) does the same with status
+143.
 """
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -108,6 +110,48 @@ def _parser() -> argparse.ArgumentParser:
         help="continue an interrupted run: keep the agents it finished (OUT/.../parts)",
     )
 
+    stu = sub.add_parser(
+        "study",
+        help="the whole study in one command: every experiment of WORK as tasks on a Dask "
+        "cluster, then each experiment's outputs, the findings and the sensitivity table",
+    )
+    stu.add_argument(
+        "work",
+        nargs="?",
+        default="paper",
+        choices=("paper", "settings", "beyond", "all"),
+        help="paper: the paper's six experiments (default); settings: those and every setting "
+        "of the sensitivity table; beyond: the other experiments; all: everything",
+    )
+    stu.add_argument("--experiments", nargs="+", help="only these experiments (see `list`)")
+    stu.add_argument("--settings", nargs="+", help="only these settings (see `list`)")
+    stu.add_argument("--agents", nargs="+", help="only these agents (and variants)")
+    stu.add_argument("--runs", type=_positive, help="runs per agent (default 50)")
+    stu.add_argument("--steps", type=_positive, help="steps per run (default: each horizon)")
+    stu.add_argument("--testing", action="store_true", help="use the tiny testing presets")
+    stu.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    stu.add_argument(
+        "--out", type=Path, default=Path("results"), help="output folder (default results)"
+    )
+    stu.add_argument(
+        "--runs-per-task",
+        type=_positive,
+        metavar="K",
+        help="runs per task (default: all of an agent's runs, so each worker compiles an "
+        "agent once; smaller spreads one agent over more workers)",
+    )
+    where = stu.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=_positive,
+        help="worker processes of the embedded local cluster (default: one per core)",
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="use the running Dask cluster at ADDRESS (tcp://host:8786) instead; docs/study.md",
+    )
+
     tune = sub.add_parser(
         "tune",
         help="tune ε of the ε-greedy agents (docs/protocol.md); writes a file, changes nothing",
@@ -170,7 +214,7 @@ def _parser() -> argparse.ArgumentParser:
     merge.add_argument(
         "--agents", nargs="+", help="agents to keep, in this order (default: all, experiment order)"
     )
-    for command in (rep, tune, merge):
+    for command in (rep, stu, tune, merge):
         command.add_argument(
             "--quiet", action="store_true", help="no progress lines, bars or tables"
         )
@@ -306,6 +350,28 @@ def _run(args: argparse.Namespace, progress) -> None:
         print(results.format_csv(datasets) if args.csv else results.format_combined(datasets))
     elif args.command == "merge":
         _merge(args, progress)
+    elif args.command == "study":
+        from ppl_imitation import study
+
+        jobs = study.plan(
+            args.work,
+            experiment_names=args.experiments and tuple(args.experiments),
+            setting_names=args.settings and tuple(args.settings),
+            agent_names=args.agents and tuple(args.agents),
+            testing=args.testing,
+            runs=args.runs,
+            steps=args.steps,
+        )
+        paths = study.study(
+            jobs,
+            out=args.out,
+            seed=args.seed,
+            runs_per_task=args.runs_per_task,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=progress,
+        )
+        progress.line(f"wrote {len(paths)} files in {args.out}")
     elif args.command == "use-epsilons":
         if args.setting:  # the table of a setting (`epsilon-from-0`), on its grid
             table = experiments.get_setting(args.setting).epsilons
@@ -326,8 +392,7 @@ def _run(args: argparse.Namespace, progress) -> None:
         from ppl_imitation import findings
 
         csv_path = _csv_path(args.csv)
-        verdicts = [v for path in args.results for v in findings.evaluate_all(results.load(path))]
-        verdicts = findings.holm(verdicts)  # over the table: every file given
+        verdicts = findings.evaluate_table([results.load(path) for path in args.results])
         if not verdicts:
             raise ValueError("results: no paper findings for these experiments")
         print(findings.format_table(verdicts))
@@ -414,7 +479,7 @@ def _run(args: argparse.Namespace, progress) -> None:
             )
 
 
-def _enable_compile_cache() -> None:
+def enable_compile_cache() -> None:
     """Keep compiled runs on disk so that a second `reproduce` skips most compile time.
 
     The folder is `$PPL_IMITATION_CACHE` (default `~/.cache/ppl_imitation/jax`); set it to
@@ -447,28 +512,33 @@ def _use_every_core() -> None:
 def _interruptible(work, progress) -> None:
     """Run `work()` in a worker thread. On Ctrl-C (or SIGTERM) ask it to stop
     (`progress.stop`), give it `GRACE_S` to end cleanly, print what was kept and leave at once
-    with exit status 130 (143): an XLA computation may still be in flight, and finalizing the
-    interpreter under it can crash. Outputs are renamed into place under `COMMIT_LOCK`, so
-    none is half-written."""
+    with exit status 130 (143), killing the processes this one started: an XLA computation may
+    still be in flight, and finalizing the interpreter under it can crash. Outputs are renamed
+    into place under `COMMIT_LOCK`, so none is half-written."""
+    import psutil
+
     from ppl_imitation import outputs, reproduce
 
-    outcome = {}
+    outcome, ended = {}, threading.Event()
 
     def target():
         try:
             work()
         except BaseException as error:  # noqa: BLE001 (re-raised in the main thread)
             outcome["error"] = error
+        finally:
+            ended.set()
 
-    worker = threading.Thread(target=target, name="ppl-imitation", daemon=True)
-    worker.start()
+    # An Event, not `Thread.join`: a join that Ctrl-C interrupts can mark a running thread as
+    # stopped (CPython 3.12, bpo-45274), and the grace period would be skipped.
+    threading.Thread(target=target, name="ppl-imitation", daemon=True).start()
     try:
-        while worker.is_alive():
-            worker.join(0.1)
+        while not ended.wait(0.1):
+            pass
     except KeyboardInterrupt as interrupt:
         progress.stop.set()
         try:
-            worker.join(GRACE_S)
+            ended.wait(GRACE_S)
         except KeyboardInterrupt:
             pass
         with outputs.COMMIT_LOCK:
@@ -476,6 +546,9 @@ def _interruptible(work, progress) -> None:
             error = outcome.get("error")
             message = str(error) if isinstance(error, reproduce.Interrupted) else None
             print(f"\nppl-imitation: {message or progress.on_interrupt}", file=sys.stderr)
+            for child in psutil.Process().children(recursive=True):
+                with contextlib.suppress(psutil.Error):
+                    child.kill()
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(_exit_status(interrupt))
@@ -502,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        _enable_compile_cache()
+        enable_compile_cache()
         _use_every_core()
         _interruptible(lambda: _run(args, progress), progress)
     except KeyboardInterrupt as interrupt:

@@ -48,6 +48,7 @@ otherwise) on the defaults' results themselves.
 
 import csv
 import functools
+import io
 import json
 from pathlib import Path
 from typing import NamedTuple
@@ -285,6 +286,16 @@ def evaluate_all(ds: xr.Dataset) -> list[Verdict]:
         for f in FINDINGS.get(ds.attrs["experiment"], ())
         if f.paper or f.agents <= present
     ]
+
+
+def evaluate_table(datasets: list[xr.Dataset]) -> list[Verdict]:
+    """The verdicts of every dataset (`evaluate_all`), in the order of the experiments in
+    `experiments.EXPERIMENTS` (whatever the order of `datasets`), with `holm` over them all."""
+    from ppl_imitation.experiments import EXPERIMENTS
+
+    order = {name: i for i, name in enumerate(EXPERIMENTS)}
+    ranked = sorted(datasets, key=lambda ds: order.get(ds.attrs["experiment"], len(order)))
+    return holm([v for ds in ranked for v in evaluate_all(ds)])
 
 
 def setting_of(ds: xr.Dataset) -> str:
@@ -532,19 +543,24 @@ CSV_COLUMNS = (
 SENSITIVITY_COLUMNS = ("setting", "changed", *CSV_COLUMNS, "shift", "shift_se")
 
 
+def csv_text(records: list[dict], columns: tuple[str, ...] = CSV_COLUMNS) -> str:
+    """`records` (verdicts as `Verdict._asdict()`, or `sensitivity_records`) as CSV with
+    `columns`."""
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(columns)
+    writer.writerows([record[c] for c in columns] for record in records)
+    return text.getvalue()
+
+
 def write_csv(records: list[dict], path: Path, columns: tuple[str, ...] = CSV_COLUMNS) -> None:
-    """Write `records` (verdicts as `Verdict._asdict()`, or `sensitivity_records`) as CSV
-    with `columns` to `path`, whose folder exists, atomically (`outputs.write_files`)."""
+    """Write `csv_text(records, columns)` to `path`, whose folder exists, atomically
+    (`outputs.write_files`)."""
     from ppl_imitation import outputs
 
-    def write(temporary: Path) -> None:
-        with temporary.open("w", newline="") as file:
-            writer = csv.writer(file)
-            writer.writerow(columns)
-            writer.writerows([record[c] for c in columns] for record in records)
-
     path = Path(path)
-    outputs.write_files(path.parent, {path.name: write})
+    text = csv_text(records, columns)
+    outputs.write_files(path.parent, {path.name: lambda temporary: temporary.write_text(text)})
 
 
 def _beats(a, others, what):

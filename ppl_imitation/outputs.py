@@ -157,6 +157,14 @@ def write_files(
     return {name: folder / name for name in writers}
 
 
+def summary_title(ds: xr.Dataset) -> str:
+    """The first line of `summary.txt`: experiment, sizes and seed of `ds`."""
+    return (
+        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
+        f"seed {ds.attrs['seed']}\n"
+    )
+
+
 def output_writers(ds: xr.Dataset, progress: Reporter | None = None) -> dict[str, Callable]:
     """The writers (`write_files`) of `results.nc`, `curves.png`, `summary.txt` and
     `summary.csv` of `ds`; prints the summary table (through `progress` when given)."""
@@ -165,14 +173,10 @@ def output_writers(ds: xr.Dataset, progress: Reporter | None = None) -> dict[str
         print(table, flush=True)
     else:
         progress.line(table)
-    head = (
-        f"{ds.attrs['experiment']}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, "
-        f"seed {ds.attrs['seed']}\n"
-    )
     return {
         "results.nc": lambda path: results.save(ds, path),
         "curves.png": lambda path: plots.plot_learning_curves(ds, path),
-        "summary.txt": lambda path: path.write_text(head + table + "\n"),
+        "summary.txt": lambda path: path.write_text(summary_title(ds) + table + "\n"),
         "summary.csv": lambda path: path.write_text(results.format_csv([ds])),
     }
 

@@ -357,41 +357,54 @@ def _made_with(attrs: dict, runs) -> dict:
     return _flat(made)
 
 
+def part_attrs(experiment: Experiment, name: str, config: dict, seed: int) -> dict:
+    """The attributes of a part of agent `name` (of an experiment whose configuration is
+    `config`, `experiment_config`) made now."""
+    return results.dataset_attrs(
+        experiment=experiment.name,
+        domain=experiment.domain,
+        seed=seed,
+        config=_part_config(config, name),
+    )
+
+
+def check_part(path: Path, expected: dict, runs: range) -> xr.Dataset:
+    """The part at `path`, checked against the attributes `expected` of a part made now
+    (`part_attrs`) and its runs against `runs`. ValueError if it was made with other options
+    (naming them, with both values)."""
+    part = results.load(path)
+    was = _made_with(part.attrs, part["run"].values)
+    now = _made_with(expected, runs)
+    differ = [key for key in sorted(was.keys() | now.keys()) if was.get(key) != now.get(key)]
+    if differ:
+        shown = differ[:3]
+        more = f" (and {len(differ) - 3} more)" if len(differ) > 3 else ""
+        raise ValueError(
+            f"resume: {str(path)!r} was made with "
+            + " and ".join(f"{key}={was.get(key)!r}" for key in shown)
+            + ", this run has "
+            + " and ".join(f"{key}={now.get(key)!r}" for key in shown)
+            + f"{more}; resume with the same options, or delete that file to recompute it"
+        )
+    return part
+
+
 def _load_parts(
     parts: Path, expected: dict[str, dict], runs: range, resume: bool
 ) -> dict[str, xr.Dataset]:
     """The finished parts in folder `parts` of this run's agents (the keys of `expected`)
-    that a run continues from (`resume`), each checked against the attributes
+    that a run continues from (`resume`), each checked (`check_part`) against the attributes
     `expected[agent]` of a part made now and `runs`; parts of other agents are left alone.
     ValueError if parts of this run's agents are there without `resume`, or one was made with
-    other options (naming them, with both values)."""
+    other options."""
     found = [parts / f"{name}.nc" for name in expected if (parts / f"{name}.nc").is_file()]
-    if not resume:
-        if found:
-            raise ValueError(
-                f"out: {str(parts)!r} holds finished agents of an interrupted run "
-                f"({', '.join(path.stem for path in found)}); continue it with --resume, or "
-                "delete those files to start again"
-            )
-        return {}
-    kept = {}
-    for path in found:
-        part = results.load(path)
-        was = _made_with(part.attrs, part["run"].values)
-        now = _made_with(expected[path.stem], runs)
-        differ = [key for key in sorted(was.keys() | now.keys()) if was.get(key) != now.get(key)]
-        if differ:
-            shown = differ[:3]
-            more = f" (and {len(differ) - 3} more)" if len(differ) > 3 else ""
-            raise ValueError(
-                f"resume: {str(path)!r} was made with "
-                + " and ".join(f"{key}={was.get(key)!r}" for key in shown)
-                + ", this run has "
-                + " and ".join(f"{key}={now.get(key)!r}" for key in shown)
-                + f"{more}; resume with the same options, or delete that file to recompute it"
-            )
-        kept[path.stem] = part
-    return kept
+    if not resume and found:
+        raise ValueError(
+            f"out: {str(parts)!r} holds finished agents of an interrupted run "
+            f"({', '.join(path.stem for path in found)}); continue it with --resume, or "
+            "delete those files to start again"
+        )
+    return {path.stem: check_part(path, expected[path.stem], runs) for path in found}
 
 
 def reproduce(
@@ -436,15 +449,7 @@ def reproduce(
                 runs=selected,
             )
 
-        expected = {
-            name: results.dataset_attrs(
-                experiment=experiment.name,
-                domain=experiment.domain,
-                seed=seed,
-                config=_part_config(config, name),
-            )
-            for name in agent_names
-        }
+        expected = {name: part_attrs(experiment, name, config, seed) for name in agent_names}
         none_agents = [
             n for n in agent_names if resolved_settings(experiment, n).get("none_of_the_above")
         ]
@@ -490,7 +495,7 @@ def reproduce(
             files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
             if name in none_agents:
                 first = {k: final[k][0] for k in NONE_MAP_RECORD}
-                files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: _save_arrays(p, first)
+                files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: save_arrays(p, first)
             write_files(parts, files)
             finished.append(part)
         progress.on_interrupt = (
@@ -525,7 +530,7 @@ NONE_MAP_RECORD = ("mentor_counts", "weights")  # of `agent.internals`, for the 
 NONE_MAP_SUFFIX = ".none.npz"  # beside an agent's part: its first run's NONE_MAP_RECORD
 
 
-def _save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     with open(path, "wb") as file:  # a file, so that NumPy adds no suffix to the name
         np.savez(file, **arrays)
 

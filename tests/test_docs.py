@@ -6,6 +6,7 @@ The site itself is built by `make docs` (strict mkdocs, part of `make test`).
 
 import doctest
 import importlib
+import importlib.util
 import pkgutil
 import subprocess
 import sys
@@ -72,17 +73,37 @@ def test_the_site_loads_no_script_from_elsewhere():
     assert url.removeprefix("../") in scripts
 
 
-PAPER_EXPERIMENTS = ("loop", "chain", "flagworld", "flagworld-moved-goal", "tutoring", "nosouth")
+def _generator():
+    spec = importlib.util.spec_from_file_location("generate", ROOT / "docs/results/generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-@pytest.mark.parametrize("experiment", PAPER_EXPERIMENTS)
-def test_the_readme_quotes_the_shipped_summary(experiment):
-    """The table under `ppl-imitation reproduce NAME` in the README is the run's summary
-    shipped beside its figure (`docs/figures/NAME_summary.txt`, less its title line)."""
+def test_the_readme_tables_and_summaries_are_generated_from_the_shipped_results():
+    """Every generated table of the README and every `docs/figures/NAME_summary.txt` is what
+    `docs/results/generate.py` makes of the shipped `docs/results/NAME.nc` (`make tables`)."""
+    generate = _generator()
+    datasets = generate.load()
+    for name, ds in datasets.items():  # the paper's protocol: 50 runs at its horizon, seed 0
+        assert (ds.attrs["experiment"], ds.sizes["run"], ds.attrs["seed"]) == (name, 50, 0)
+    expected = generate.files(datasets)
+    readme = expected[generate.README]
+    assert len(generate.MARK.findall(readme)) == 2 * len(datasets) + 1
+    for path, text in expected.items():
+        assert path.read_text() == text, f"{path.relative_to(ROOT)}: run `make tables`"
+
+
+def test_the_findings_command_on_the_shipped_results_prints_the_readmes_table():
+    """`ppl-imitation findings docs/results/*.nc`, as a reader runs it, prints the README's
+    table of all the paper's findings, verdicts and Holm's column included."""
     readme = (ROOT / "README.md").read_text()
-    start = readme.index(f"`ppl-imitation reproduce {experiment}` (50 runs")
-    block = readme[readme.index("```\n", start) + 4 :]
-    block = block[: block.index("```")]
-    shipped = (ROOT / "docs" / "figures" / f"{experiment}_summary.txt").read_text()
-    assert shipped.startswith(f"{experiment}: 50 runs x ")
-    assert block.strip() == shipped.split("\n", 1)[1].strip()
+    table = readme.split("<!-- generated: findings paper -->\n```\n")[1].split("```")[0]
+    printed = subprocess.run(
+        [sys.executable, "-m", "ppl_imitation.cli", "findings"]
+        + sorted(str(p) for p in (ROOT / "docs" / "results").glob("*.nc")),
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert printed == table

@@ -1,0 +1,470 @@
+"""The whole study in one command (`ppl-imitation study`): every experiment of a named set of
+work, split into independent tasks (experiment x agent x runs) that a Dask cluster runs, then
+merged into each experiment's outputs, the findings and the sensitivity table.
+
+The cluster is an embedded `LocalCluster` (one worker process per core, one JAX process each)
+or a running one (`scheduler=ADDRESS`; docs/study.md shows how to start one by hand or with
+dask-jobqueue). A task runs on a worker and returns its rewards; the command writes them as
+that task's part (`parts/<experiment>/<agent>.runs-A-B.nc`, atomically, recording every option
+that can change them, the commit and the package versions). A part already there is checked
+and kept, so a rerun continues where an interrupted one stopped; a part made otherwise stops
+the study with one line. Runs are paired and a run depends on its key alone
+(`harness.run_many`), so the merged results are the bits of one serial `reproduce`, whatever
+the tasks, the workers and the order they finish in; a task whose worker died is run again
+elsewhere by the scheduler.
+"""
+
+import contextlib
+import functools
+import json
+import logging
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import tqdm
+import xarray as xr
+
+from ppl_imitation import agents, domains, experiments, findings, results
+from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS, SETTINGS, Experiment
+from ppl_imitation.outputs import folder_lock, output_writers, prepare_folder, write_files
+from ppl_imitation.reproduce import (
+    NONE_MAP_RECORD,
+    NONE_MAP_SUFFIX,
+    PARTS,
+    Interrupted,
+    Progress,
+    check_agents,
+    check_part,
+    experiment_config,
+    experiment_id,
+    none_weight_map,
+    part_attrs,
+    resolved_settings,
+    run_agent,
+    save_arrays,
+)
+
+WORK = ("paper", "settings", "beyond", "all")  # the named sets of work, `plan`'s `work`
+CONNECT_TIMEOUT_S = 10  # how long to wait for a scheduler, and for its first worker
+RETRIES = 2  # reruns of a task that raised on its worker (a lost worker is rescheduled anyway)
+
+
+class Job(NamedTuple):
+    """One experiment (maybe under a setting) of a study: its agents on `runs` x `steps`."""
+
+    experiment: Experiment
+    agents: tuple[str, ...]
+    runs: int
+    steps: int
+
+    @property
+    def id(self) -> str:
+        return experiment_id(self.experiment)
+
+
+class Task(NamedTuple):
+    """Agent `agent` of job `job` on runs `start .. stop - 1`: what one worker computes."""
+
+    job: Job
+    agent: str
+    start: int
+    stop: int
+
+    @property
+    def part(self) -> str:
+        """The part's path under the study's `parts` folder."""
+        return f"{self.job.id}/{self.agent}.runs-{self.start}-{self.stop - 1}.nc"
+
+
+def _names(kind: str, given: tuple[str, ...] | None, valid) -> tuple[str, ...] | None:
+    unknown = [n for n in given or () if n not in valid]
+    if unknown:
+        raise ValueError(
+            f"{kind}: unknown {', '.join(unknown)}; expected some of {', '.join(valid)}"
+        )
+    return given
+
+
+def plan(
+    work: str = "paper",
+    *,
+    experiment_names: tuple[str, ...] | None = None,
+    setting_names: tuple[str, ...] | None = None,
+    agent_names: tuple[str, ...] | None = None,
+    testing: bool = False,
+    runs: int | None = None,
+    steps: int | None = None,
+) -> list[Job]:
+    """The jobs of `work` (`WORK`): `paper`, the defaults of the paper's experiments;
+    `settings`, those and every setting of the sensitivity table (`experiments.SETTINGS`) on
+    its experiments; `beyond`, the defaults of the other experiments; `all`, everything.
+    Restricted to `experiment_names`, `setting_names` and `agent_names` when given (an
+    experiment or setting left without agents is left out); sizes from the `testing` preset or
+    the default one, or `runs` and `steps`. ValueError naming a bad name, or when nothing is
+    left."""
+    if work not in WORK:
+        raise ValueError(f"work: unknown {work!r}; expected one of {', '.join(WORK)}")
+    _names("experiments", experiment_names, EXPERIMENTS)
+    _names("settings", setting_names, SETTINGS)
+    variants = [v for e in EXPERIMENTS.values() for v in e.variants]
+    _names("agents", agent_names, list(dict.fromkeys(agents.AGENT_NAMES + tuple(variants))))
+    if runs is not None and runs < 1 or steps is not None and steps < 1:
+        raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
+    wanted = {
+        "paper": PAPER_EXPERIMENTS,
+        "settings": PAPER_EXPERIMENTS,
+        "beyond": [n for n in EXPERIMENTS if n not in PAPER_EXPERIMENTS],
+        "all": list(EXPERIMENTS),
+    }[work]
+    chosen = [
+        e for n, e in EXPERIMENTS.items() if n in wanted and n in (experiment_names or wanted)
+    ]
+    if work in ("settings", "all"):
+        chosen += [
+            experiments.under_setting(EXPERIMENTS[n], s.name)
+            for s in SETTINGS.values()
+            if s.name in (setting_names or SETTINGS)
+            for n in s.experiments
+            if n in (experiment_names or EXPERIMENTS)
+        ]
+    jobs = []
+    for experiment in chosen:
+        preset = experiment.testing if testing else experiment.default
+        names = tuple(a for a in experiment.agents if not agent_names or a in agent_names)
+        if names:
+            check_agents(names, experiment)
+            jobs.append(Job(experiment, names, runs or preset.runs, steps or preset.steps))
+    if not jobs:
+        raise ValueError(f"study: no experiment of {work!r} has any of the agents asked for")
+    return jobs
+
+
+def tasks(jobs: list[Job], runs_per_task: int | None = None) -> list[Task]:
+    """Every agent of every job on contiguous run slices of `runs_per_task` runs (default:
+    all of a job's runs, one task per agent, so that each program is compiled once)."""
+    if runs_per_task is not None and runs_per_task < 1:
+        raise ValueError(f"runs-per-task: expected a positive integer, got {runs_per_task}")
+    out = []
+    for job in jobs:
+        size = runs_per_task or job.runs
+        for agent in job.agents:
+            out += [
+                Task(job, agent, start, min(start + size, job.runs))
+                for start in range(0, job.runs, size)
+            ]
+    return out
+
+
+def run_task(task: Task, seed: int) -> tuple[np.ndarray, dict | None]:
+    """On a worker: the rewards `[stop - start, steps]` of `task` and, for a ⊥-enabled agent
+    on a slice that starts at run 0, that run's final `NONE_MAP_RECORD`."""
+    from ppl_imitation import cli  # the worker's JAX set up as the command's
+
+    cli.enable_compile_cache()
+    job, none, final = task.job, _none_agent(task), {}
+    rewards = run_agent(
+        job.experiment,
+        experiments.evaluation_key(seed),
+        task.agent,
+        runs=job.runs,
+        steps=job.steps,
+        selected=range(task.start, task.stop),
+        shard=False,
+        progress=Progress(quiet=True),
+        on_end=final.update if none else None,
+    )
+    record = {k: final[k][0] for k in NONE_MAP_RECORD} if none and task.start == 0 else None
+    return rewards, record
+
+
+def identity() -> dict:
+    """What a worker must share with the command: the package's commit and versions."""
+    return {"commit": results.git_commit(), "versions": results.package_versions()}
+
+
+class Study(NamedTuple):
+    """The jobs, tasks and seed of a study, and where its parts go."""
+
+    jobs: list[Job]
+    tasks: list[Task]
+    seed: int
+    parts: Path
+
+    def expected(self, task: Task) -> dict:
+        config = experiment_config(
+            task.job.experiment,
+            runs=task.job.runs,
+            steps=task.job.steps,
+            agent_names=task.job.agents,
+            shard=False,
+        )
+        return part_attrs(task.job.experiment, task.agent, config, self.seed)
+
+    def dataset(self, task: Task, rewards: np.ndarray) -> xr.Dataset:
+        return results.make_dataset(
+            {task.agent: rewards},
+            experiment=task.job.experiment.name,
+            domain=task.job.experiment.domain,
+            seed=self.seed,
+            config=json.loads(self.expected(task)["config"]),
+            runs=range(task.start, task.stop),
+        )
+
+    def done(self) -> list[Task]:
+        """The tasks whose parts are there, each checked (`reproduce.check_part`)."""
+        found = []
+        for task in self.tasks:
+            path = self.parts / task.part
+            if path.is_file():
+                check_part(path, self.expected(task), range(task.start, task.stop))
+                if task.start == 0 and _none_agent(task) and not _none_path(path).is_file():
+                    raise ValueError(
+                        f"resume: {str(path)!r} has no {NONE_MAP_SUFFIX} beside it; delete it "
+                        "to recompute that task"
+                    )
+                found.append(task)
+        return found
+
+    def save(self, task: Task, rewards: np.ndarray, record: dict | None) -> None:
+        """Write `task`'s part (and ⊥ record) atomically."""
+        folder = prepare_folder(self.parts / task.job.id)
+        path = self.parts / task.part
+        files = {path.name: lambda p: results.save(self.dataset(task, rewards), p)}
+        if record is not None:
+            files[_none_path(path).name] = lambda p: save_arrays(p, record)
+        write_files(folder, files)
+
+
+@functools.cache
+def _domain_size(name: str) -> int:
+    return domains.make_domain(name).probs.size
+
+
+def _cost(task: Task) -> int:
+    """A rough measure of `task`'s compute (runs x steps x the size of the domain's dynamics
+    `[S, A, T]`): the study starts the largest tasks first, so that a long one (Tutoring's
+    BEBI) does not start last and finish alone."""
+    return (task.stop - task.start) * task.job.steps * _domain_size(task.job.experiment.domain)
+
+
+def _none_agent(task: Task) -> bool:
+    return bool(resolved_settings(task.job.experiment, task.agent).get("none_of_the_above"))
+
+
+def _none_path(part: Path) -> Path:
+    return part.with_name(part.name.removesuffix(".nc") + NONE_MAP_SUFFIX)
+
+
+@contextlib.contextmanager
+def connect(scheduler: str | None, workers: int | None, progress: Progress) -> Iterator:
+    """A Dask client: of the cluster at `scheduler`, or of an embedded `LocalCluster` of
+    `workers` processes (default one per core), closed at the end. Every worker is checked to
+    run this package at the same commit and versions. ValueError (one line) for an address
+    that cannot be reached, a cluster with no worker, or a worker that differs."""
+    from dask.distributed import Client, LocalCluster
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT_S))
+            except (OSError, TimeoutError, ValueError, TypeError) as error:
+                reason = " ".join(str(error).split()) or type(error).__name__
+                raise ValueError(f"scheduler: cannot reach {scheduler!r} ({reason})") from None
+        else:
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",
+                    silence_logs=logging.ERROR,
+                )
+            )
+            client = stack.enter_context(Client(cluster))
+        try:
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        except TimeoutError:
+            raise ValueError(
+                f"scheduler: no worker joined {client.scheduler.address} in "
+                f"{CONNECT_TIMEOUT_S} s; start some (`dask worker ADDRESS`)"
+            ) from None
+        mine = identity()
+        try:
+            theirs = client.run(identity)
+        except Exception as error:  # noqa: BLE001 (what a worker without the package raises)
+            reason = " ".join(str(error).split()) or type(error).__name__
+            raise ValueError(
+                f"scheduler: a worker cannot run ppl_imitation ({reason}); install this "
+                "package (the same commit) where the workers run"
+            ) from None
+        for address, identity_ in theirs.items():
+            for what in ("commit", "versions"):
+                if identity_[what] != mine[what]:
+                    raise ValueError(
+                        f"scheduler: worker {address} has {what} {identity_[what]!r}, this "
+                        f"command {mine[what]!r}; install the same on every worker"
+                    )
+        services = client.scheduler_info().get("services", {})
+        link = client.dashboard_link if "dashboard" in services else None
+        progress.line(
+            f"Dask: {len(theirs)} workers at {client.scheduler.address}"
+            + (f"; dashboard {link}" if link else "")
+        )
+        yield client
+
+
+def compute(
+    study: Study,
+    todo: list[Task],
+    *,
+    scheduler: str | None,
+    workers: int | None,
+    progress: Progress,
+) -> None:
+    """Run `todo` on the cluster and save each part as it arrives; one bar for them all (a
+    line per task when stdout is not a terminal); on a stop request (Ctrl-C), cancel the
+    rest and raise `Interrupted` saying what was kept."""
+    kept = len(study.tasks) - len(todo)
+
+    def keeping(kept: int) -> None:  # what Ctrl-C says, kept current
+        progress.on_interrupt = (
+            f"interrupted; kept the parts of {kept} of {len(study.tasks)} tasks in "
+            f"{study.parts}; rerun the same command to continue"
+        )
+
+    keeping(kept)
+    with connect(scheduler, workers, progress) as client:
+        futures = {
+            client.submit(
+                run_task, task, study.seed, pure=False, retries=RETRIES, priority=-i
+            ): task
+            for i, task in enumerate(sorted(todo, key=_cost, reverse=True))
+        }
+        pending = set(futures)
+        start = time.monotonic()
+        with tqdm.tqdm(
+            total=len(study.tasks),
+            initial=kept,
+            desc="study",
+            unit="task",
+            disable=not progress.interactive,
+        ) as bar:
+            try:
+                while pending:
+                    done = {future for future in pending if future.done()}
+                    pending -= done
+                    for future in done:
+                        task = futures[future]
+                        study.save(task, *future.result())
+                        bar.update()
+                        kept += 1
+                        keeping(kept)
+                        if not progress.interactive:
+                            progress.line(
+                                f"  {kept}/{len(study.tasks)} {task.job.id} {task.agent} runs "
+                                f"{task.start}-{task.stop - 1}, {time.monotonic() - start:.0f} s"
+                            )
+                    progress.check()
+                    time.sleep(0 if done else 0.1)
+            except KeyboardInterrupt:
+                client.cancel(list(pending))
+                raise Interrupted(progress.on_interrupt) from None
+
+
+def _merged(study: Study, job: Job) -> xr.Dataset:
+    parts = [results.load(study.parts / t.part) for t in study.tasks if t.job == job]
+    merged = results.merge(parts) if len(parts) > 1 else parts[0]
+    return results.select(merged, list(job.agents))
+
+
+def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, Path]:
+    """Each job's outputs in `folder/<experiment>` (as `reproduce` writes them), then
+    `findings.md` and `findings.csv` over the paper experiments' defaults and, when settings
+    were run, `sensitivity.md` and `sensitivity.csv`, in `folder`."""
+    paths, merged = {}, {}
+    for job in study.jobs:
+        ds = merged[job.id] = _merged(study, job)
+        writers = output_writers(ds, progress=Progress(quiet=True))
+        for task in study.tasks:
+            if task.job == job and task.start == 0 and _none_agent(task):
+                with np.load(_none_path(study.parts / task.part)) as record:
+                    first = dict(record)
+                writers[f"none_map_{task.agent}.png"] = (
+                    lambda path, job=job, task=task, first=first: none_weight_map(
+                        job.experiment, task.agent, first, run=0, steps=job.steps, path=path
+                    )
+                )
+        out = prepare_folder(folder / job.id)
+        written = write_files(out, writers, progress=progress, replaces="none_map_*.png")
+        paths |= {f"{job.id}/{name}": path for name, path in written.items()}
+    defaults = [ds for ds in merged.values() if not findings.setting_of(ds)]
+    verdicts = findings.evaluate_table(defaults)
+    tables = {}
+    if verdicts:
+        tables["findings"] = (
+            findings.format_table(verdicts),
+            [v._asdict() for v in verdicts],
+            findings.CSV_COLUMNS,
+        )
+    if len(defaults) < len(merged):
+        names, rows = findings.sensitivity(list(merged.values()))
+        tables["sensitivity"] = (
+            findings.format_sensitivity(names, rows),
+            findings.sensitivity_records(names, rows),
+            findings.SENSITIVITY_COLUMNS,
+        )
+    for name, (table, records, columns) in tables.items():
+        written = write_files(
+            folder,
+            {
+                f"{name}.md": lambda path, table=table: path.write_text(table + "\n"),
+                f"{name}.csv": lambda path, r=records, c=columns: path.write_text(
+                    findings.csv_text(r, c)
+                ),
+            },
+            progress=progress,
+        )
+        paths |= written
+    return paths
+
+
+def study(
+    jobs: list[Job],
+    *,
+    out: Path,
+    seed: int = 0,
+    runs_per_task: int | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Path]:
+    """Run `jobs` as tasks (`tasks`) on a Dask cluster (`connect`) into folder `out`, held by
+    this study alone (`outputs.folder_lock`): the parts in `out/parts`, kept from an earlier
+    run when made the same way, then every output (`write_outputs`). Returns the paths
+    written. ValueError (one line) for bad input or a part made otherwise, before any
+    compute; `Interrupted` on Ctrl-C."""
+    progress = progress or Progress()
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: expected a positive integer, got {workers}")
+    if scheduler and workers:
+        raise ValueError("workers: the cluster at --scheduler has its own; give one of the two")
+    with folder_lock(out) as folder:
+        work = Study(jobs, tasks(jobs, runs_per_task), seed, folder / PARTS)
+        done = {t.part for t in work.done()}
+        todo = [t for t in work.tasks if t.part not in done]
+        progress.line(
+            f"study: {len(jobs)} experiments, {len(work.tasks)} tasks"
+            + (f", {len(done)} kept from {work.parts}" if done else "")
+        )
+        if todo:
+            compute(work, todo, scheduler=scheduler, workers=workers, progress=progress)
+        progress.on_interrupt = (
+            f"interrupted while writing the outputs; every part is kept in {work.parts}; rerun "
+            "the same command to write them"
+        )
+        return write_outputs(work, folder, progress)
