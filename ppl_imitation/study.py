@@ -80,13 +80,12 @@ class Task(NamedTuple):
         return f"{self.job.id}/{self.agent}.runs-{self.start}-{self.stop - 1}.nc"
 
 
-def _names(kind: str, given: tuple[str, ...] | None, valid) -> tuple[str, ...] | None:
+def _check_names(kind: str, given: tuple[str, ...] | None, valid) -> None:
     unknown = [n for n in given or () if n not in valid]
     if unknown:
         raise ValueError(
             f"{kind}: unknown {', '.join(unknown)}; expected some of {', '.join(valid)}"
         )
-    return given
 
 
 def plan(
@@ -108,10 +107,10 @@ def plan(
     left."""
     if work not in WORK:
         raise ValueError(f"work: unknown {work!r}; expected one of {', '.join(WORK)}")
-    _names("experiments", experiment_names, EXPERIMENTS)
-    _names("settings", setting_names, SETTINGS)
+    _check_names("experiments", experiment_names, EXPERIMENTS)
+    _check_names("settings", setting_names, SETTINGS)
     variants = [v for e in EXPERIMENTS.values() for v in e.variants]
-    _names("agents", agent_names, list(dict.fromkeys(agents.AGENT_NAMES + tuple(variants))))
+    _check_names("agents", agent_names, list(dict.fromkeys(agents.AGENT_NAMES + tuple(variants))))
     if runs is not None and runs < 1 or steps is not None and steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
     wanted = {
@@ -139,7 +138,10 @@ def plan(
             check_agents(names, experiment)
             jobs.append(Job(experiment, names, runs or preset.runs, steps or preset.steps))
     if not jobs:
-        raise ValueError(f"study: no experiment of {work!r} has any of the agents asked for")
+        raise ValueError(
+            f"study: nothing to run: no experiment of {work!r} matches the experiments, "
+            "settings and agents asked for"
+        )
     return jobs
 
 

@@ -97,7 +97,8 @@ def test_restrictions_leave_out_what_has_no_agent_and_check_names():
         ({"setting_names": ("epsilon-9",)}, "settings: unknown epsilon-9"),
         ({"agent_names": ("Nobody",)}, "agents: unknown Nobody"),
         ({"runs": 0}, "runs, steps"),
-        ({"agent_names": ("PSRL",)}, "no experiment of 'paper' has any of the agents"),
+        ({"agent_names": ("PSRL",)}, "nothing to run: no experiment of 'paper' matches"),
+        ({"work": "beyond", "experiment_names": ("loop",)}, "nothing to run"),
     ]:
         with pytest.raises(ValueError, match=message):
             study.plan(**kwargs)
