@@ -184,6 +184,11 @@ def resolved_settings(experiment: Experiment, name: str) -> dict:
     )
 
 
+def none_enabled(experiment: Experiment, name: str) -> bool:
+    """Whether the experiment's agent `name` has the ⊥ option (and so a ⊥ map)."""
+    return bool(resolved_settings(experiment, name).get("none_of_the_above"))
+
+
 def available_bytes() -> tuple[int, int]:
     """Free memory `(device, host)` in bytes: the first device's limit less what is in use
     (the host's available memory on a CPU), and the host's `MemAvailable`."""
@@ -450,9 +455,7 @@ def reproduce(
             )
 
         expected = {name: part_attrs(experiment, name, config, seed) for name in agent_names}
-        none_agents = [
-            n for n in agent_names if resolved_settings(experiment, n).get("none_of_the_above")
-        ]
+        none_agents = [n for n in agent_names if none_enabled(experiment, n)]
         kept = _load_parts(parts, expected, selected, resume)
         for name in set(kept) & set(none_agents):
             if not (parts / f"{name}{NONE_MAP_SUFFIX}").is_file():

@@ -41,9 +41,9 @@ from ppl_imitation.reproduce import (
     check_part,
     experiment_config,
     experiment_id,
+    none_enabled,
     none_weight_map,
     part_attrs,
-    resolved_settings,
     run_agent,
     save_arrays,
 )
@@ -254,7 +254,7 @@ def _cost(task: Task) -> int:
 
 
 def _none_agent(task: Task) -> bool:
-    return bool(resolved_settings(task.job.experiment, task.agent).get("none_of_the_above"))
+    return none_enabled(task.job.experiment, task.agent)
 
 
 def _none_path(part: Path) -> Path:
@@ -331,6 +331,8 @@ def compute(
     """Run `todo` on the cluster and save each part as it arrives; one bar for them all (a
     line per task when stdout is not a terminal); on a stop request (Ctrl-C), cancel the
     rest and raise `Interrupted` saying what was kept."""
+    from dask.distributed import KilledWorker
+
     kept = len(study.tasks) - len(todo)
 
     def keeping(kept: int) -> None:  # what Ctrl-C says, kept current
@@ -362,7 +364,15 @@ def compute(
                     pending -= done
                     for future in done:
                         task = futures[future]
-                        study.save(task, *future.result())
+                        try:
+                            outcome = future.result()
+                        except KilledWorker:
+                            raise ValueError(
+                                f"task {task.part}: its worker died each time it ran it (out "
+                                "of memory?); give the workers more memory or the tasks fewer "
+                                "runs (--runs-per-task)"
+                            ) from None
+                        study.save(task, *outcome)
                         bar.update()
                         kept += 1
                         keeping(kept)
