@@ -14,7 +14,6 @@ import argparse
 import contextlib
 import json
 import os
-import signal
 import sys
 import threading
 from pathlib import Path
@@ -29,19 +28,6 @@ from ppl_imitation.experiments import (
 )
 
 GRACE_S = 1.5  # how long Ctrl-C waits for the worker to stop cleanly before leaving
-
-
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread and handled as Ctrl-C is (exit status 143)."""
-
-
-def _on_sigterm(signum, frame):
-    raise _Terminated
-
-
-def _exit_status(interrupt: KeyboardInterrupt) -> int:
-    """128 + the signal's number, as a shell reports a process ended by it."""
-    return 128 + (signal.SIGTERM if isinstance(interrupt, _Terminated) else signal.SIGINT)
 
 
 def _positive(text: str) -> int:
@@ -551,7 +537,7 @@ def _interruptible(work, progress) -> None:
                     child.kill()
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(_exit_status(interrupt))
+            os._exit(outputs.exit_status(interrupt))
     if "error" in outcome:
         raise outcome["error"]
 
@@ -570,24 +556,22 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")  # figures are drawn in the worker thread, to files only
-    from ppl_imitation import reproduce
+    from ppl_imitation import outputs, reproduce
 
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        enable_compile_cache()
-        _use_every_core()
-        _interruptible(lambda: _run(args, progress), progress)
+        with outputs.sigterm_as_interrupt():
+            enable_compile_cache()
+            _use_every_core()
+            _interruptible(lambda: _run(args, progress), progress)
     except KeyboardInterrupt as interrupt:
         message = str(interrupt) or progress.on_interrupt
         print(f"\nppl-imitation: {message}", file=sys.stderr)
-        return _exit_status(interrupt)
+        return outputs.exit_status(interrupt)
     except (ValueError, OSError) as error:
         message = " ".join(str(error).split()) or type(error).__name__
         print(f"ppl-imitation: error: {message}", file=sys.stderr)
         return 2
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

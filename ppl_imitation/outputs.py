@@ -4,6 +4,7 @@
 one command, so that a second command writing there refuses at once; `write_files` writes
 files to temporary files beside their targets and renames them into place together, so a
 folder holds one complete set of outputs or the previous one (docs/protocol.md).
+`sigterm_as_interrupt` makes SIGTERM stop a command as Ctrl-C does (`exit_status`).
 `output_writers` are the writers of a dataset's outputs (`results.nc`, `curves.png`,
 `summary.txt`, `summary.csv`).
 """
@@ -11,6 +12,7 @@ folder holds one complete set of outputs or the previous one (docs/protocol.md).
 import contextlib
 import json
 import os
+import signal
 import socket
 import tempfile
 import threading
@@ -30,6 +32,30 @@ os.umask(_UMASK)
 FILE_MODE = 0o666 & ~_UMASK  # what open() would give (mkstemp's files are 0o600)
 LOCK_NAME = ".ppl-imitation.lock"  # in a folder held by a command: `{"pid": ..., "host": ...}`
 _HELD: set[Path] = set()  # the lock files this process holds (`release_locks`)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what batch schedulers send), raised in the main thread under
+    `sigterm_as_interrupt` and handled as Ctrl-C is (exit status 143)."""
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While the block runs, SIGTERM raises `Terminated` in the main thread."""
+
+    def terminate(signum, frame):
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def exit_status(interrupt: KeyboardInterrupt) -> int:
+    """128 + the signal's number, as a shell reports a process ended by it."""
+    return 128 + (signal.SIGTERM if isinstance(interrupt, Terminated) else signal.SIGINT)
 
 
 class Reporter(Protocol):

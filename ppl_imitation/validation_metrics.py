@@ -611,14 +611,12 @@ def finite(x):
 
 def report_arguments(doc, default_out, quick_help, argv=None):
     """A report's command line, `--out`, `--quick`, `--seed` (`doc`: the report's docstring,
-    whose first line describes it); the `--out` folder is made."""
+    whose first line describes it)."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(default_out))
     parser.add_argument("--quick", action="store_true", help=quick_help)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    return args
+    return parser.parse_args(argv)
 
 
 def save_figure(fig, path, **kwargs):
@@ -633,17 +631,28 @@ def save_figure(fig, path, **kwargs):
     )
 
 
-def run_report(main, argv=None):
-    """Run a report's `main(argv)`; on Ctrl-C, one line saying what was kept and exit 130."""
+def run_report(main, args):
+    """Run a report's `main(args)` (`args` from `report_arguments`) with its `--out` folder
+    made and locked (`outputs.folder_lock`), as a command: a failure a user can cause (an
+    `--out` that cannot be written or that another command holds, ValueError, OSError) is one
+    line and exit 2; Ctrl-C (SIGTERM) is one line saying what was kept and exit 130 (143)."""
+    from ppl_imitation import outputs
+
+    name = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "report"
     try:
-        main(argv)
-    except KeyboardInterrupt:
+        with outputs.sigterm_as_interrupt(), outputs.folder_lock(args.out):
+            main(args)
+    except KeyboardInterrupt as interrupt:
         print(
             "\ninterrupted: no report.json written (an earlier one is kept whole); the figures "
             "written before the interrupt are this run's",
             file=sys.stderr,
         )
-        raise SystemExit(130) from None
+        raise SystemExit(outputs.exit_status(interrupt)) from None
+    except (ValueError, OSError) as error:
+        message = " ".join(str(error).split()) or type(error).__name__
+        print(f"{name}: error: {message}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def write_report(out, report):

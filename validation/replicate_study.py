@@ -189,8 +189,8 @@ def plot_rows(rows, path):
     plt.close(fig)
 
 
-def main(argv=None):
-    args = metrics.report_arguments(__doc__, "results/replicate_study", "the small version", argv)
+def main(args):
+    """The report, from its parsed command line (`metrics.report_arguments`)."""
     sizes = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
     key_jac, key_rows, key_history, key_joint = jax.random.split(jax.random.key(args.seed), 4)
@@ -267,4 +267,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    metrics.run_report(main)
+    metrics.run_report(
+        main, metrics.report_arguments(__doc__, "results/replicate_study", "the small version")
+    )

@@ -674,10 +674,8 @@ def plot_weights(scatters, path):
 # ---------------------------------------------------------------------------------------------
 
 
-def main(argv=None):
-    args = metrics.report_arguments(
-        __doc__, "results/on_history", "the small version (tests)", argv
-    )
+def main(args):
+    """The report, from its parsed command line (`metrics.report_arguments`)."""
     settings = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
     key_runs, key_nuts = jax.random.split(jax.random.key(args.seed))
@@ -763,4 +761,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    metrics.run_report(main)
+    metrics.run_report(
+        main, metrics.report_arguments(__doc__, "results/on_history", "the small version (tests)")
+    )

@@ -586,8 +586,8 @@ def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
 # ---------------------------------------------------------------------------------------------
 
 
-def main(argv=None):
-    args = metrics.report_arguments(__doc__, "results/validation", "the < 1 minute version", argv)
+def main(args):
+    """The report, from its parsed command line (`metrics.report_arguments`)."""
     settings = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
     keys = jax.random.split(jax.random.key(args.seed), 6)
@@ -723,4 +723,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    metrics.run_report(main)
+    metrics.run_report(
+        main, metrics.report_arguments(__doc__, "results/validation", "the < 1 minute version")
+    )
