@@ -26,7 +26,9 @@ def _study(args, size: int, out: str) -> float:
     command += ["--runs", str(args.runs), "--steps", str(args.steps), "--quiet"]
     command += ["--runs-per-task", str(size), "--workers", str(args.workers), "--out", out]
     start = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True)
+    run = subprocess.run(command, capture_output=True, text=True)
+    if run.returncode:
+        raise SystemExit(f"bench_study: the study failed: {run.stderr.strip()[-500:]}")
     return time.perf_counter() - start
 
 
