@@ -2,7 +2,7 @@
 work, split into independent tasks (experiment x agent x runs) that a Dask cluster runs, then
 merged into each experiment's outputs, the findings and the sensitivity table.
 
-The cluster is an embedded `LocalCluster` (one worker process per core, one JAX process each)
+The cluster is an embedded one (one worker process per core, or per GPU, one JAX process each)
 or a running one (`scheduler=ADDRESS`; docs/study.md shows how to start one by hand or with
 dask-jobqueue). A task runs on a worker and returns its rewards; the command writes them as
 that task's part (`parts/<experiment>/<agent>.runs-A-B.nc`, atomically, recording every option
@@ -16,6 +16,7 @@ elsewhere by the scheduler.
 
 import contextlib
 import functools
+import importlib.util
 import json
 import logging
 import os
@@ -49,6 +50,7 @@ from ppl_imitation.reproduce import (
 )
 
 WORK = ("paper", "settings", "beyond", "all")  # the named sets of work, `plan`'s `work`
+LOOPBACK = "127.0.0.1"  # where an embedded cluster listens
 CONNECT_TIMEOUT_S = 10  # how long to wait for a scheduler, and for its first worker
 RETRIES = 2  # reruns of a task that raised on its worker (a lost worker is rescheduled anyway)
 
@@ -261,13 +263,62 @@ def _none_path(part: Path) -> Path:
     return part.with_name(part.name.removesuffix(".nc") + NONE_MAP_SUFFIX)
 
 
+def local_gpus() -> list[str]:
+    """This machine's NVIDIA GPUs, as `CUDA_VISIBLE_DEVICES` names: those that variable lists
+    when it is set, else one per `/dev/nvidiaN`; none without a CUDA build of jaxlib (the
+    `cuda` extra). Found without starting JAX's GPU backend in this process, which would
+    take the GPUs' memory from the workers."""
+    cuda = ("jax-cuda12-plugin", "jax-cuda13-plugin")
+    if not any(importlib.util.find_spec(name.replace("-", "_")) for name in cuda):
+        return []
+    visible = os.environ.get("CUDA_VISIBLE_DEVICES")
+    if visible is not None:  # "" or "-1": none
+        names = [name.strip() for name in visible.split(",")]
+        return [name for name in names if name and not name.startswith("-")]
+    devices = [path.name.removeprefix("nvidia") for path in Path("/dev").glob("nvidia*")]
+    return sorted((name for name in devices if name.isdigit()), key=int)
+
+
+def worker_specs(workers: int | None, gpus: list[str]) -> dict[int, dict]:
+    """The embedded cluster's workers (`SpecCluster`'s `workers`), one thread each: on a
+    machine with `gpus`, one per GPU (`workers`: that many, worker `i` on GPU `i mod G`),
+    each seeing its GPU alone; without, `workers` (default one per core) on the CPU. Workers
+    that share a GPU do not preallocate its memory."""
+    from dask.distributed import Nanny
+
+    count = workers or len(gpus) or os.cpu_count() or 1
+    shared = bool(gpus) and count > len(gpus)
+    specs = {}
+    for i in range(count):
+        env = (
+            {"JAX_PLATFORMS": "cpu"} if not gpus else {"CUDA_VISIBLE_DEVICES": gpus[i % len(gpus)]}
+        )
+        if shared:
+            env["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+        options = {"nthreads": 1, "env": env, "host": LOOPBACK, "silence_logs": logging.ERROR}
+        specs[i] = {"cls": Nanny, "options": options}
+    return specs
+
+
+def local_cluster(workers: int | None, gpus: list[str]):
+    """The embedded cluster (a `SpecCluster` on the loopback interface) of
+    `worker_specs(workers, gpus)`, its dashboard on a free port."""
+    from dask.distributed import Scheduler, SpecCluster
+
+    return SpecCluster(
+        workers=worker_specs(workers, gpus),
+        scheduler={"cls": Scheduler, "options": {"host": LOOPBACK, "dashboard_address": ":0"}},
+        silence_logs=logging.ERROR,
+    )
+
+
 @contextlib.contextmanager
 def connect(scheduler: str | None, workers: int | None, progress: Progress) -> Iterator:
-    """A Dask client: of the cluster at `scheduler`, or of an embedded `LocalCluster` of
-    `workers` processes (default one per core), closed at the end. Every worker is checked to
+    """A Dask client: of the cluster at `scheduler`, or of an embedded cluster of
+    `local_cluster(workers, local_gpus())`, closed at the end. Every worker is checked to
     run this package at the same commit and versions. ValueError (one line) for an address
     that cannot be reached, a cluster with no worker, or a worker that differs."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
     with contextlib.ExitStack() as stack:
@@ -278,15 +329,7 @@ def connect(scheduler: str | None, workers: int | None, progress: Progress) -> I
                 reason = " ".join(str(error).split()) or type(error).__name__
                 raise ValueError(f"scheduler: cannot reach {scheduler!r} ({reason})") from None
         else:
-            cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=":0",
-                    silence_logs=logging.ERROR,
-                )
-            )
+            cluster = stack.enter_context(local_cluster(workers, local_gpus()))
             client = stack.enter_context(Client(cluster))
         try:
             client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)

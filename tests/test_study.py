@@ -248,6 +248,47 @@ def test_ctrl_c_stops_within_2_s_keeps_the_parts_and_a_rerun_resumes(tmp_path, s
     _same_as_serial(tmp_path, serial)
 
 
+def test_sigterm_stops_a_study_with_one_line_and_exit_143(tmp_path):
+    # What a batch scheduler sends: handled as Ctrl-C is, with its own status.
+    process = _start([*SMALL, "--runs-per-task", "1", "--workers", "1"], tmp_path)
+    try:
+        _wait_for_a_task(process)
+        workers = _workers(process)
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=30)
+    finally:
+        process.kill()
+    assert process.returncode == 143, err
+    err = err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ppl-imitation: interrupted; kept the parts of")
+    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)
+
+
+def test_on_a_gpu_machine_each_worker_sees_its_own_gpu():
+    # No GPU here: the specs for two named GPUs, then real worker processes started from
+    # them, each asked what it sees.
+    from dask.distributed import Client
+
+    one_each = study.worker_specs(None, ["3", "5"])
+    envs = [spec["options"]["env"] for spec in one_each.values()]
+    assert all(spec["options"]["host"] == "127.0.0.1" for spec in one_each.values())
+    assert envs == [{"CUDA_VISIBLE_DEVICES": "3"}, {"CUDA_VISIBLE_DEVICES": "5"}]
+    assert all(spec["options"]["nthreads"] == 1 for spec in one_each.values())
+    shared = [spec["options"]["env"] for spec in study.worker_specs(3, ["3", "5"]).values()]
+    assert [env["CUDA_VISIBLE_DEVICES"] for env in shared] == ["3", "5", "3"]
+    assert all(env["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false" for env in shared)
+    cpu = study.worker_specs(2, [])
+    assert [spec["options"]["env"] for spec in cpu.values()] == [{"JAX_PLATFORMS": "cpu"}] * 2
+    with study.local_cluster(None, ["3", "5"]) as cluster, Client(cluster) as client:
+        seen = client.run(os.getenv, "CUDA_VISIBLE_DEVICES")
+    assert sorted(seen.values()) == ["3", "5"]
+
+
+def test_without_a_cuda_jaxlib_no_gpu_is_used(monkeypatch):
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "0,1")
+    assert study.local_gpus() == []  # this machine's jaxlib is the CPU build
+
+
 @pytest.mark.parametrize(
     "address, message",
     [
