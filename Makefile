@@ -38,8 +38,11 @@ main: $(STAMP)
 validate: $(STAMP)
 	$(BIN)/python -m validation.validate_posterior
 
+# The speed figures: FlagWorld's agents one by one (bench_agents), then the paper's six
+# experiments in one command from an empty compile cache (bench_paper; most of an hour here).
 benchmark: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_agents
+	$(BIN)/python -m benchmarks.bench_paper
 
 # The README's result tables and docs/figures/NAME_summary.txt, from the shipped results
 # (docs/results/NAME.nc, written by `ppl-imitation study`).

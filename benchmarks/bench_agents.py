@@ -1,7 +1,8 @@
 """Benchmark: every agent of an experiment, as `ppl-imitation reproduce` builds and runs it.
 
 Prints, per agent: the first call (compile included, empty compile cache), the compile time
-(first call minus a second, run-only call), run-steps/s, how many cores were busy (CPU time
+(first call minus a second, run-only call), run-steps/s, the CPU time per run-step of the
+run-only call (what one core spends on one run's step), how many cores were busy (CPU time
 over wall time of the first call), the devices the runs were sharded over and the peak
 resident memory. Each agent runs in a fresh process, so that its compile cache and peak
 memory are its own.
@@ -106,15 +107,17 @@ def _table(args) -> None:
     )
     print(
         f"{'agent':<8}{'first call s':>13}{'compile s':>10}{'run s':>8}{'run-steps/s':>13}"
-        f"{'cores busy':>11}{'peak MiB':>10}"
+        f"{'core µs/run-step':>17}{'cores busy':>11}{'peak MiB':>10}"
     )
     total = 0.0
     for name in names:
         row = _child(args, name, {})
         total += row["first_call_s"]
+        core_us = 1e6 * row["run_cores_busy"] / row["steps_per_s"]  # CPU time per run-step
         print(
             f"{name:<8}{row['first_call_s']:>13.1f}{row['compile_s']:>10.1f}{row['run_s']:>8.1f}"
-            f"{row['steps_per_s']:>13,.0f}{row['cores_busy']:>11.2f}{row['peak_mib']:>10.0f}"
+            f"{row['steps_per_s']:>13,.0f}{core_us:>17.1f}{row['cores_busy']:>11.2f}"
+            f"{row['peak_mib']:>10.0f}"
         )
     print(f"all agents, compile included (first calls): {total:.1f} s")
 

@@ -41,6 +41,7 @@ __all__ = [
     "finite",
     "frequency_indicators",
     "mcse_errors",
+    "summand_ess",
     "measured_tail",
     "miss_chance",
     "nuts_record",
@@ -63,7 +64,7 @@ __all__ = [
 # ---------------------------------------------------------------------------------------------
 
 
-def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None):
+def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None, ess=None):
     """Signed errors in MCSE units per entry: `t = (estimate - expected) / MCSE`,
     `MCSE = sd / sqrt(ESS)`, normalised for the estimate's skewness when it is known.
 
@@ -90,24 +91,20 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None):
         entry), so the errors' tails are too heavy.
       skewness: `[...]` the exact skewness of the summand (`ExactMoments`), or None (no
         normalisation).
+      ess: `[...]` `summand_ess(draws, statistic)`, for a caller that measures one set of
+        draws with several yardsticks (the ESS is most of the cost); None: computed here.
 
     Returns:
       `[...]` signed errors in MCSE units (positive: the draws' estimate is too large).
     """
     draws = np.asarray(draws, np.float64)
     expected = np.asarray(expected, np.float64)
-    if statistic == "mean":
-        summand = draws
-    elif statistic == "var":
-        summand = (draws - draws.mean((0, 1))) ** 2
-    elif statistic == "freq":
-        summand, sd = draws, np.sqrt(expected * (1 - expected))
-    else:
-        raise ValueError(f"statistic: expected 'mean', 'var' or 'freq', got {statistic!r}")
-    if sd is None:
+    summand = _summand(draws, statistic)
+    if statistic == "freq":
+        sd = np.sqrt(expected * (1 - expected))
+    elif sd is None:
         sd = summand.reshape((-1,) + summand.shape[2:]).std(0, ddof=1)
-    ess = np.asarray(az.ess(summand, method="mean"))
-    ess = np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
+    ess = summand_ess(draws, statistic) if ess is None else np.asarray(ess)
     error = summand.mean((0, 1)) - expected
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
@@ -117,6 +114,24 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None):
         g = np.where(np.abs(g) < 1e-12, 1e-12, g)  # g -> 0: z -> t
         root = np.sqrt(np.maximum(1 + (2 * g / 3) * (t + g / 6), 0.0))
         return np.where(error == 0, 0.0, (3 / g) * (root - 1))
+
+
+def summand_ess(draws, statistic="mean"):
+    """The ESS (`arviz.ess`, "mean") of `mcse_errors`' summands of `draws [chains, samples,
+    ...]` per entry; the number of draws where it is undefined (constant draws)."""
+    draws = np.asarray(draws, np.float64)
+    ess = np.asarray(az.ess(_summand(draws, statistic), method="mean"))
+    return np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
+
+
+def _summand(draws, statistic):
+    """What `mcse_errors` averages: the draws (`"mean"`, `"freq"`) or their squared
+    deviations from their mean (`"var"`)."""
+    if statistic in ("mean", "freq"):
+        return draws
+    if statistic == "var":
+        return (draws - draws.mean((0, 1))) ** 2
+    raise ValueError(f"statistic: expected 'mean', 'var' or 'freq', got {statistic!r}")
 
 
 class ExactMoments(NamedTuple):

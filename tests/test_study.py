@@ -206,6 +206,16 @@ def _wait_for_a_task(process):
     pytest.fail(process.stderr.read())
 
 
+def _paused_after_a_task(process):
+    """The study's workers, stopped (SIGSTOP) once its first task has finished: no other
+    task can finish, so a signal sent now lands mid-study however slow this test is."""
+    _wait_for_a_task(process)
+    workers = _workers(process)
+    for worker in workers:
+        worker.suspend()
+    return workers
+
+
 def test_a_worker_killed_mid_study_has_its_task_rerun_and_the_results_are_the_same(
     tmp_path, serial
 ):
@@ -226,8 +236,7 @@ def test_a_worker_killed_mid_study_has_its_task_rerun_and_the_results_are_the_sa
 def test_ctrl_c_stops_within_2_s_keeps_the_parts_and_a_rerun_resumes(tmp_path, serial):
     process = _start([*SMALL, "--runs-per-task", "1", "--workers", "1"], tmp_path)
     try:
-        _wait_for_a_task(process)
-        workers = _workers(process)
+        workers = _paused_after_a_task(process)
         process.send_signal(signal.SIGINT)
         start = time.monotonic()
         out, err = process.communicate(timeout=30)
@@ -252,8 +261,7 @@ def test_sigterm_stops_a_study_with_one_line_and_exit_143(tmp_path):
     # What a batch scheduler sends: handled as Ctrl-C is, with its own status.
     process = _start([*SMALL, "--runs-per-task", "1", "--workers", "1"], tmp_path)
     try:
-        _wait_for_a_task(process)
-        workers = _workers(process)
+        workers = _paused_after_a_task(process)
         process.send_signal(signal.SIGTERM)
         out, err = process.communicate(timeout=30)
     finally:

@@ -6,6 +6,7 @@ import sys
 import time
 from pathlib import Path
 
+import arviz as az
 import numpy as np
 import pytest
 import scipy.stats
@@ -27,6 +28,13 @@ def test_mcse_errors_on_independent_draws():
     assert np.abs(metrics.mcse_errors(indicators, np.full(200, 0.5), "freq")).max() < MAX_MCSE
     assert metrics.mcse_errors(draws, np.full(200, 0.5), "mean").max() < -10  # too small: < 0
     assert metrics.mcse_errors(draws, np.full(200, 0.5), "var").min() > 10  # too large: > 0
+    # The ESS a caller passes is the one computed here: ArviZ's of the squared deviations.
+    ess = metrics.summand_ess(draws, "var")
+    np.testing.assert_array_equal(ess, az.ess((draws - draws.mean((0, 1))) ** 2, method="mean"))
+    np.testing.assert_array_equal(
+        metrics.mcse_errors(draws, np.ones(200), "var", ess=ess),
+        metrics.mcse_errors(draws, np.ones(200), "var"),
+    )
 
 
 def test_variance_errors_have_normal_tails_with_the_exact_moments():
@@ -45,8 +53,10 @@ def test_variance_errors_have_normal_tails_with_the_exact_moments():
     for _ in range(10):
         draws = rng.beta(1.0, 8.0, size=(2, 2000, 2000))
         expected = np.full(2000, var)
-        z["sample"].append(metrics.mcse_errors(draws, expected, "var"))
-        z["exact"].append(metrics.mcse_errors(draws, expected, "var", sd=sd, skewness=skewness))
+        ess = metrics.summand_ess(draws, "var")  # one ESS for both yardsticks
+        z["sample"].append(metrics.mcse_errors(draws, expected, "var", ess=ess))
+        exact = metrics.mcse_errors(draws, expected, "var", sd=sd, skewness=skewness, ess=ess)
+        z["exact"].append(exact)
     z = {k: np.concatenate(v) for k, v in z.items()}
     p = scipy.stats.norm.cdf(-3.0)
     tolerance = 4 * np.sqrt(p * (1 - p) / z["exact"].size)

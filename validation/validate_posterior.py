@@ -412,8 +412,9 @@ def yardstick_errors(key, problem, num_replicates, num_chains, num_samples):
     for key_r in jax.random.split(key, num_replicates):
         D = posterior.sample_dynamics(key_r, *args, weights, num_samples=num_chains * num_samples)
         D = np.asarray(D, np.float64).reshape((num_chains, num_samples) + D.shape[1:])
+        ess = {q: metrics.summand_ess(D, q) for q in ("mean", "var")}  # once per quantity
         for q, y in out:
-            errors = metrics.mcse_errors(D, exact[q], q, **scales[y](q))
+            errors = metrics.mcse_errors(D, exact[q], q, ess=ess[q], **scales[y](q))
             out[q, y].append(errors[exact["varying"]])
     return {k: np.concatenate(v) for k, v in out.items()}
 
