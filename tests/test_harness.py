@@ -219,7 +219,8 @@ print("equal", sharded.sum())
 def test_runs_sharded_over_two_host_devices_equal_the_unsharded_runs():
     # Each run is computed whole on one device (runs are independent), so XLA gives the same
     # bits; two host devices need the flag before JAX starts, hence a subprocess.
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    env = dict(os.environ, XLA_FLAGS=flags.strip())
     done = subprocess.run(
         [sys.executable, "-c", SHARDED], env=env, capture_output=True, text=True, timeout=600
     )

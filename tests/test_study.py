@@ -2,6 +2,7 @@
 separate processes (an embedded LocalCluster, and a `dask scheduler` with `dask worker`s
 started here), each checked bit for bit against a serial `reproduce` of the same agents."""
 
+import contextlib
 import json
 import os
 import signal
@@ -206,6 +207,18 @@ def _wait_for_a_task(process):
     pytest.fail(process.stderr.read())
 
 
+def _gone(workers):
+    """The workers end within 5 s of the command (it kills them as it exits; a killed process
+    with much memory takes a moment to go)."""
+    _, alive = psutil.wait_procs(workers, timeout=5)
+    running = []
+    for worker in alive:
+        with contextlib.suppress(psutil.NoSuchProcess):  # gone since
+            if worker.status() != psutil.STATUS_ZOMBIE:
+                running.append(worker)
+    assert not running, running
+
+
 def _paused_after_a_task(process):
     """The study's workers, stopped (SIGSTOP) once its first task has finished: no other
     task can finish, so a signal sent now lands mid-study however slow this test is."""
@@ -246,7 +259,7 @@ def test_ctrl_c_stops_within_2_s_keeps_the_parts_and_a_rerun_resumes(tmp_path, s
     assert process.returncode == 130 and took < 2, (took, err)
     err = err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("ppl-imitation: interrupted; kept the parts of")
-    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)
+    _gone(workers)
     kept = len(list((tmp_path / "parts" / "loop").glob("*.nc")))
     assert 1 <= kept < 2 * TASKS and f"of {kept} of {2 * TASKS} tasks" in err[0]
     again = _cli("study", *SMALL, "--runs-per-task", "1", "--workers", "1", "--out", str(tmp_path))
@@ -269,7 +282,7 @@ def test_sigterm_stops_a_study_with_one_line_and_exit_143(tmp_path):
     assert process.returncode == 143, err
     err = err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("ppl-imitation: interrupted; kept the parts of")
-    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)
+    _gone(workers)
 
 
 def test_on_a_gpu_machine_each_worker_sees_its_own_gpu():

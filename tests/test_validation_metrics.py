@@ -238,10 +238,15 @@ def test_a_report_stopped_by_a_signal_says_what_was_kept_and_exits_128_plus_it(t
     process = subprocess.Popen(
         command, cwd=Path(__file__).parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE
     )
-    assert process.stdout.readline().startswith(b"1. ")  # its first step has begun
-    time.sleep(1)
-    process.send_signal(signum)
-    _, stderr = process.communicate(timeout=30)
+    try:
+        assert process.stdout.readline().startswith(b"1. ")  # its first step has begun
+        time.sleep(1)
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:  # a failure above: leave no process and no open pipe
+            process.kill()
+            process.communicate()
     assert process.returncode == 128 + signum, stderr.decode()[-2000:]
     lines = stderr.decode().strip().splitlines()
     assert lines[-1].startswith("interrupted: no report.json written"), lines[-5:]
