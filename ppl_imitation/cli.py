@@ -569,7 +569,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nppl-imitation: {message}", file=sys.stderr)
         return outputs.exit_status(interrupt)
     except (ValueError, OSError) as error:
-        message = " ".join(str(error).split()) or type(error).__name__
+        message = outputs.one_line(error)
         print(f"ppl-imitation: error: {message}", file=sys.stderr)
         return 2
     return 0

@@ -58,6 +58,12 @@ def exit_status(interrupt: KeyboardInterrupt) -> int:
     return 128 + (signal.SIGTERM if isinstance(interrupt, Terminated) else signal.SIGINT)
 
 
+def one_line(error: BaseException) -> str:
+    """An error's message on one line (its type's name when it has none): what a command
+    prints for a failure a user caused."""
+    return " ".join(str(error).split()) or type(error).__name__
+
+
 class Reporter(Protocol):
     """What writing outputs reports to (`reproduce.Progress` is one): `line` shows a line,
     `check` raises KeyboardInterrupt when a stop was requested."""

@@ -31,7 +31,7 @@ import xarray as xr
 
 from ppl_imitation import agents, domains, experiments, findings, results
 from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS, SETTINGS, Experiment
-from ppl_imitation.outputs import folder_lock, output_writers, prepare_folder, write_files
+from ppl_imitation.outputs import folder_lock, one_line, output_writers, prepare_folder, write_files
 from ppl_imitation.reproduce import (
     NONE_MAP_RECORD,
     NONE_MAP_SUFFIX,
@@ -51,6 +51,7 @@ from ppl_imitation.reproduce import (
 
 WORK = ("paper", "settings", "beyond", "all")  # the named sets of work, `plan`'s `work`
 LOOPBACK = "127.0.0.1"  # where an embedded cluster listens
+CUDA_PLUGINS = ("jax_cuda12_plugin", "jax_cuda13_plugin")  # a CUDA build of jaxlib
 CONNECT_TIMEOUT_S = 10  # how long to wait for a scheduler, and for its first worker
 RETRIES = 2  # reruns of a task that raised on its worker (a lost worker is rescheduled anyway)
 
@@ -268,8 +269,7 @@ def local_gpus() -> list[str]:
     when it is set, else one per `/dev/nvidiaN`; none without a CUDA build of jaxlib (the
     `cuda` extra). Found without starting JAX's GPU backend in this process, which would
     take the GPUs' memory from the workers."""
-    cuda = ("jax-cuda12-plugin", "jax-cuda13-plugin")
-    if not any(importlib.util.find_spec(name.replace("-", "_")) for name in cuda):
+    if not any(importlib.util.find_spec(plugin) for plugin in CUDA_PLUGINS):
         return []
     visible = os.environ.get("CUDA_VISIBLE_DEVICES")
     if visible is not None:  # "" or "-1": none
@@ -326,7 +326,7 @@ def connect(scheduler: str | None, workers: int | None, progress: Progress) -> I
             try:
                 client = stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT_S))
             except (OSError, TimeoutError, ValueError, TypeError) as error:
-                reason = " ".join(str(error).split()) or type(error).__name__
+                reason = one_line(error)
                 raise ValueError(f"scheduler: cannot reach {scheduler!r} ({reason})") from None
         else:
             cluster = stack.enter_context(local_cluster(workers, local_gpus()))
@@ -342,7 +342,7 @@ def connect(scheduler: str | None, workers: int | None, progress: Progress) -> I
         try:
             theirs = client.run(identity)
         except Exception as error:  # noqa: BLE001 (what a worker without the package raises)
-            reason = " ".join(str(error).split()) or type(error).__name__
+            reason = one_line(error)
             raise ValueError(
                 f"scheduler: a worker cannot run ppl_imitation ({reason}); install this "
                 "package (the same commit) where the workers run"

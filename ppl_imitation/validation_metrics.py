@@ -104,7 +104,7 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None, es
         sd = np.sqrt(expected * (1 - expected))
     elif sd is None:
         sd = summand.reshape((-1,) + summand.shape[2:]).std(0, ddof=1)
-    ess = summand_ess(draws, statistic) if ess is None else np.asarray(ess)
+    ess = _ess(summand) if ess is None else np.asarray(ess)
     error = summand.mean((0, 1)) - expected
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(error == 0, 0.0, error * np.sqrt(ess) / np.asarray(sd, np.float64))
@@ -119,9 +119,12 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None, es
 def summand_ess(draws, statistic="mean"):
     """The ESS (`arviz.ess`, "mean") of `mcse_errors`' summands of `draws [chains, samples,
     ...]` per entry; the number of draws where it is undefined (constant draws)."""
-    draws = np.asarray(draws, np.float64)
-    ess = np.asarray(az.ess(_summand(draws, statistic), method="mean"))
-    return np.where(np.isfinite(ess), ess, draws.shape[0] * draws.shape[1])
+    return _ess(_summand(np.asarray(draws, np.float64), statistic))
+
+
+def _ess(summand):
+    ess = np.asarray(az.ess(summand, method="mean"))
+    return np.where(np.isfinite(ess), ess, summand.shape[0] * summand.shape[1])
 
 
 def _summand(draws, statistic):
@@ -665,7 +668,7 @@ def run_report(main, args):
         )
         raise SystemExit(outputs.exit_status(interrupt)) from None
     except (ValueError, OSError) as error:
-        message = " ".join(str(error).split()) or type(error).__name__
+        message = outputs.one_line(error)
         print(f"{name}: error: {message}", file=sys.stderr)
         raise SystemExit(2) from None
 
