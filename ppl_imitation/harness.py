@@ -99,7 +99,8 @@ def make_world(learner: Domain, mentor: Domain | Sequence[Domain] | None) -> Wor
             Mentors(
                 agent=make_agent("Oracle", m),
                 environment=make_params(m),
-                knowledge=make_knowledge(m),
+                # The Oracle draws no MDP; the mentors' supports may differ (no stacking).
+                knowledge=make_knowledge(m)._replace(support=None),
             )
             for m in mentor_domains
         ]

@@ -56,6 +56,7 @@ __all__ = [
     "sample_dynamics",
     "sample_log_dirichlet",
     "state_prior",
+    "supported_entries",
 ]
 
 METHODS = ("exact", "sampled")
@@ -260,7 +261,7 @@ def posterior_moments(prior, observer_counts, mentor_counts, weights):
 
 
 def sample_dynamics(
-    key, prior, observer_counts, mentor_counts, weights, *, num_samples, coupled=True
+    key, prior, observer_counts, mentor_counts, weights, *, num_samples, coupled=True, support=None
 ):
     """Transition rows drawn from the imitation posterior (docs/model.md §1.2).
 
@@ -278,6 +279,10 @@ def sample_dynamics(
       weights: ``[..., A']``, or ``[..., A', ..., A']`` for ``J`` mentors.
       num_samples: number of draws.
       coupled: one assignment per state (exact joint) or per row (factored).
+      support: ``None``, or ``supported_entries(prior)``: then the Gammas are drawn at those
+        entries alone, one sample at a time (the same distribution, another random stream;
+        for sparse priors such as whole MDPs, where it saves the draws on unsupported slots
+        and the memory of all samples' intermediates at once).
 
     Returns:
       ``[num_samples, ..., A, T]`` rows, exactly 0 on unsupported slots.
@@ -285,14 +290,50 @@ def sample_dynamics(
     problem, weights = _inputs(
         prior, observer_counts, mentor_counts, weights=weights, num_samples=num_samples
     )
+    if support is not None:
+        support = _checked_support(support, problem.prior)
     return _sample_dynamics(
         key,
         problem.alpha,
         problem.mentor_counts,
         weights,
+        support,
         num_samples=num_samples,
         coupled=coupled,
     )
+
+
+# `supported_entries` pads to a multiple of this fraction of the entries, so that priors of one
+# shape whose supports differ by a few entries (FlagWorld and its moved goal) give arrays of
+# one shape: one compiled program.
+SUPPORT_BUCKETS = 16
+
+
+def supported_entries(prior):
+    """The flat indices ``int32 [E]`` of the supported entries (``prior > 0``) of ``prior
+    [..., A, T]`` in C order, padded with ``prior.size`` (no entry) up to a multiple of
+    ``ceil(prior.size / SUPPORT_BUCKETS)``: ``sample_dynamics``'s ``support`` (NumPy, once
+    per prior)."""
+    prior = np.asarray(prior)
+    index = np.flatnonzero(prior > 0)
+    bucket = -(-prior.size // SUPPORT_BUCKETS)
+    padded = np.full(-(-index.size // bucket) * bucket, prior.size, np.int32)
+    padded[: index.size] = index
+    return padded
+
+
+def _checked_support(support, prior):
+    support = jnp.asarray(support)
+    if support.ndim != 1 or not jnp.issubdtype(support.dtype, jnp.integer):
+        raise ValueError(
+            f"support: expected a 1-D integer array, got {support.dtype}{support.shape}"
+        )
+    if not isinstance(prior, jax.core.Tracer) and not isinstance(support, jax.core.Tracer):
+        if not np.array_equal(np.asarray(support), supported_entries(prior)):
+            raise ValueError(
+                "support: expected supported_entries(prior), the entries where prior > 0"
+            )
+    return support
 
 
 @partial(jax.jit, static_argnames=("method", "num_samples"))
@@ -354,7 +395,7 @@ def _posterior_moments(alpha, mentor_counts, weights):
 
 
 @partial(jax.jit, static_argnames=("num_samples", "coupled"))
-def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled):
+def _sample_dynamics(key, alpha, mentor_counts, weights, support, *, num_samples, coupled):
     key_assign, key_rows = jax.random.split(key)
     batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
     table = jnp.asarray(_assignments(_num_choices(weights, mentor_counts), mentor_counts.shape[0]))
@@ -365,7 +406,17 @@ def _sample_dynamics(key, alpha, mentor_counts, weights, *, num_samples, coupled
     carries = table[assignment] == jnp.arange(num_actions)[:, None]  # [N, ..., A, J]
     loads = carries.astype(alpha.dtype) @ jnp.moveaxis(mentor_counts, 0, -2)
     concentration = jnp.where(alpha > 0, alpha + loads, 0)
-    return jnp.exp(sample_log_dirichlet(key_rows, concentration))
+    if support is None:
+        return jnp.exp(sample_log_dirichlet(key_rows, concentration))
+
+    def one_sample(key, concentration):  # [..., A, T] -> [..., A, T], Gammas at `support`
+        flat = concentration.reshape(-1)  # the padding of `support` reads 1, and is dropped
+        drawn = _log_gamma(key, flat.at[support].get(mode="fill", fill_value=1))
+        log_g = jnp.full_like(flat, -jnp.inf).at[support].set(drawn, mode="drop")
+        return jnp.exp(jax.nn.log_softmax(log_g.reshape(concentration.shape), -1))
+
+    keys = jax.random.split(key_rows, num_samples)
+    return jax.lax.map(lambda pair: one_sample(*pair), (keys, concentration))
 
 
 def _num_choices(weights, mentor_counts):
@@ -418,15 +469,80 @@ def _log_multinomial(counts):
     return gammaln(jnp.sum(counts, -1) + 1) - jnp.sum(gammaln(counts + 1), -1)
 
 
+# Rows wider than this draw Eq. 5's θ only at the slots the mentor reached, this many slots
+# at a time, plus one Gamma for the rest of the row (`_log_likelihood_sampled`).
+EQ5_CHUNK = 16
+
+
 def _log_likelihood_sampled(key, alpha, mentor_counts, num_samples):
     """Eq. 5 in log space: ``log (1/K) Σ_k Π_t θ_kt^{c_t}``, ``θ_k ~ Dir(alpha)``.
 
     ``alpha [..., A', T]``, ``mentor_counts [..., T]``; returns ``[..., A']``.
+
+    Only the slots ``H`` the mentor reached (``c_t > 0``) enter the product, and by the
+    Dirichlet's aggregation property ``(θ_H, 1 - Σ_H θ_t) ~ Dir(alpha_H, Σ_{t ∉ H} alpha_t)``.
+    So with independent ``G_t ~ Gamma(alpha_t)``, ``t ∈ H``, and ``G_rest ~ Gamma(Σ_{t ∉ H}
+    alpha_t)``, ``Σ_t c_t log θ_t = Σ_H c_t log G_t - N log(Σ_H G_t + G_rest)``, ``N = Σ_t
+    c_t``: the same estimator, drawn with ``|H| + 1`` Gammas per sample and candidate instead
+    of ``T``. Rows of at most ``EQ5_CHUNK`` slots draw every slot; wider rows go through
+    ``H`` in chunks of ``EQ5_CHUNK`` slots (chunk ``i`` with ``fold_in(key, i)``), as many
+    chunks as the largest ``|H|`` of the batch needs.
     """
-    log_theta = sample_log_dirichlet(key, jnp.broadcast_to(alpha, (num_samples,) + alpha.shape))
-    c = mentor_counts[..., None, :]
-    log_terms = jnp.sum(jnp.where(c > 0, c * log_theta, 0), -1)  # [K, ..., A']
-    return logsumexp(log_terms, 0) - jnp.log(num_samples)
+    num_slots = alpha.shape[-1]
+    if num_slots <= EQ5_CHUNK:
+        shape = (num_samples,) + alpha.shape
+        log_theta = sample_log_dirichlet(key, jnp.broadcast_to(alpha, shape))
+        c = mentor_counts[..., None, :]  # [..., 1, T]
+        log_terms = jnp.sum(jnp.where(c > 0, c * log_theta, 0), -1)  # [K, ..., A']
+        return logsumexp(log_terms, 0) - jnp.log(num_samples)
+    hit = mentor_counts > 0
+    num_hits = jnp.sum(hit, -1)  # [...]
+    # The reached slots first, padded to whole chunks.
+    num_chunks = -(-num_slots // EQ5_CHUNK)
+    order = jnp.argsort(~hit, -1, stable=True)
+    order = jnp.pad(order, [(0, 0)] * (order.ndim - 1) + [(0, num_chunks * EQ5_CHUNK - num_slots)])
+    out_shape = (num_samples,) + alpha.shape[:-1]  # [K, ..., A']
+    key_chunks, key_rest = jax.random.split(key)
+
+    def chunk(state):
+        i, weighted, log_total, impossible = state
+        position = i * EQ5_CHUNK + jnp.arange(EQ5_CHUNK)
+        slot = jnp.take_along_axis(
+            order, jnp.broadcast_to(position, order.shape[:-1] + (EQ5_CHUNK,)), -1
+        )
+        in_h = position < num_hits[..., None]  # [..., m]
+        a = jnp.take_along_axis(
+            alpha, jnp.broadcast_to(slot[..., None, :], alpha.shape[:-1] + (EQ5_CHUNK,)), -1
+        )
+        counts = jnp.where(in_h, jnp.take_along_axis(mentor_counts, slot, -1), 0)[..., None, :]
+        drawn = in_h[..., None, :] & (a > 0)  # [..., A', m]
+        shape = (num_samples,) + a.shape
+        log_g = _log_gamma(
+            jax.random.fold_in(key_chunks, i), jnp.broadcast_to(jnp.where(drawn, a, 1), shape)
+        )
+        weighted += jnp.sum(jnp.where(drawn, counts * log_g, 0), -1)
+        log_total = jnp.logaddexp(log_total, logsumexp(jnp.where(drawn, log_g, -jnp.inf), -1))
+        impossible |= jnp.any(in_h[..., None, :] & (a <= 0), -1)
+        return i + 1, weighted, log_total, impossible
+
+    init = (
+        jnp.int32(0),
+        jnp.zeros(out_shape, alpha.dtype),
+        jnp.full(out_shape, -jnp.inf, alpha.dtype),
+        jnp.zeros(alpha.shape[:-1], bool),
+    )
+    last = jnp.max(num_hits, initial=0)
+    _, weighted, log_total, impossible = jax.lax.while_loop(
+        lambda state: state[0] * EQ5_CHUNK < last, chunk, init
+    )
+    alpha_rest = jnp.sum(jnp.where(hit[..., None, :], 0, alpha), -1)  # [..., A']
+    log_rest = _log_gamma(
+        key_rest, jnp.broadcast_to(jnp.where(alpha_rest > 0, alpha_rest, 1), out_shape)
+    )
+    log_total = jnp.logaddexp(log_total, jnp.where(alpha_rest > 0, log_rest, -jnp.inf))
+    log_terms = weighted - jnp.sum(mentor_counts, -1)[..., None] * log_total
+    log_l = logsumexp(log_terms, 0) - jnp.log(num_samples)
+    return jnp.where(impossible, -jnp.inf, log_l)
 
 
 def sample_log_dirichlet(key, concentration):
@@ -459,14 +575,17 @@ def _log_gamma(key, alpha):
     c = jax.lax.rsqrt(9 * d)
 
     def propose(i, alpha, boost, d, c):
-        # The normal proposal, the acceptance uniform and the boost uniform (independent of
-        # the acceptance, so it may come from the same round).
-        u = jax.random.uniform(jax.random.fold_in(key, i), (3,) + alpha.shape, alpha.dtype)
+        # Two uniforms: the normal proposal's and the acceptance's. The boost's uniform is
+        # the accepted one rescaled: given `x`, `u` is accepted when `log u < bound(x) <= 0`,
+        # and then `log u - bound(x)` is the log of a uniform independent of `x`.
+        u = jax.random.uniform(jax.random.fold_in(key, i), (2,) + alpha.shape, alpha.dtype)
         x = ndtri(u[0])
         valid = c * x > -1
         log_v = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
-        accept = valid & (jnp.log(u[1]) < 0.5 * x * x + d * (log_v - jnp.expm1(log_v)))
-        log_boost = jnp.where(boost, jnp.log1p(-u[2]) / alpha, 0)
+        bound = 0.5 * x * x + d * (log_v - jnp.expm1(log_v))
+        log_u = jnp.log1p(-u[1])  # 1 - u[1] is uniform on (0, 1]: never log 0
+        accept = valid & (log_u < bound)
+        log_boost = jnp.where(boost, (log_u - bound) / alpha, 0)
         return accept, jnp.log(d) + log_v + log_boost
 
     done, log_g = propose(0, alpha, boost, d, c)

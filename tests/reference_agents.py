@@ -167,14 +167,15 @@ class ReferencePosterior:
         return self._draw(key, np.s_[s], num_samples)
 
     def sample_all(self, key, num_samples) -> np.ndarray:
-        """MDPs [N, S, A, T] drawn from the posterior."""
-        return self._draw(key, np.s_[:], num_samples)
+        """MDPs [N, S, A, T] drawn from the posterior (Gammas at the supported entries)."""
+        support = posterior.supported_entries(self.domain.prior)
+        return self._draw(key, np.s_[:], num_samples, support=support)
 
-    def _draw(self, key, where, num_samples):
+    def _draw(self, key, where, num_samples, support=None):
         arrays = (self.domain.prior, self.counts, self.mentor_counts, self.weights)
         rows = posterior.sample_dynamics(
             key, *(np.float32(x[where]) for x in arrays), num_samples=num_samples,
-            coupled=self.coupled,
+            coupled=self.coupled, support=support,
         )  # fmt: skip
         return np.asarray(rows, np.float64)
 

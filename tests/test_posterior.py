@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.stats
-from scipy.special import gammaln
+from scipy.special import digamma, gammaln, logsumexp, polygamma
 
 from ppl_imitation import posterior
 
@@ -297,7 +297,7 @@ def assert_moments_within_se(draws, mean, var):
 
 
 @functools.cache
-def monte_carlo_case(case, coupled, num_samples=20_000):
+def monte_carlo_case(case, coupled, num_samples=20_000, packed=False):
     """(prior, observer_counts, mentor_counts [J, S, T], weights, draws), drawn once."""
     if case == "two":
         prior, observer_counts, mentors = two_mentor_problem()
@@ -316,6 +316,7 @@ def monte_carlo_case(case, coupled, num_samples=20_000):
         weights,
         num_samples=num_samples,
         coupled=coupled,
+        support=posterior.supported_entries(prior) if packed else None,
     )
     assert draws.shape == (num_samples,) + prior.shape
     mentors = mentors if case == "two" else mentors[None]
@@ -325,10 +326,16 @@ def monte_carlo_case(case, coupled, num_samples=20_000):
 CASES = ["one", "none", "two"]  # one mentor, one mentor with ⊥, two mentors
 
 
-@pytest.mark.parametrize("coupled", [True, False], ids=["coupled", "factored"])
+@pytest.mark.parametrize(
+    "coupled, packed",
+    [(True, False), (False, False), (True, True)],
+    ids=["coupled", "factored", "packed"],
+)
 @pytest.mark.parametrize("case", CASES)
-def test_sample_dynamics_moments_match_posterior_moments(case, coupled):
-    prior, observer_counts, mentors, weights, draws = monte_carlo_case(case, coupled)
+def test_sample_dynamics_moments_match_posterior_moments(case, coupled, packed):
+    # packed: `support=` draws the Gammas at the supported entries alone, one sample at a
+    # time; another random stream, the same distribution.
+    prior, observer_counts, mentors, weights, draws = monte_carlo_case(case, coupled, packed=packed)
     mentor_counts = mentors if case == "two" else mentors[0]
     mean, var = posterior.posterior_moments(prior, observer_counts, mentor_counts, weights)
     assert_moments_within_se(draws, mean, var)
@@ -347,6 +354,63 @@ def test_sampled_rows_follow_the_dirichlet(a, b):
     )
     p_value = scipy.stats.kstest(np.asarray(draws[:, 0, 0], float), scipy.stats.beta(a, b).cdf)
     assert p_value.pvalue > 1e-3, p_value
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.6, 1.0, 2.5, 40.0])
+def test_gamma_draws_follow_the_gamma_distribution(alpha):
+    # log G for G ~ Gamma(alpha) is scipy's loggamma(alpha): mean digamma(alpha), variance
+    # trigamma(alpha). alpha < 1 goes through the boost, whose uniform is the accepted one.
+    log_g = np.asarray(posterior._log_gamma(jax.random.key(5), jnp.full(20_000, alpha)), float)
+    assert scipy.stats.kstest(log_g, scipy.stats.loggamma(alpha).cdf).pvalue > 1e-3
+    mean, var = digamma(alpha), polygamma(1, alpha)
+    assert abs(log_g.mean() - mean) < 4 * np.sqrt(var / len(log_g))
+    se_var = np.sqrt(max(np.mean((log_g - mean) ** 4) - var**2, 0) / len(log_g))
+    assert abs(log_g.var() - var) < 4 * se_var
+
+
+def test_wide_rows_eq5_estimator_has_the_per_slot_distribution():
+    # Rows wider than EQ5_CHUNK draw θ only at the mentor's slots, in chunks, plus one Gamma
+    # for the rest of the row. Its log L̂ must have the law of the per-slot estimator
+    # (NumPy Dirichlet draws), and L̂ is unbiased for L.
+    num_slots, num_samples, reps = 40, 10, 3000
+    assert num_slots > posterior.EQ5_CHUNK
+    rng = np.random.default_rng(0)
+    alpha = np.zeros((2, 3, num_slots))
+    alpha[:, 0, :30] = 1
+    alpha[:, 1] = rng.integers(1, 5, (2, num_slots))
+    alpha[:, 2, 5:] = 0.5  # slot 0 unsupported: ruled out where the mentor reached it
+    counts = np.zeros((2, num_slots))
+    counts[0, np.r_[0, 3, 7:25]] = rng.integers(1, 4, 20)  # 20 slots: two chunks
+    counts[1, [6, 10, 29]] = [2, 1, 5]  # one chunk, beside a state needing two
+    draw = jax.jit(jax.vmap(lambda key: posterior._log_likelihood_sampled(
+        key, jnp.asarray(alpha, jnp.float32), jnp.asarray(counts, jnp.float32), num_samples
+    )))  # fmt: skip
+    got = np.asarray(draw(jax.random.split(jax.random.key(4), reps)), float)
+    assert np.all(got[:, 0, 2] == -np.inf) and np.all(np.isfinite(np.delete(got, 2, -1)[:, 0]))
+    for s, a in itertools.product(range(2), range(3)):
+        if s == 0 and a == 2:
+            continue
+        support = alpha[s, a] > 0
+        theta = rng.dirichlet(alpha[s, a, support], size=(reps, num_samples))
+        log_terms = np.sum(counts[s, support] * np.log(theta), -1)
+        expected = logsumexp(log_terms, -1) - np.log(num_samples)
+        assert scipy.stats.ks_2samp(got[:, s, a], expected).pvalue > 1e-3, (s, a)
+        log_l = np_log_beta(alpha[s, a] + counts[s]) - np_log_beta(alpha[s, a])
+        ratio = np.exp(got[:, s, a] - log_l)
+        assert abs(ratio.mean() - 1) < 4 * ratio.std() / np.sqrt(reps), (s, a, ratio.mean())
+
+
+def test_packed_draws_need_the_prior_support():
+    prior, observer_counts, mentors = make_problem()
+    weights = posterior.mentor_action_posterior(prior, observer_counts, mentors)
+    draw = functools.partial(
+        posterior.sample_dynamics, jax.random.key(0), prior, observer_counts, mentors, weights,
+        num_samples=2,
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="support: expected supported_entries"):
+        draw(support=posterior.supported_entries(prior)[1:])
+    with pytest.raises(ValueError, match="support: expected a 1-D integer array"):
+        draw(support=np.ones(3))
 
 
 # ---------------------------------------------------------------- 4. reduces-to cases

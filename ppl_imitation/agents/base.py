@@ -35,6 +35,7 @@ import numpy as np
 
 from ppl_imitation import planning
 from ppl_imitation.domains import Domain
+from ppl_imitation.posterior import supported_entries
 
 # `backup(values [S], s) -> V(s)`, the new value of one state (see `planning.prioritized_sweeping`).
 Backup = Callable[[jax.Array, jax.Array], jax.Array]
@@ -55,6 +56,9 @@ class Knowledge(NamedTuple):
         start: int32 [], the start state.
         gamma: [], the discount.
         preds: `planning.Predecessors` of `succ`, int32/bool [S, K].
+        support: int32 [E], the flat indices of the supported entries of `prior`
+            (`posterior.supported_entries`), where whole MDPs are drawn; None in the
+            mentors' `Knowledge` (`harness.make_world`), which draws none.
     """
 
     succ: jax.Array
@@ -64,6 +68,7 @@ class Knowledge(NamedTuple):
     start: jax.Array
     gamma: jax.Array
     preds: planning.Predecessors
+    support: jax.Array | None
 
 
 def make_knowledge(domain: Domain) -> Knowledge:
@@ -77,6 +82,7 @@ def make_knowledge(domain: Domain) -> Knowledge:
         start=jnp.asarray(domain.start, jnp.int32),
         gamma=jnp.asarray(domain.gamma, dtype),
         preds=planning.Predecessors(*map(jnp.asarray, planning.predecessors(domain.succ))),
+        support=jnp.asarray(supported_entries(domain.prior)),
     )
 
 

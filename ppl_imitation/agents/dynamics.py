@@ -177,6 +177,7 @@ class DynamicsPosterior:
             state.weights,
             num_samples=num_samples,
             coupled=self.coupled,
+            support=knowledge.support,
         )
 
     def _none_prior(self, knowledge: Knowledge, states: jax.Array) -> jax.Array | None:

@@ -50,6 +50,7 @@ def _one_state_knowledge(num_actions: int) -> agents.Knowledge:
         start=jnp.zeros((), jnp.int32),
         gamma=jnp.asarray(0.9),
         preds=planning.Predecessors(*map(jnp.asarray, planning.predecessors(succ))),
+        support=jnp.arange(num_actions * 3, dtype=jnp.int32),
     )
 
 
