@@ -340,6 +340,52 @@ def run_many(
     The compiled programs are cached per agent structure, domain shapes, number of runs and
     chunk length (not per ε or domain values).
     """
+    runs, chunks, mesh, world, carry, inputs = _started(
+        key, agent, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps
+    )
+
+    def internals() -> dict[str, np.ndarray]:
+        return {k: np.asarray(v)[: len(runs)] for k, v in _internals(agent, carry).items()}
+
+    rewards = []
+    for steps in chunks:
+        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
+        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
+        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices, mesh))
+        rewards.append(np.asarray(r))
+        if on_chunk is not None:
+            on_chunk(steps.stop, internals)
+    return np.concatenate(rewards, axis=1)[: len(runs)]
+
+
+def compile_ahead(
+    key: jax.Array,
+    agent: Agent,
+    learner: Domain,
+    mentor: Domain | Sequence[Domain] | None,
+    *,
+    num_runs: int,
+    num_steps: int,
+    runs: range | None = None,
+    shard: bool = True,
+    chunk_steps: int | None = None,
+) -> None:
+    """Compile the programs `run_many` with the same arguments runs, without running a step
+    (the runs' start is computed): a later `run_many` in this process then traces and compiles
+    nothing. Compile holds one core, so a caller can compile the next agents in threads while
+    one runs (`reproduce`)."""
+    _, chunks, mesh, world, carry, inputs = _started(
+        key, agent, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps
+    )
+    for steps in {s.stop - s.start: s for s in chunks}.values():  # one program per length
+        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
+        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
+        _scan_many.lower(agent, world, carry, chunk, indices, mesh).compile()
+
+
+def _started(key, agent, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps):
+    """`run_many`'s arguments checked, and its runs started: `(runs, chunks, mesh, world,
+    carry, inputs)`, `chunks` the slices of steps of each compiled call."""
     runs = range(num_runs) if runs is None else runs
     for name, value in (("num_runs", num_runs), ("num_steps", num_steps)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
@@ -349,6 +395,11 @@ def run_many(
     chunk_steps = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, num_steps)
     if chunk_steps < 1:
         raise ValueError(f"chunk_steps: expected a positive integer, got {chunk_steps}")
+    # Every chunk but a shorter last one has one length: one compiled program.
+    chunks = [
+        slice(start, min(start + chunk_steps, num_steps))
+        for start in range(0, num_steps, chunk_steps)
+    ]
     keys = run_keys(key, num_runs)[runs.start : runs.stop]
     devices = jax.local_devices() if shard else jax.local_devices()[:1]
     # Pad the runs to a multiple of the devices with copies of the first (dropped at the end).
@@ -358,21 +409,7 @@ def run_many(
     keys = jax.device_put(keys, jax.sharding.NamedSharding(mesh, _RUNS))
     world = make_world(learner, mentor)
     carry, inputs = _wait(_start_many(keys, agent, world, num_steps, mesh))
-
-    def internals() -> dict[str, np.ndarray]:
-        return {k: np.asarray(v)[: len(runs)] for k, v in _internals(agent, carry).items()}
-
-    rewards = []
-    for start in range(0, num_steps, chunk_steps):
-        # Every chunk but a shorter last one has one length: one compiled program.
-        steps = slice(start, min(start + chunk_steps, num_steps))
-        chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
-        indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
-        carry, r = _wait(_scan_many(agent, world, carry, chunk, indices, mesh))
-        rewards.append(np.asarray(r))
-        if on_chunk is not None:
-            on_chunk(steps.stop, internals)
-    return np.concatenate(rewards, axis=1)[: len(runs)]
+    return runs, chunks, mesh, world, carry, inputs
 
 
 def _wait(tree):

@@ -279,6 +279,48 @@ def run_agent(
     return rewards
 
 
+def compile_in_background(
+    experiment: Experiment,
+    key: jax.Array,
+    names: list[str],
+    *,
+    runs: int,
+    steps: int,
+    selected: range,
+    shard: bool,
+) -> dict[str, threading.Event]:
+    """Compile the agents' runs (`harness.compile_ahead`) in order, on one daemon thread per
+    core, while the first ones run: one Event per agent, set when its compile has ended (its
+    run must wait for it, or it would compile the same programs again). A compile that fails
+    is left to the agent's run, which compiles again and reports the error."""
+    if not names:
+        return {}
+    ended = {name: threading.Event() for name in names}
+    queue = iter(list(names))
+    lock = threading.Lock()
+
+    def compile_next() -> None:
+        while True:
+            with lock:
+                name = next(queue, None)
+            if name is None:
+                return
+            try:
+                agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
+                harness.compile_ahead(
+                    key, agent, learner, mentor, num_runs=runs, num_steps=steps, runs=selected,
+                    shard=shard,
+                )  # fmt: skip
+            except Exception:  # the agent's own run compiles again and reports it
+                pass
+            finally:
+                ended[name].set()
+
+    for _ in range(min(len(names), os.cpu_count() or 1)):
+        threading.Thread(target=compile_next, name="ppl-imitation-compile", daemon=True).start()
+    return ended
+
+
 def run_agents(
     experiment: Experiment,
     key: jax.Array,
@@ -465,6 +507,15 @@ def reproduce(
                 )
         prepare_folder(parts)
         key = evaluation_key(seed)
+        compiled = compile_in_background(
+            experiment,
+            key,
+            [name for name in agent_names if name not in kept],
+            runs=runs,
+            steps=steps,
+            selected=selected,
+            shard=shard,
+        )
         finished = []
         for i, name in enumerate(agent_names, 1):
             label = f"[{i}/{len(agent_names)}] "
@@ -480,6 +531,8 @@ def reproduce(
                 continue
             final = {}
             try:
+                while name in compiled and not compiled[name].wait(0.1):  # Ctrl-C between
+                    pass
                 rewards = run_agent(
                     experiment,
                     key,
@@ -508,10 +561,8 @@ def reproduce(
         merged = results.merge(finished, whole=False) if len(finished) > 1 else finished[0]
         writers = output_writers(merged, progress=progress)
         for name in none_agents:
-            with np.load(parts / f"{name}{NONE_MAP_SUFFIX}") as record:
-                first = dict(record)
-            writers[f"none_map_{name}.png"] = lambda path, name=name, first=first: none_weight_map(
-                experiment, name, first, run=selected[0], steps=steps, path=path
+            writers[f"none_map_{name}.png"] = none_map_writer(
+                experiment, name, parts / f"{name}{NONE_MAP_SUFFIX}", run=selected[0], steps=steps
             )
         try:
             paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")
@@ -536,6 +587,14 @@ NONE_MAP_SUFFIX = ".none.npz"  # beside an agent's part: its first run's NONE_MA
 def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     with open(path, "wb") as file:  # a file, so that NumPy adds no suffix to the name
         np.savez(file, **arrays)
+
+
+def none_map_writer(experiment: Experiment, name: str, record: Path, *, steps: int, run: int):
+    """The writer of `none_map_<name>.png` (`none_weight_map`) from the ⊥-map record of a
+    part (`NONE_MAP_SUFFIX`: run `run`'s `NONE_MAP_RECORD` after `steps` steps)."""
+    with np.load(record) as arrays:
+        first = dict(arrays)
+    return lambda path: none_weight_map(experiment, name, first, run=run, steps=steps, path=path)
 
 
 def none_weight_map(

@@ -43,7 +43,7 @@ from ppl_imitation.reproduce import (
     experiment_config,
     experiment_id,
     none_enabled,
-    none_weight_map,
+    none_map_writer,
     part_attrs,
     run_agent,
     save_arrays,
@@ -447,13 +447,10 @@ def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, P
         writers = output_writers(ds, progress=Progress(quiet=True))
         for task in study.tasks:
             if task.job == job and task.start == 0 and _none_agent(task):
-                with np.load(_none_path(study.parts / task.part)) as record:
-                    first = dict(record)
-                writers[f"none_map_{task.agent}.png"] = (
-                    lambda path, job=job, task=task, first=first: none_weight_map(
-                        job.experiment, task.agent, first, run=0, steps=job.steps, path=path
-                    )
-                )
+                writers[f"none_map_{task.agent}.png"] = none_map_writer(
+                    job.experiment, task.agent, _none_path(study.parts / task.part), run=0,
+                    steps=job.steps,
+                )  # fmt: skip
         out = prepare_folder(folder / job.id)
         written = write_files(out, writers, progress=progress, replaces="none_map_*.png")
         paths |= {f"{job.id}/{name}": path for name, path in written.items()}

@@ -105,6 +105,31 @@ def test_one_compiled_program_serves_every_epsilon_and_same_shaped_domain():
     assert harness._scan_many._cache_size() == before
 
 
+def test_compile_ahead_leaves_run_many_nothing_to_compile():
+    # compile_ahead compiles the programs run_many calls (a start, and one chunk program per
+    # chunk length: 7 and 2 here), so that run_many then traces and compiles nothing.
+    chain = domains.make_domain("chain")
+    agent = agents.make_agent("EGPS", chain, epsilon=0.3)
+    key, shape = jax.random.key(3), dict(num_runs=3, num_steps=30, chunk_steps=7)
+    events, recording = [], [False]
+
+    def record(event, *_, **__):
+        if recording[0]:
+            events.append(event)
+
+    jax.monitoring.register_event_listener(record)
+    jax.monitoring.register_event_duration_secs_listener(record)
+    harness.compile_ahead(key, agent, chain, chain, **shape)
+    recording[0] = True
+    try:
+        rewards = harness.run_many(key, agent, chain, chain, **shape)
+    finally:
+        recording[0] = False
+    assert not [e for e in events if e.startswith("/jax/core/compile/")], events
+    expected = harness.run_many(key, agent, chain, chain, num_runs=3, num_steps=30)
+    np.testing.assert_array_equal(rewards, expected)
+
+
 def test_oracle_reaches_the_exact_long_run_reward_on_flagworld():
     flagworld = domains.make_domain("flagworld")
     agent = agents.make_agent("Oracle", flagworld)
