@@ -10,9 +10,7 @@ the tests and the notebooks import it as installed.
 import argparse
 import json
 import math
-import os
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -661,43 +659,18 @@ def run_report(main, args):
     name = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "report"
     try:
         with outputs.sigterm_as_interrupt(), outputs.folder_lock(args.out):
-            _in_a_thread(main, args)
+            main(args)
     except KeyboardInterrupt as interrupt:
         print(
             "\ninterrupted: no report.json written (an earlier one is kept whole); the figures "
             "written before the interrupt are this run's",
             file=sys.stderr,
         )
-        sys.stdout.flush()
-        sys.stderr.flush()
-        # The report may be inside a compiled call (NUTS, its compile) that Ctrl-C cannot
-        # stop, and finalizing the interpreter under it can crash: leave at once. Its files
-        # are renamed into place whole (`outputs.write_files`), so none is half-written.
-        os._exit(outputs.exit_status(interrupt))
+        raise SystemExit(outputs.exit_status(interrupt)) from None
     except (ValueError, OSError) as error:
         message = outputs.one_line(error)
         print(f"{name}: error: {message}", file=sys.stderr)
         raise SystemExit(2) from None
-
-
-def _in_a_thread(main, args):
-    """`main(args)` in a daemon thread, waited for in short steps, so that Ctrl-C reaches this
-    thread at once even while `main` is in a long compiled call; its exception is raised here."""
-    outcome, ended = {}, threading.Event()
-
-    def target():
-        try:
-            main(args)
-        except BaseException as error:  # noqa: BLE001 (raised again in the caller's thread)
-            outcome["error"] = error
-        finally:
-            ended.set()
-
-    threading.Thread(target=target, name="report", daemon=True).start()
-    while not ended.wait(0.1):  # an Event, not `Thread.join` (see `cli._interruptible`)
-        pass
-    if "error" in outcome:
-        raise outcome["error"]
 
 
 def write_report(out, report):
