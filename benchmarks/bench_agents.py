@@ -124,10 +124,10 @@ def _table(args) -> None:
 
 def _profile(args) -> None:
     """Run time of `args.profile` with each part of its step switched off (PROFILE_VARIANTS)."""
-    from ppl_imitation.agents import agent_settings
+    from ppl_imitation.agents import default_settings
 
     name = args.profile
-    valid = agent_settings(name)  # ValueError naming the valid agents
+    valid = default_settings(name)  # ValueError naming the valid agents
     print(f"{args.experiment}, {name}: {args.runs} runs x {args.steps} steps, run time per variant")
     print(f"{'variant':<42}{'run s':>8}{'run-steps/s':>13}{'share of default':>18}")
     base = None

@@ -19,8 +19,8 @@ import threading
 from pathlib import Path
 
 from ppl_imitation import __version__, experiments
+from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
 from ppl_imitation.experiments import (
-    EPSILON_GREEDY_AGENTS,
     EXPERIMENTS,
     agent_settings,
     get_experiment,

@@ -16,10 +16,10 @@ from typing import NamedTuple
 
 import jax
 
+from ppl_imitation.agents import EPSILON, EPSILON_GREEDY_AGENTS
 from ppl_imitation.domains import mentor_domain
 
 PAPER_AGENTS = ("Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")
-EPSILON_GREEDY_AGENTS = ("EGBS", "EGPS", "EGBI", "EGNBI")
 EPSILON_GRID = (0.01, 0.02, 0.05, 0.1, 0.2)
 EPSILON_GRID_FROM_0 = (0.0, 0.005, *EPSILON_GRID)  # the sensitivity table's grid
 TUNED_EPSILONS_PATH = Path(__file__).with_name("tuned_epsilons.json")
@@ -243,12 +243,12 @@ SETTINGS: dict[str, Setting] = {
     s.name: s
     for s in (
         Setting(
-            "epsilon-0.1",
-            "ε = 0.1, untuned",
+            f"epsilon-{EPSILON['epsilon']}",
+            f"ε = {EPSILON['epsilon']}, untuned",
             PAPER_EXPERIMENTS,
             EPSILON_GREEDY_AGENTS,
             EPSILON_GREEDY_AGENTS,
-            settings={"epsilon": 0.1},
+            settings=EPSILON,
         ),
         Setting(
             "epsilon-from-0",

@@ -41,7 +41,7 @@ the paper is only judged on results that hold its agents.
 
 The sensitivity table (docs/protocol.md §4.10, `sensitivity`) judges every finding again under
 each `experiments.Setting`: on the results of the defaults with the agents the setting
-changes replaced by their run under it (`under_setting`; paired runs, so the other agents
+changes replaced by their run under it (`combine_setting`; paired runs, so the other agents
 are the same bits); and under each `Judging` (a margin, or where "early" ends, made
 otherwise) on the defaults' results themselves.
 """
@@ -140,14 +140,14 @@ def measure(ds: xr.Dataset, agent: str, what: str, early: float = EARLY) -> np.n
 def agent_epsilon(ds: xr.Dataset, agent: str) -> float:
     """The ε with which `agent` acted in `ds` (its config; 0 for an agent that is not
     ε-greedy). ValueError when an ε-greedy agent's ε is not recorded."""
-    from ppl_imitation import experiments
+    from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
 
     config = json.loads(ds.attrs["config"])
     settings = config.get("agents", {}).get(agent, {})
     if "epsilon" in settings:
         return float(settings["epsilon"])
     registry = config.get("registry_agents", {}).get(agent, agent)
-    if registry in experiments.EPSILON_GREEDY_AGENTS:
+    if registry in EPSILON_GREEDY_AGENTS:
         raise ValueError(f"the results do not record the ε of {agent}")
     return 0.0
 
@@ -303,7 +303,7 @@ def setting_of(ds: xr.Dataset) -> str:
     return json.loads(ds.attrs["config"]).get("setting", "")
 
 
-def under_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
+def combine_setting(base: xr.Dataset, changed: xr.Dataset) -> xr.Dataset:
     """The results `base` of the defaults with the agents of `changed` (a run of the same
     experiment, seed, runs and steps under a setting, by the same commit and package
     versions, so that the agents it does not change would be the same bits) in their place,
@@ -397,7 +397,7 @@ class SensitivityRow(NamedTuple):
 def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[SensitivityRow]]:
     """The settings (in the order of `experiments.SETTINGS`, then `JUDGINGS`) and one row per
     finding of the experiments whose defaults' results are in `datasets`, in the order of
-    `experiments.EXPERIMENTS`, judged under each setting's results there (`under_setting`)
+    `experiments.EXPERIMENTS`, judged under each setting's results there (`combine_setting`)
     and under each judging; Holm over every verdict of the table (`holm`). Several results
     of one experiment and setting (agents run apart) are merged first (`results.merge`).
     ValueError for a setting's results without the defaults' results of their experiment."""
@@ -424,7 +424,7 @@ def sensitivity(datasets: list[xr.Dataset]) -> tuple[list[str], list[Sensitivity
     for experiment in order:
         base = bases[experiment]
         runs = {
-            s: under_setting(base, changed[experiment, s])
+            s: combine_setting(base, changed[experiment, s])
             for s in names
             if (experiment, s) in changed
         }
@@ -528,7 +528,7 @@ def format_table(verdicts: list[Verdict]) -> str:
     return "\n".join(lines)
 
 
-CSV_COLUMNS = (
+FINDINGS_COLUMNS = (
     "experiment",
     "finding",
     "claim",
@@ -540,10 +540,10 @@ CSV_COLUMNS = (
     "se",
     "runs",
 )
-SENSITIVITY_COLUMNS = ("setting", "changed", *CSV_COLUMNS, "shift", "shift_se")
+SENSITIVITY_COLUMNS = ("setting", "changed", *FINDINGS_COLUMNS, "shift", "shift_se")
 
 
-def csv_text(records: list[dict], columns: tuple[str, ...] = CSV_COLUMNS) -> str:
+def csv_text(records: list[dict], columns: tuple[str, ...] = FINDINGS_COLUMNS) -> str:
     """`records` (verdicts as `Verdict._asdict()`, or `sensitivity_records`) as CSV with
     `columns`."""
     text = io.StringIO()
@@ -553,7 +553,7 @@ def csv_text(records: list[dict], columns: tuple[str, ...] = CSV_COLUMNS) -> str
     return text.getvalue()
 
 
-def write_csv(records: list[dict], path: Path, columns: tuple[str, ...] = CSV_COLUMNS) -> None:
+def write_csv(records: list[dict], path: Path, columns: tuple[str, ...] = FINDINGS_COLUMNS) -> None:
     """Write `csv_text(records, columns)` to `path`, whose folder exists, atomically
     (`outputs.write_files`)."""
     from ppl_imitation import outputs

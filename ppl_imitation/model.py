@@ -47,7 +47,7 @@ from numpyro.contrib.funsor import config_enumerate, enum, infer_discrete
 from numpyro.contrib.funsor import log_density as enum_log_density
 from numpyro.infer import MCMC, NUTS
 
-from ppl_imitation.problem import Problem
+from ppl_imitation.problem import CheckedProblem
 from ppl_imitation.sparse_dirichlet import SparseDirichlet
 
 __all__ = [
@@ -197,7 +197,7 @@ def _array(x, name, ndims):
 
 
 def _check_problem(prior, observer_counts, mentor_counts, action_prior, none_prior):
-    """Checks the model inputs as a `problem.Problem` (`[S, A, T]`, the mentor axis present);
+    """Checks the model inputs as a `problem.CheckedProblem` (`[S, A, T]`, the mentor axis present);
     returns `prior`, `observer_counts`, `mentor_counts` and `none_prior` (`[S, T]`; a `[T]`
     one is broadcast) as numpy arrays (None stays None; `action_prior` is used as given)."""
     shape = np.shape(prior)
@@ -206,7 +206,7 @@ def _check_problem(prior, observer_counts, mentor_counts, action_prior, none_pri
     num_states, _, num_slots = shape
     if none_prior is not None and np.shape(none_prior) == (num_slots,):
         none_prior = np.broadcast_to(none_prior, (num_states, num_slots))
-    problem = Problem.from_arrays(
+    problem = CheckedProblem.from_arrays(
         prior,
         np.zeros(shape) if observer_counts is None else observer_counts,
         np.zeros((1, num_states, num_slots)) if mentor_counts is None else mentor_counts,

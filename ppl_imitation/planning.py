@@ -181,8 +181,8 @@ def prioritized_sweeping(
     sweep_state: SweepState,
     s,
     *,
-    num_backups: int = 10,
-    threshold: float = 1e-3,
+    num_backups: int,
+    threshold: float,
 ) -> tuple[SweepState, jax.Array]:
     """Prioritized sweeping (Moore & Atkeson 1993) after a real transition from `s`.
 

@@ -41,7 +41,7 @@ import numpy as np
 from jax.experimental import checkify
 from jax.scipy.special import betaln, gammaln, logsumexp, ndtri
 
-from ppl_imitation.problem import Problem, value_conditions
+from ppl_imitation.problem import CheckedProblem, value_conditions
 
 __all__ = [
     "METHODS",
@@ -627,7 +627,8 @@ def _inputs(
     num_samples=1,
 ):
     """Checks and converts the arguments of every public function: the options here, the
-    problem by ``Problem.from_arrays`` and ``Problem.check`` (see the module docstring).
+    problem by ``CheckedProblem.from_arrays`` and ``CheckedProblem.check`` (see the module
+    docstring).
 
     ``joint`` says whether ``mentor_counts`` has a mentor axis (``None``: infer from its rank);
     the functions that compute weights (``joint`` not ``None``) complete ``action_prior``
@@ -641,7 +642,7 @@ def _inputs(
         raise ValueError(f"num_samples: expected an integer >= 1, got {num_samples!r}")
     if num_samples < 1:
         raise ValueError(f"num_samples: expected an integer >= 1, got {num_samples}")
-    problem = Problem.from_arrays(
+    problem = CheckedProblem.from_arrays(
         prior,
         observer_counts,
         mentor_counts,

@@ -1,7 +1,7 @@
 """One posterior problem, checked in one place: the prior, the observer's and the mentors'
 counts (the mentor axis always present), and the optional ⊥ and action priors.
 
-`Problem.from_arrays` takes every public argument form (`mentor_counts [..., T]` for one
+`CheckedProblem.from_arrays` takes every public argument form (`mentor_counts [..., T]` for one
 mentor or `[J, ..., T]`), checks shapes always and values when no argument is a tracer
 (`ValueError` naming the argument), and is what `posterior`, `model`, `testing` and
 `validation_metrics` build on. `value_conditions` is the one list of value conditions: NumPy
@@ -17,12 +17,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["SUM_TOL", "Problem", "value_conditions"]
+__all__ = ["SUM_TOL", "CheckedProblem", "value_conditions"]
 
 SUM_TOL = 1e-5  # allowed |Σ p - 1| for weights and action priors
 
 
-class Problem(NamedTuple):
+class CheckedProblem(NamedTuple):
     """A posterior problem (jnp arrays of one float dtype)."""
 
     prior: jax.Array  # [..., A, T] Dirichlet prior, 0 on unsupported slots
@@ -63,7 +63,7 @@ class Problem(NamedTuple):
         mentor_axis=None,
         complete_action_prior=False,
     ):
-        """The checked `Problem` of the public arguments (shapes here, values by `check`).
+        """The checked `CheckedProblem` of the public arguments (shapes here, values by `check`).
 
         Args:
           prior, observer_counts: ``[..., A, T]``.
@@ -148,7 +148,7 @@ class Problem(NamedTuple):
         arrays = [*self[:5], weights]
         if any(isinstance(x, jax.core.Tracer) for x in arrays):
             return
-        numpy = Problem(*(None if x is None else np.asarray(x) for x in self[:5]), self[5])
+        numpy = CheckedProblem(*(None if x is None else np.asarray(x) for x in self[:5]), self[5])
         for name, what, mask in value_conditions(
             numpy, weights=None if weights is None else np.asarray(weights), xp=np
         ):

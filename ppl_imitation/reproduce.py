@@ -179,7 +179,7 @@ def build(experiment: Experiment, name: str, settings: dict):
 def resolved_settings(experiment: Experiment, name: str) -> dict:
     """Every setting of the experiment's agent `name`: the registry defaults, then the
     experiment's, variant's and tuned values."""
-    return agents.agent_settings(registry_agent(experiment, name)) | agent_settings(
+    return agents.default_settings(registry_agent(experiment, name)) | agent_settings(
         experiment, name
     )
 

@@ -367,7 +367,7 @@ def format_summary(rows: list[SummaryRow], window: int = WINDOW) -> str:
     return "\n".join(lines)
 
 
-CSV_COLUMNS = (
+SUMMARY_COLUMNS = (
     "experiment",
     "runs",
     "steps",
@@ -380,13 +380,13 @@ CSV_COLUMNS = (
 
 
 def format_csv(datasets: list[xr.Dataset]) -> str:
-    """The summary of each dataset as CSV, one row per experiment and agent (`CSV_COLUMNS`).
+    """The summary of each dataset as CSV, one row per experiment and agent (`SUMMARY_COLUMNS`).
 
     `final_ci95` is empty with one run; `step_to_90_oracle` is a step, `never`, or empty when
     the Oracle was not run."""
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(CSV_COLUMNS)
+    writer.writerow(SUMMARY_COLUMNS)
     for ds in datasets:
         for r in summarize(ds):
             reach = "" if not r.has_reference else _reach(r)

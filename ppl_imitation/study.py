@@ -461,7 +461,7 @@ def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, P
         tables["findings"] = (
             findings.format_table(verdicts),
             [v._asdict() for v in verdicts],
-            findings.CSV_COLUMNS,
+            findings.FINDINGS_COLUMNS,
         )
     if len(defaults) < len(merged):
         names, rows = findings.sensitivity(list(merged.values()))

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 from ppl_imitation import experiments
+from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
 from ppl_imitation.experiments import (
-    EPSILON_GREEDY_AGENTS,
     EPSILON_GRID,
     EXPERIMENTS,
     Experiment,

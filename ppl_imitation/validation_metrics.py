@@ -20,7 +20,7 @@ import numpy as np
 from scipy.stats import genpareto, norm
 
 from ppl_imitation import posterior
-from ppl_imitation.problem import Problem
+from ppl_imitation.problem import CheckedProblem
 
 __all__ = [
     "MAX_DIVERGENCES",
@@ -30,14 +30,14 @@ __all__ = [
     "MOMENTS",
     "TAIL_CUTS",
     "TAIL_FROM",
-    "ExactMoments",
+    "SummandMoments",
     "Tail",
     "closed_form",
     "diagnostics_within_limits",
     "entry_errors",
     "exceedance",
     "fit_tail",
-    "exact_moments",
+    "summand_moments",
     "finite",
     "frequency_indicators",
     "mcse_errors",
@@ -85,11 +85,11 @@ def mcse_errors(draws, expected, statistic="mean", *, sd=None, skewness=None, es
       draws: `[chains, samples, ...]`.
       expected: `[...]` exact values.
       statistic: `"mean"`, `"var"` or `"freq"`.
-      sd: `[...]` the exact standard deviation of the summand (`ExactMoments`; ignored for
+      sd: `[...]` the exact standard deviation of the summand (`SummandMoments`; ignored for
         `"freq"`). None: the draws' sample standard deviation, whose ratio to the exact one
         has a heavy left tail when the summand is skewed (the squares of a small Dirichlet
         entry), so the errors' tails are too heavy.
-      skewness: `[...]` the exact skewness of the summand (`ExactMoments`), or None (no
+      skewness: `[...]` the exact skewness of the summand (`SummandMoments`), or None (no
         normalisation).
       ess: `[...]` `summand_ess(draws, statistic)`, for a caller that measures one set of
         draws with several yardsticks (the ESS is most of the cost); None: computed here.
@@ -137,7 +137,7 @@ def _summand(draws, statistic):
     raise ValueError(f"statistic: expected 'mean', 'var' or 'freq', got {statistic!r}")
 
 
-class ExactMoments(NamedTuple):
+class SummandMoments(NamedTuple):
     """The exact scale and shape of the summands of `mcse_errors`, per entry `[..., A, T]`.
 
     Fields:
@@ -151,8 +151,8 @@ class ExactMoments(NamedTuple):
     var_skewness: np.ndarray
 
 
-def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoments:
-    """`ExactMoments` of every entry of `D` under the Eq. 3 mixture (arguments as
+def summand_moments(prior, observer_counts, mentor_counts, weights) -> SummandMoments:
+    """`SummandMoments` of every entry of `D` under the Eq. 3 mixture (arguments as
     `posterior.posterior_moments`), in float64.
 
     From the central moments `c_m = E (D - E D)^m`: the mixture over the joint assignments
@@ -162,7 +162,7 @@ def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoment
     `skew(Y) = (c6 - 3 c2 c4 + 2 c2^3) / sd(Y)^3` for `Y = (D - E D)^2`. All 0 on
     unsupported slots and on rows with one supported slot.
     """
-    problem = Problem.from_arrays(prior, observer_counts, mentor_counts)
+    problem = CheckedProblem.from_arrays(prior, observer_counts, mentor_counts)
     weights = problem.as_weights(weights)
     problem.check(weights)
     p, concentration = posterior._mixture(problem.alpha, problem.mentor_counts, weights)
@@ -180,10 +180,10 @@ def exact_moments(prior, observer_counts, mentor_counts, weights) -> ExactMoment
     with np.errstate(divide="ignore", invalid="ignore"):
         mean_skewness = np.where(c2 > 0, c3 / c2**1.5, 0.0)
         var_skewness = np.where(var_sd > 0, (c6 - 3 * c2 * c4 + 2 * c2**3) / var_sd**3, 0.0)
-    return ExactMoments(np.sqrt(c2), mean_skewness, var_sd, var_skewness)
+    return SummandMoments(np.sqrt(c2), mean_skewness, var_sd, var_skewness)
 
 
-MOMENTS = ExactMoments._fields  # mean_sd, mean_skewness, var_sd, var_skewness
+MOMENTS = SummandMoments._fields  # mean_sd, mean_skewness, var_sd, var_skewness
 
 # ---------------------------------------------------------------------------------------------
 # The closed form, and NUTS against it
@@ -207,14 +207,14 @@ def closed_form(problem, given_top=None):
         for two mentors), the mode a local sampler stays in when the rest is negligible.
 
     Returns:
-      dict: `mean`, `var`, the `ExactMoments` fields (`mean_sd`, `mean_skewness`,
+      dict: `mean`, `var`, the `SummandMoments` fields (`mean_sd`, `mean_skewness`,
       `var_sd`, `var_skewness`: the MCSE scale and shape) and `varying` (the entry is not
       constant, by the prior's support), each `[S, A, T]`; `weights` `[J, S, A']` (marginal
       per mentor); `joint` `[S, A', ..., A']` (one axis per mentor: for one mentor its
       weights); the same quantities of the ⊥
       rows with a `_none` suffix, `[J, S, T]` (with `⊥`).
     """
-    record = Problem.from_arrays(
+    record = CheckedProblem.from_arrays(
         *(problem[k] for k in ("prior", "observer_counts", "mentor_counts")),
         none_prior=problem.get("none_prior"),
         action_prior=problem.get("action_prior"),
@@ -235,7 +235,7 @@ def closed_form(problem, given_top=None):
         top = np.eye(flat.shape[1])[flat.argmax(-1)].reshape(mixture.shape)
         mixture = np.where(np.reshape(given_top, (-1,) + (1,) * (mixture.ndim - 1)), top, mixture)
     out["mean"], out["var"] = posterior.posterior_moments(*args, mixture)
-    out.update(zip(MOMENTS, exact_moments(*args, mixture), strict=True))
+    out.update(zip(MOMENTS, summand_moments(*args, mixture), strict=True))
     out["varying"] = varying(prior)
     if none_prior is not None:
         # The marginals of the mixture the moments use (given the top assignment at given_top).
@@ -248,7 +248,7 @@ def closed_form(problem, given_top=None):
             none_args = (none_prior[:, None, :], np.zeros_like(none_prior[:, None, :]), mentor[j])
             none_weights = np.stack([w_none, 1 - w_none], -1)
             m, v = posterior.posterior_moments(*none_args, none_weights)
-            moments.append([m, v, *exact_moments(*none_args, none_weights)])
+            moments.append([m, v, *summand_moments(*none_args, none_weights)])
         for k, name in enumerate(("mean", "var", *MOMENTS)):
             out[f"{name}_none"] = np.stack([np.asarray(m[k])[:, 0] for m in moments])
         out["varying_none"] = np.broadcast_to(varying(none_prior), out["mean_none"].shape)

@@ -17,9 +17,10 @@ import pytest
 import scipy.stats
 
 from ppl_imitation import cli, findings, results
+from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
 from ppl_imitation.agents.oracle import oracle_rewards
 from ppl_imitation.domains import make_domain
-from ppl_imitation.experiments import EPSILON_GREEDY_AGENTS, EXPERIMENTS
+from ppl_imitation.experiments import EXPERIMENTS
 
 RUNS, STEPS = 20, 400
 QUARTER = STEPS // 4
@@ -716,7 +717,7 @@ def test_findings_command(tmp_path, capsys):
         rows = list(csv.DictReader(file))
     paper = [f.name for f in findings.FINDINGS["tutoring"] if f.paper]
     assert [r["finding"] for r in rows] == paper  # beyond the paper: only where they were run
-    assert rows[0]["verdict"] == "agrees" and list(rows[0]) == list(findings.CSV_COLUMNS)
+    assert rows[0]["verdict"] == "agrees" and list(rows[0]) == list(findings.FINDINGS_COLUMNS)
     # The command's table is the API's, with Holm over it; BE's findings cannot tell.
     api = findings.holm(findings.evaluate_all(results.load(path)))
     assert [(r["verdict"], r["holm"]) for r in rows] == [(v.verdict, v.holm) for v in api]

@@ -354,13 +354,13 @@ def _nuts(name):
 
 def _errors(result, args, weights, marginals, states):
     """Max |errors| in MCSE units of the mean, variance and `π_m` frequencies (non-constant
-    entries), each from the exact moments (`validation_metrics.exact_moments`).
+    entries), each from the exact moments (`validation_metrics.summand_moments`).
 
     `args`: `(prior, observer_counts, mentor_counts)`; `weights`: as `posterior_moments`
     takes them; `marginals`: `[J, S, A']`.
     """
     mean, var = (np.asarray(x)[states] for x in posterior.posterior_moments(*args, weights))
-    m = metrics.ExactMoments(*(x[states] for x in metrics.exact_moments(*args, weights)))
+    m = metrics.SummandMoments(*(x[states] for x in metrics.summand_moments(*args, weights)))
     D = result.D
     varying = var > 0
     z_mean = metrics.mcse_errors(D, mean, "mean", sd=m.mean_sd, skewness=m.mean_skewness)

@@ -156,7 +156,7 @@ def test_summary_csv_holds_the_table_values():
     rng = np.random.default_rng(4)
     ds = _dataset({"Oracle": np.ones((4, 300)), "L": rng.random((4, 300))})
     rows = list(csv.DictReader(io.StringIO(results.format_csv([ds]))))
-    assert list(rows[0]) == list(results.CSV_COLUMNS)
+    assert list(rows[0]) == list(results.SUMMARY_COLUMNS)
     final = ds["windowed"].values[:, :, -1]
     for row, agent in zip(rows, ("Oracle", "L"), strict=True):
         i = ["Oracle", "L"].index(agent)

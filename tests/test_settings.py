@@ -95,7 +95,7 @@ def test_sensitivity_replaces_the_settings_agents():
     # Under the prior, BE falls below EGBS and EGPS; the imitators were not run under it.
     changed = _dataset({"BE": 0.5, "EGBS": 1.0, "EGPS": 1.0}, setting="prior-0.1", seed=1)
     redraw = _dataset({"PSRL": 3.5, "PSBI": 3.0}, setting="redraw-50", seed=2)
-    combined = findings.under_setting(base, changed)
+    combined = findings.combine_setting(base, changed)
     assert [str(a) for a in combined["agent"].values] == [str(a) for a in base["agent"].values]
     for agent, source in (("BE", changed), ("BEBI", base)):
         np.testing.assert_array_equal(
@@ -170,14 +170,14 @@ def test_sensitivity_errors():
     with pytest.raises(ValueError, match="needs that experiment's results under the defaults"):
         findings.sensitivity([_dataset({"BE": 1.0}, setting="prior-0.1")])
     with pytest.raises(ValueError, match="holds other runs"):
-        findings.under_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
+        findings.combine_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
     changed = _dataset({"BE": 1.0}, setting="prior-0.1")
     for defaults, setting, names in (
         (base, base, "'none' and 'none'"),
         (changed, changed, "'prior-0.1' and 'prior-0.1'"),
     ):
         with pytest.raises(ValueError) as error:
-            findings.under_setting(defaults, setting)
+            findings.combine_setting(defaults, setting)
         assert str(error.value) == (
             f"results: expected the defaults' results and a setting's, got settings {names}"
         )
@@ -187,17 +187,17 @@ def test_sensitivity_errors():
     ):  # fmt: skip
         other = changed.assign_attrs({what: value})  # not the same bits for the others
         with pytest.raises(ValueError, match=f"results: {what} differs between the defaults"):
-            findings.under_setting(base, other)
+            findings.combine_setting(base, other)
     # A file without the attribute (commit is not required to load) is refused the same way.
     missing = changed.copy()
     missing.attrs = {k: v for k, v in changed.attrs.items() if k != "commit"}
     with pytest.raises(ValueError) as error:
-        findings.under_setting(base, missing)
+        findings.combine_setting(base, missing)
     assert str(error.value).startswith("results: commit differs between the defaults")
     assert str(error.value).endswith(" vs None)")
     shorter = _dataset({"BE": 1.0}, setting="prior-0.1").isel(step=slice(0, STEPS // 2))
     with pytest.raises(ValueError) as error:
-        findings.under_setting(base, shorter)
+        findings.combine_setting(base, shorter)
     assert str(error.value) == "results: setting 'prior-0.1' holds another number of steps"
     with pytest.raises(ValueError, match="setting: unknown name"):
         findings.sensitivity([base, _dataset({"BE": 1.0}, setting="prior-7")])

@@ -133,7 +133,7 @@ def test_a_local_cluster_study_equals_serial_reproduce_and_writes_the_findings(t
     verdicts = findings.holm(findings.evaluate_all(serial))
     assert (tmp_path / "findings.md").read_text() == findings.format_table(verdicts) + "\n"
     rows = (tmp_path / "findings.csv").read_text().splitlines()
-    assert rows[0] == ",".join(findings.CSV_COLUMNS) and len(rows) == 1 + len(verdicts)
+    assert rows[0] == ",".join(findings.FINDINGS_COLUMNS) and len(rows) == 1 + len(verdicts)
     # a rerun keeps every part and computes nothing (no cluster is started)
     again = _cli("study", *SMALL, "--runs-per-task", "2", "--out", str(tmp_path))
     assert again.returncode == 0, again.stderr

@@ -37,15 +37,15 @@ def test_mcse_errors_on_independent_draws():
     )
 
 
-def test_variance_errors_have_normal_tails_with_the_exact_moments():
+def test_variance_errors_have_normal_tails_with_the_summand_moments():
     """4,000 i.i.d. Beta(1, 8) draws (2 chains) in 20,000 replicates: the variance's error in
     MCSE units, MCSE from the sample sd of the squares, has a heavy left tail; from the exact
-    sd and skewness of the squares (`exact_moments` of the one-row problem) its tails are
+    sd and skewness of the squares (`summand_moments` of the one-row problem) its tails are
     normal. Tolerance: 4 binomial standard errors of the tail frequency `P(z < -3)` of a
     normal."""
     prior = np.array([[[1.0, 8.0]]])  # one state, one action, slot 0 ~ Beta(1, 8)
     zeros, weights = np.zeros((1, 1, 2)), np.ones((1, 1))
-    moments = metrics.exact_moments(prior, zeros, zeros[0], weights)
+    moments = metrics.summand_moments(prior, zeros, zeros[0], weights)
     sd, skewness = moments.var_sd[0, 0, 0], moments.var_skewness[0, 0, 0]
     var = 8 / (81 * 10)
     rng = np.random.default_rng(12)
@@ -65,7 +65,7 @@ def test_variance_errors_have_normal_tails_with_the_exact_moments():
     assert np.mean(z["sample"] < -3) > p + tolerance  # the yardstick this replaces
 
 
-def test_exact_moments_match_beta_moments():
+def test_summand_moments_match_beta_moments():
     """Against an independent sum over the mentor's action (⊥ included) of the mixture's
     raw moments from scipy's Beta: sd and skewness of `D` and of `(D - E D)^2`."""
     problem = _with_none()
@@ -99,10 +99,10 @@ def test_exact_moments_match_beta_moments():
             sd_y,
             (c[6] - 3 * c[2] * c[4] + 2 * c[2] ** 3) / sd_y**3,
         ]
-    actual = np.stack(metrics.exact_moments(prior, observer, mentor[0], weights))
+    actual = np.stack(metrics.summand_moments(prior, observer, mentor[0], weights))
     np.testing.assert_allclose(actual, expected, rtol=1e-5)  # float32 weights inside
     # Beta(1, 8) in closed form: skewness 2 (b - a) sqrt(a + b + 1) / ((a + b + 2) sqrt(ab)).
-    one = metrics.exact_moments(np.array([[[1.0, 8.0]]]), np.zeros((1, 1, 2)), np.zeros((1, 2)),
+    one = metrics.summand_moments(np.array([[[1.0, 8.0]]]), np.zeros((1, 1, 2)), np.zeros((1, 2)),
                               np.ones((1, 1)))  # fmt: skip
     assert one.mean_skewness[0, 0, 0] == pytest.approx(14 * np.sqrt(10) / (11 * np.sqrt(8)))
 

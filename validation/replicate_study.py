@@ -128,7 +128,7 @@ def row_summary(slot0, num_slots):
     mean, var = 1 / T, (T - 1) / (T**2 * (T + 1))
     prior = np.ones((1, 1, T))
     zeros = np.zeros((1, 1, T))
-    moments = metrics.exact_moments(prior, zeros, zeros[0], np.ones((1, 1)))
+    moments = metrics.summand_moments(prior, zeros, zeros[0], np.ones((1, 1)))
     out = {}
     for q, exact, sd, skew in [
         ("mean", mean, moments.mean_sd[0, 0, 0], moments.mean_skewness[0, 0, 0]),

@@ -79,7 +79,7 @@ from ppl_imitation import harness, model, posterior, results
 from ppl_imitation import validation_metrics as metrics
 from ppl_imitation.agents import make_knowledge
 from ppl_imitation.experiments import EXPERIMENTS, agent_settings
-from ppl_imitation.problem import Problem
+from ppl_imitation.problem import CheckedProblem
 from ppl_imitation.reproduce import build
 
 matplotlib.use("Agg")
@@ -416,7 +416,7 @@ def state_errors(result, exact):
 
     Args:
       result: `NutsResult` on the states `S'`.
-      exact: `closed_form` at those states (`mean`, `var`, the `ExactMoments` fields and
+      exact: `closed_form` at those states (`mean`, `var`, the `SummandMoments` fields and
         `varying` `[S', A, T]`, `weights [J, S', A']`, `joint [S', A', A']` for two mentors,
         the same with a `_none` suffix `[J, S', T]` with ⊥).
 
@@ -572,7 +572,7 @@ def compare_step(key, history, p, settings, tail):
     flat_exact = exact_agent.reshape(num_states, -1)
     agent = history.agent_weights[p]
     flat_agent = agent.reshape(num_states, -1)
-    _, _, mentor_at = Problem.from_arrays(**problem).arguments()  # the agent's layout
+    _, _, mentor_at = CheckedProblem.from_arrays(**problem).arguments()  # the agent's layout
     mentor_states = np.flatnonzero(problem["mentor_counts"].sum((0, -1)) > 0)
     frequencies = assignment_frequencies(result.mentor_action, weights.shape[-1])
     checked = np.isin(states, mentor_states)  # [S'], the NUTS states with mentor data

@@ -30,7 +30,7 @@ Writes to `--out`:
   all the report's entries.
 
 Errors in MCSE units (`validation_metrics.mcse_errors`) use the exact standard deviations of
-the closed form (`validation_metrics.exact_moments`): `sqrt(var)` for a mean, the sd of the
+the closed form (`validation_metrics.summand_moments`): `sqrt(var)` for a mean, the sd of the
 squared deviations (from the fourth central moments) for a variance, `sqrt(p (1 - p))` for a
 frequency; the ESS is the draws'; and the exact skewness of the summand (third and sixth
 central moments) maps the error to the normal scale. The draws' own sd of the squares would

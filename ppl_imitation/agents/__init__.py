@@ -1,7 +1,7 @@
 """The agents of docs/agents.md §3 behind one interface (`base.py`), and their registry.
 
 `make_agent(name, learner, **settings)` builds an agent for the learner domain;
-`AGENT_NAMES` lists the names, `agent_settings(name)` the settings with their defaults.
+`AGENT_NAMES` lists the names, `default_settings(name)` the settings with their defaults.
 """
 
 from collections.abc import Callable
@@ -28,18 +28,15 @@ from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 from ppl_imitation.agents.implicit_imitation import ImplicitImitation, ImplicitImitationState
 from ppl_imitation.agents.oracle import Oracle, OracleState
 from ppl_imitation.agents.posterior_mean import EpsilonGreedy, EpsilonGreedyState
-from ppl_imitation.agents.posterior_sampling import (
-    REDRAW_SWEEPS,
-    RESAMPLE_EVERY,
-    PosteriorSampling,
-    PosteriorSamplingState,
-)
+from ppl_imitation.agents.posterior_sampling import PosteriorSampling, PosteriorSamplingState
 from ppl_imitation.domains import Domain
 from ppl_imitation.posterior import METHODS
 
 __all__ = [
     "AGENTS",
     "AGENT_NAMES",
+    "EPSILON",
+    "EPSILON_GREEDY_AGENTS",
     "AgentSpec",
     "Agent",
     "BayesianExploration",
@@ -58,7 +55,7 @@ __all__ = [
     "PosteriorSamplingState",
     "PosteriorState",
     "PrioritizedSweep",
-    "agent_settings",
+    "default_settings",
     "describe_agent",
     "epsilon_greedy",
     "make_agent",
@@ -86,18 +83,23 @@ def _check_flag(name: str, value: bool) -> bool:
     return value
 
 
-# The settings of the agents, in groups, with their defaults (**reconstructed** where the
-# paper is silent: docs/agents.md §3.3, §3.4, §3.7).
+# The settings of the agents, in groups, with their defaults: their one home, the agents'
+# classes take them from here (**reconstructed** where the paper is silent: docs/agents.md
+# §3.3, §3.4, §3.7).
 EPSILON = {"epsilon": 0.1}
 PRIORITIZED_SWEEPING = {"ps_backups": 10, "ps_threshold": 1e-3}
 EXPLORATION = {"num_mdps": 5, "resample_every": 200, "redraw_sweeps": 1}
-POSTERIOR_SAMPLING = {"resample_every": RESAMPLE_EVERY, "redraw_sweeps": REDRAW_SWEEPS}
-IMITATION = {
-    "mentor_likelihood": "sampled",
-    "num_likelihood_samples": 10,
-    "coupled": True,
+# A fresh sample every 10 steps (**reconstructed**: Strens 2000 redraws each episode or every
+# fixed number of steps; on FlagWorld, 4 runs x 2000 steps, holding a sample for 50 or 200
+# steps left PSRL near 0 reward, 10 steps did about as well as BE), solved by 500 sweeps from
+# the previous values (γ^500 < 0.007 at 0.99).
+POSTERIOR_SAMPLING = {"resample_every": 10, "redraw_sweeps": 500}
+IMITATION = {  # the likelihood's defaults are DynamicsPosterior's; one mentor
+    "mentor_likelihood": DynamicsPosterior.mentor_likelihood,
+    "num_likelihood_samples": DynamicsPosterior.num_likelihood_samples,
+    "coupled": DynamicsPosterior.coupled,
     "num_mentors": 1,
-    "none_of_the_above": False,
+    "none_of_the_above": DynamicsPosterior.none_of_the_above,
 }
 
 
@@ -236,6 +238,9 @@ AGENTS: dict[str, AgentSpec] = {
 }
 
 AGENT_NAMES: tuple[str, ...] = tuple(AGENTS)
+EPSILON_GREEDY_AGENTS: tuple[str, ...] = tuple(
+    n for n, a in AGENTS.items() if "epsilon" in a.defaults
+)  # the agents that take an ε
 
 
 def _spec(name: str) -> AgentSpec:
@@ -244,14 +249,14 @@ def _spec(name: str) -> AgentSpec:
     return AGENTS[name]
 
 
-def agent_settings(name: str) -> dict[str, object]:
+def default_settings(name: str) -> dict[str, object]:
     """The settings of agent `name` with their defaults, e.g. `{"epsilon": 0.1}`."""
     return dict(_spec(name).defaults)
 
 
 def describe_agent(name: str) -> str:
     """One line: what agent `name` is, and its settings with their defaults."""
-    settings = ", ".join(f"{k}={v}" for k, v in agent_settings(name).items())
+    settings = ", ".join(f"{k}={v}" for k, v in default_settings(name).items())
     return _spec(name).doc + (f" Settings: {settings}." if settings else "")
 
 
@@ -261,7 +266,7 @@ def make_agent(name: str, learner: Domain, **settings) -> Agent:
     The Oracle takes the learner's true dynamics; the others only what `Knowledge` holds.
     Raises ValueError on an unknown name or setting, or a bad value, naming the valid ones.
     """
-    valid = agent_settings(name)
+    valid = default_settings(name)
     for key in settings:
         if key not in valid:
             choices = ", ".join(valid) or "none"

@@ -3,6 +3,7 @@
 An agent is a frozen dataclass registered as a pytree: structural settings (names, loop
 sizes) are static metadata, numeric settings (ε, a threshold) and arrays (the Oracle's
 dynamics) are leaves, so one compiled run serves every ε and every domain of the same shape.
+The settings have no defaults here: their one home is the registry (`agents.AGENTS`).
 It has three pure methods, each taking its key first:
 
     init(key, knowledge) -> state                  # a NamedTuple
@@ -243,12 +244,12 @@ class PrioritizedSweep:
     mentor's row).
 
     Fields:
-        num_backups: queued backups per step after the backup of `s` (**reconstructed**: 10).
-        threshold: smallest priority backed up (**reconstructed**: 1e-3).
+        num_backups: queued backups per step after the backup of `s`.
+        threshold: smallest priority backed up.
     """
 
-    num_backups: int = static(10)
-    threshold: float = 1e-3
+    num_backups: int = static()
+    threshold: float
 
     def __call__(
         self,

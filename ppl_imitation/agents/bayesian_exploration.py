@@ -83,18 +83,17 @@ class BayesianExploration:
         name: "BE" or "BEBI" (for display).
         posterior: observer only (BE) or with imitation (BEBI).
         planner: the prioritized sweeping of each sampled MDP.
-        num_mdps: `M`, the sampled MDPs (Dearden et al.: 5).
-        resample_every: steps between full redraws (**reconstructed**: 200).
-        redraw_sweeps: Bellman sweeps of each MDP's values after a full redraw
-            (**reconstructed**: 1).
+        num_mdps: `M`, the sampled MDPs.
+        resample_every: steps between full redraws.
+        redraw_sweeps: Bellman sweeps of each MDP's values after a full redraw.
     """
 
     name: str = static()
     posterior: DynamicsPosterior
     planner: PrioritizedSweep
-    num_mdps: int = static(5)
-    resample_every: int = 200
-    redraw_sweeps: int = static(1)
+    num_mdps: int = static()
+    resample_every: int
+    redraw_sweeps: int = static()
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> BayesianExplorationState:
         """MDPs drawn from the prior with `key`; values 0 (`base.initial_sweep`)."""

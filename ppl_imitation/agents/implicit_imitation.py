@@ -90,13 +90,13 @@ class ImplicitImitation:
     Fields:
         planner: prioritized sweeping (with the augmented backup).
         epsilon: probability of a uniformly random action.
-        confidence_z: `z` of the confidence test (1.96).
+        confidence_z: `z` of the confidence test.
         name: "EGNBI" (for display).
     """
 
     planner: PrioritizedSweep
-    epsilon: float = 0.1
-    confidence_z: float = 1.96
+    epsilon: float
+    confidence_z: float
     name: str = static("EGNBI")
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> ImplicitImitationState:

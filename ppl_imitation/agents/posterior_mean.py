@@ -55,7 +55,7 @@ class EpsilonGreedy:
 
     name: str = static()
     planner: FullSweep | PrioritizedSweep
-    epsilon: float = 0.1
+    epsilon: float
     posterior: DynamicsPosterior = DynamicsPosterior()
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> EpsilonGreedyState:

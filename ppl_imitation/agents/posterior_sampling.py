@@ -30,13 +30,6 @@ from ppl_imitation.agents.base import (
 )
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 
-# A fresh sample every 10 steps (**reconstructed**: Strens 2000 redraws each episode or every
-# fixed number of steps; on FlagWorld, 4 runs x 2000 steps, holding a sample for 50 or 200
-# steps left PSRL near 0 reward, 10 steps did about as well as BE), solved by 500 sweeps from
-# the previous values (γ^500 < 0.007 at 0.99).
-RESAMPLE_EVERY = 10
-REDRAW_SWEEPS = 500
-
 
 class PosteriorSamplingState(NamedTuple):
     """Fields:
@@ -59,15 +52,15 @@ class PosteriorSampling:
         name: "PSRL" or "PSBI" (for display).
         posterior: observer only (PSRL) or with imitation (PSBI).
         planner: the prioritized sweeping of the held sample between redraws.
-        resample_every: steps between redraws (**reconstructed**: 10).
-        redraw_sweeps: Bellman sweeps that solve each draw (**reconstructed**: 500).
+        resample_every: steps between redraws.
+        redraw_sweeps: Bellman sweeps that solve each draw.
     """
 
     name: str = static()
     posterior: DynamicsPosterior
     planner: PrioritizedSweep
-    resample_every: int = RESAMPLE_EVERY
-    redraw_sweeps: int = static(REDRAW_SWEEPS)
+    resample_every: int
+    redraw_sweeps: int = static()
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> PosteriorSamplingState:
         """An MDP drawn from the prior with `key`, solved from values 0 (`base.initial_sweep`)."""

@@ -115,7 +115,7 @@ def test_psbi_without_mentor_observations_is_psrl():
 
 def test_posterior_sampling_agents_in_the_registry():
     chain = domains.make_domain("chain")
-    assert agents.agent_settings("PSRL") == {
+    assert agents.default_settings("PSRL") == {
         "resample_every": 10,
         "redraw_sweeps": 500,
         "ps_backups": 10,

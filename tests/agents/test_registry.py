@@ -11,8 +11,8 @@ def test_registry_builds_every_agent_with_its_default_settings():
     assert agents.AGENT_NAMES == (
         "Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI", "PSRL", "PSBI"
     )  # fmt: skip
-    assert agents.agent_settings("EGBS") == {"epsilon": 0.1}
-    assert agents.agent_settings("EGPS") == {
+    assert agents.default_settings("EGBS") == {"epsilon": 0.1}
+    assert agents.default_settings("EGPS") == {
         "epsilon": 0.1,
         "ps_backups": 10,
         "ps_threshold": 1e-3,
