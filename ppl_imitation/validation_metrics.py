@@ -1,18 +1,15 @@
 """The validation reports' yardstick: errors in Monte Carlo standard errors against the closed
 form, the closed-form answers they are measured against, the thresholds and diagnostic limits
-of every NUTS check, and the report records and error table the two reports share.
+of every NUTS check, and the report records the reports share (their figures, command line
+and writers are `validation_reports`).
 
 Used by `validation/validate_posterior.py`, `validation/validate_on_history.py` and the tests
 of the oracle (`tests/test_model.py`). It lives in the package, not in `validation/`, so that
 the tests and the notebooks import it as installed.
 """
 
-import argparse
-import json
 import math
-import sys
 import time
-from pathlib import Path
 from typing import NamedTuple
 
 import arviz as az
@@ -38,24 +35,18 @@ __all__ = [
     "exceedance",
     "fit_tail",
     "summand_moments",
-    "finite",
     "frequency_indicators",
     "mcse_errors",
     "summand_ess",
     "measured_tail",
     "miss_chance",
     "nuts_record",
-    "plot_errors",
-    "plot_tail",
     "replicate_errors",
-    "report_arguments",
     "report_verdict",
-    "quantity_order",
     "signed_summary",
     "tail_record",
     "threshold",
     "varying",
-    "write_report",
 ]
 
 
@@ -481,35 +472,6 @@ def miss_chance(error, num_entries, tail):
     return float(-np.expm1(num_entries * np.log1p(-exceedance(error, tail))))
 
 
-def plot_tail(errors, tail, path, title):
-    """The tail frequency `P(|z| > c)` of pooled NUTS replicate errors against the normal's and
-    the fitted tail's, log scale, with the thresholds of runs of 100 to 10,000 entries."""
-    import matplotlib.pyplot as plt  # the reports choose the backend
-
-    z = np.sort(np.abs(np.asarray(errors, np.float64)))
-    grid = np.linspace(0, max(6.0, z[-1] + 0.5), 241)
-    fig, ax = plt.subplots(figsize=(6.6, 4.2))
-    ax.step(grid, 1 - np.searchsorted(z, grid, side="right") / z.size, where="post",
-            label="NUTS replicates")  # fmt: skip
-    ax.plot(grid, 2 * norm.sf(grid), "k-", lw=0.8, label="normal")
-    above = grid[grid >= tail.cut]
-    ax.plot(above, tail.sf(above), "C3--", lw=1,
-            label=f"fitted tail (GPD over {tail.cut:g}: shape {tail.shape:+.2f})")  # fmt: skip
-    for n, y in ((100, 0.3), (1000, 0.03), (10_000, 0.003)):
-        ax.axvline(threshold(n, tail), color="0.6", lw=0.6, ls=":")
-        ax.text(threshold(n, tail), y, f" n = {n:,}", fontsize=7, color="0.4")
-    ax.set(yscale="log", xlabel="c (MCSE)", ylabel="P(|z| > c)", ylim=(1e-7, 1))
-    ax.set_title(
-        f"{title}\n{z.size:,} errors of independent NUTS replicates "
-        "(dotted: the threshold of a run of n entries)",
-        fontsize=9,
-    )
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
-
-
 def report_verdict(records, tail):
     """The report's own 5% family-wise test over all its runs' entries: the largest error of
     all runs against the threshold of their total number of entries, and its p-value
@@ -569,115 +531,3 @@ def nuts_record(kind, problem, result, errors, seconds, tail):
         flush=True,
     )
     return record
-
-
-# ---------------------------------------------------------------------------------------------
-# Reports
-# ---------------------------------------------------------------------------------------------
-
-
-def plot_errors(records, path):
-    """The error table: problems x quantities, in MCSE units (red: over the threshold)."""
-    quantities = sorted({q for r in records for q in r["errors"]}, key=quantity_order)
-    table = np.array([[r["errors"].get(q, np.nan) for q in quantities] for r in records])
-    labels = [
-        f"{r['kind']} S={r['sizes']['S']} A={r['sizes']['A']} T={r['sizes']['T']} "
-        f"J={r['sizes']['J']} (R-hat {r['diagnostics']['max_rhat']:.3f}, "
-        f"ESS {r['diagnostics']['min_ess_bulk']:.0f}, thr {r['threshold']:.1f})"
-        for r in records
-    ]
-    import matplotlib.pyplot as plt  # the reports choose the backend
-
-    fig, ax = plt.subplots(figsize=(1.1 * len(quantities) + 5.5, 0.42 * len(records) + 1.8))
-    image = ax.imshow(table, cmap="viridis", vmin=0, vmax=MAX_MCSE, aspect="auto")
-    for (i, j), v in np.ndenumerate(table):
-        if np.isfinite(v):
-            over = v >= records[i]["threshold"]
-            color = "red" if over else ("w" if v < 2.5 else "k")
-            ax.text(j, i, f"{v:.2f}", ha="center", va="center", color=color, fontsize=8)
-    ax.set_xticks(range(len(quantities)), quantities, rotation=30, ha="right")
-    ax.set_yticks(range(len(records)), labels, fontsize=8)
-    fig.colorbar(image, ax=ax, label="max |NUTS − closed form| / MCSE")
-    ax.set_title(
-        "NumPyro oracle vs closed form: max error per problem and quantity\n"
-        "in MCSE units (red: at or over the run's threshold)",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
-
-
-def quantity_order(q):
-    """The order of the quantities in the records and the error table."""
-    order = ["mean", "var", "freq", "joint_freq", "mean_none", "var_none"]
-    return order.index(q) if q in order else len(order)
-
-
-def finite(x):
-    """`x` with NaN and infinities replaced by None (strict JSON)."""
-    if isinstance(x, dict):
-        return {k: finite(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [finite(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
-def report_arguments(doc, default_out, quick_help, argv=None):
-    """A report's command line, `--out`, `--quick`, `--seed` (`doc`: the report's docstring,
-    whose first line describes it)."""
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path(default_out))
-    parser.add_argument("--quick", action="store_true", help=quick_help)
-    parser.add_argument("--seed", type=int, default=0)
-    return parser.parse_args(argv)
-
-
-def save_figure(fig, path, **kwargs):
-    """`fig` saved to `path` (PNG) by `outputs.write_files`: through a temporary file beside
-    it, renamed, so an earlier figure is replaced whole or not at all. `kwargs` go to
-    `savefig`."""
-    from ppl_imitation import outputs  # xarray and the plots: for the reports only
-
-    path = Path(path)
-    outputs.write_files(
-        path.parent, {path.name: lambda temp: fig.savefig(temp, format="png", **kwargs)}
-    )
-
-
-def run_report(main, args):
-    """Run a report's `main(args)` (`args` from `report_arguments`) with its `--out` folder
-    made and locked (`outputs.folder_lock`), as a command: a failure a user can cause (an
-    `--out` that cannot be written or that another command holds, ValueError, OSError) is one
-    line and exit 2; Ctrl-C (SIGTERM) is one line saying what was kept and exit 130 (143)."""
-    from ppl_imitation import outputs
-
-    name = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "report"
-    try:
-        with outputs.sigterm_as_interrupt(), outputs.folder_lock(args.out):
-            main(args)
-    except KeyboardInterrupt as interrupt:
-        print(
-            "\ninterrupted: no report.json written (an earlier one is kept whole); the figures "
-            "written before the interrupt are this run's",
-            file=sys.stderr,
-        )
-        raise SystemExit(outputs.exit_status(interrupt)) from None
-    except (ValueError, OSError) as error:
-        message = outputs.one_line(error)
-        print(f"{name}: error: {message}", file=sys.stderr)
-        raise SystemExit(2) from None
-
-
-def write_report(out, report):
-    """`out/report.json`: `report` as strict JSON (`finite`), written by `outputs.write_files`
-    (a temporary file beside it, renamed), so an earlier report is replaced whole or not at
-    all."""
-    from ppl_imitation import outputs
-
-    text = json.dumps(finite(report), indent=2, allow_nan=False)
-    outputs.write_files(Path(out), {"report.json": lambda path: path.write_text(text)})

@@ -39,10 +39,12 @@ import numpyro.distributions as dist
 from numpyro.distributions.transforms import StickBreakingTransform
 from numpyro.infer import MCMC, NUTS
 
-from ppl_imitation import model, results
+from ppl_imitation import model
 from ppl_imitation import validation_metrics as metrics
+from ppl_imitation import validation_reports as reports
 from ppl_imitation.sparse_dirichlet import SparseStickBreakingTransform
 from validation import validate_on_history as voh
+from validation.histories import make_history
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -185,12 +187,11 @@ def plot_rows(rows, path):
     right.legend(fontsize=8)
     fig.suptitle("NUTS on one Dir(1, ..., 1) row without data, independent replicates", fontsize=10)
     fig.tight_layout()
-    metrics.save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    reports.save_figure(fig, path)
 
 
 def main(args):
-    """The report, from its parsed command line (`metrics.report_arguments`)."""
+    """The report, from its parsed command line (`reports.report_arguments`)."""
     sizes = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
     key_jac, key_rows, key_history, key_joint = jax.random.split(jax.random.key(args.seed), 4)
@@ -230,7 +231,7 @@ def main(args):
         "replicates",
         flush=True,
     )
-    history = voh.make_history(key_history, case)
+    history = make_history(key_history, case)
     z = voh.step_tail_errors(key_joint, history, settings, settings.nuts_replicates)
     tail = metrics.fit_tail(z)
     joint = metrics.tail_record(z, tail)
@@ -241,19 +242,17 @@ def main(args):
         f"(normal {joint['tails'][2]['normal']:.2f}); GPD shape {tail.shape:+.3f}",
         flush=True,
     )
-    metrics.plot_tail(z, tail, args.out / "joint_tail.png", f"{case.label} t={max(case.steps)}")
+    reports.plot_tail(z, tail, args.out / "joint_tail.png", f"{case.label} t={max(case.steps)}")
 
     seconds = time.perf_counter() - start
     report = dict(
-        config=dict(
-            seed=args.seed,
-            quick=args.quick,
+        config=reports.report_config(
+            args,
             sizes={k: v for k, v in sizes.items() if k != "joint_case"},
             nuts=NUTS_SETTINGS,
             slots=list(SLOTS),
             joint_case=case.label,
             joint_step=max(case.steps),
-            versions=results.package_versions(),
         ),
         jacobian=dict(max_error=jacobian, full_support_max_error=full),
         rows={label: {str(T): v for T, v in by_t.items()} for label, by_t in rows.items()},
@@ -261,12 +260,10 @@ def main(args):
         figures=["rows.png", "joint_tail.png"],
         seconds=seconds,
     )
-    metrics.write_report(args.out, report)
-    print(f"Replicate study done; report in {args.out} ({seconds:.0f} s)", flush=True)
-    return report
+    return reports.finish_report(args.out, report, "Replicate study done")
 
 
 if __name__ == "__main__":
-    metrics.run_report(
-        main, metrics.report_arguments(__doc__, "results/replicate_study", "the small version")
+    reports.run_report(
+        main, reports.report_arguments(__doc__, "results/replicate_study", "the small version")
     )

@@ -47,18 +47,27 @@ import functools
 import time
 from typing import NamedTuple
 
-import arviz_plots as azp
 import jax
-import jax.numpy as jnp
 import matplotlib
 import numpy as np
-import xarray as xr
-from arviz_stats.ecdf_utils import ecdf_pit
 from scipy.special import logsumexp
 from scipy.stats import norm
 
-from ppl_imitation import model, posterior, results
+from ppl_imitation import model, posterior
 from ppl_imitation import validation_metrics as metrics
+from ppl_imitation import validation_reports as reports
+from validation.sbc import (
+    SBC_ALPHA,
+    SBC_FIGURES,
+    SBC_QUANTITIES,
+    SBC_SLOTS,
+    nuts_pit,
+    plot_sbc,
+    sbc_closed_form,
+    sbc_subset,
+    sbc_summary,
+    simulate_datasets,
+)
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -182,7 +191,7 @@ def oracle_errors(result, exact):
     errors["freq"] = metrics.mcse_errors(indicators, exact["weights"], "freq").ravel()
     if pairs is not None:  # two mentors
         errors["joint_freq"] = metrics.mcse_errors(pairs, exact["joint"], "freq").ravel()
-    return dict(sorted(errors.items(), key=lambda item: metrics.quantity_order(item[0])))
+    return dict(sorted(errors.items(), key=lambda item: reports.quantity_order(item[0])))
 
 
 def oracle_record(kind, problem, result, seconds, tail):
@@ -232,71 +241,9 @@ def measure_tail(key, problems, sbc_problem, num_replicates, nuts_settings):
 # Simulation-based calibration
 # ---------------------------------------------------------------------------------------------
 
-SBC_ACTIONS, SBC_SLOTS = 3, 4
-SBC_OBSERVER_STEPS, SBC_MENTOR_STEPS = 4, 6  # per (dataset, action) and per dataset
-SBC_QUANTITIES = ("D[0, 0]", "D[1, 2]", "D[2, 3]", "π_m")
-
-
-def simulate_datasets(rng, num_datasets):
-    """SBC datasets: one state each, `A = 3`, `T = 4`, flat prior, `⊥` on, uniform `P(π_m)`.
-
-    Returns:
-      `(problem, truth)`: `run_nuts` keyword arguments with `S = num_datasets`, and the
-      drawn parameters `D [N, A, T]`, `mentor_action [N]`.
-    """
-    N, A, T = num_datasets, SBC_ACTIONS, SBC_SLOTS
-    prior = np.ones((N, A, T))
-    D = rng.dirichlet(np.ones(T), (N, A))
-    D_none = rng.dirichlet(np.ones(T), N)
-    mentor_action = rng.integers(0, A + 1, N)  # uniform over the A actions and ⊥
-    rows = np.concatenate([D, D_none[:, None]], 1)[np.arange(N), mentor_action]
-    observer = np.stack([rng.multinomial(SBC_OBSERVER_STEPS, D[n]) for n in range(N)])
-    mentor = np.stack([rng.multinomial(SBC_MENTOR_STEPS, rows[n]) for n in range(N)])
-    problem = dict(
-        prior=prior,
-        observer_counts=observer.astype(float),
-        mentor_counts=mentor[None].astype(float),
-        none_prior=np.ones((N, T)),
-    )
-    return problem, dict(D=D, mentor_action=mentor_action)
-
-
-def _quantities(D, mentor_action):
-    """The SBC quantities: `[..., N]` each from `D [..., N, A, T]`, `mentor_action [..., N]`."""
-    return np.stack([D[..., 0, 0], D[..., 1, 2], D[..., 2, 3], mentor_action], -1)
-
-
-def randomised_pit(rng, draws, truth):
-    """PIT from posterior draws, ties broken at random: uniform on (0, 1) when calibrated.
-
-    Args:
-      rng: `numpy.random.Generator`.
-      draws: `[L, ...]` posterior draws.
-      truth: `[...]` the true values.
-
-    Returns:
-      `[...]` `(rank + V) / (L + 1)` with `rank` uniform over the tied positions, `V ~ U(0, 1)`.
-    """
-    below = np.sum(draws < truth, 0)
-    ties = np.sum(draws == truth, 0)
-    rank = below + rng.integers(0, ties + 1)
-    return (rank + rng.uniform(size=np.shape(truth))) / (draws.shape[0] + 1)
-
-
-def sbc_closed_form(key, rng, num_datasets, num_draws):
-    """PIT values `[N, Q]` of the closed-form posterior (`sample_dynamics`, exact weights)."""
-    problem, truth = simulate_datasets(rng, num_datasets)
-    args = (problem["prior"], problem["observer_counts"], problem["mentor_counts"][0])
-    weights = posterior.mentor_action_posterior(*args, none_prior=problem["none_prior"])
-    D = np.asarray(posterior.sample_dynamics(key, *args, weights, num_samples=num_draws))
-    truth_q = _quantities(truth["D"], truth["mentor_action"])
-    pit = randomised_pit(rng, _quantities(D, np.zeros(D.shape[:2])), truth_q)
-    # π_m: exactly, from the weights: u = W(< a) + V w(a).
-    weights = np.asarray(weights, np.float64)
-    a = truth["mentor_action"]
-    below = np.cumsum(weights, -1)[np.arange(num_datasets), a] - weights[np.arange(num_datasets), a]
-    pit[:, -1] = below + rng.uniform(size=num_datasets) * weights[np.arange(num_datasets), a]
-    return pit
+# The SBC datasets the replicates measure the tail on: the same kind of one-state problems
+# as the SBC run, fewer (the replicates of 200 datasets would take most of the report).
+TAIL_SBC_DATASETS = 12
 
 
 def sbc_nuts(key, rng, datasets, num_draws, nuts_settings, tail):
@@ -307,77 +254,7 @@ def sbc_nuts(key, rng, datasets, num_draws, nuts_settings, tail):
     start = time.perf_counter()
     result = model.run_nuts(key, **problem, num_chains=2, **nuts_settings)
     record = oracle_record("sbc datasets", problem, result, time.perf_counter() - start, tail)
-    D = result.D.reshape((-1,) + result.D.shape[2:])  # both chains, one after the other
-    mentor_action = result.mentor_action.reshape((-1,) + result.mentor_action.shape[2:])
-    thin = np.linspace(0, len(D) - 1, num_draws).round().astype(int)  # across both chains
-    draws = _quantities(D[thin], mentor_action[thin, 0])
-    truth_q = _quantities(truth["D"], truth["mentor_action"])
-    return randomised_pit(rng, draws, truth_q), record
-
-
-def sbc_subset(problem, num_datasets):
-    """The first `num_datasets` of the SBC datasets `problem` (states are datasets)."""
-    return {
-        k: v[:, :num_datasets] if k == "mentor_counts" else v[:num_datasets]
-        for k, v in problem.items()
-    }
-
-
-# The SBC datasets the replicates measure the tail on: the same kind of one-state problems
-# as the SBC run, fewer (the replicates of 200 datasets would take most of the report).
-TAIL_SBC_DATASETS = 12
-
-SBC_ALPHA = 0.05 / 8  # 5% family-wise over 4 quantities x 2 methods (Bonferroni)
-SBC_NAMES = ("D_0_0", "D_1_2", "D_2_3", "pi_m")  # SBC_QUANTITIES as variable names
-SBC_FIGURES = {"closed form": "sbc_closed_form.png", "NUTS": "sbc_nuts.png"}
-
-
-def sbc_datatree(pit):
-    """The PIT values `[N, Q]` as an ArviZ `DataTree` (group `prior_sbc`, one chain)."""
-    data = {name: (("chain", "draw"), pit[None, :, q]) for q, name in enumerate(SBC_NAMES)}
-    return xr.DataTree.from_dict({"prior_sbc": xr.Dataset(data)})
-
-
-def sbc_summary(pit):
-    """Per quantity: the p-value of ArviZ's PIT uniformity test (`pot_c`), calibrated when it
-    is at least `SBC_ALPHA`, and the largest ECDF deviation from the uniform CDF."""
-    data = sbc_datatree(pit)["prior_sbc"].to_dataset()
-    p_values, _, _ = data.azstats.uniformity_test(dim=["chain", "draw"], method="pot_c")
-    out = {}
-    for q, (name, label) in enumerate(zip(SBC_NAMES, SBC_QUANTITIES, strict=True)):
-        u = np.sort(pit[:, q])
-        n = len(u)
-        deviation = np.maximum(np.arange(1, n + 1) / n - u, u - np.arange(n) / n).max()
-        p_value = float(p_values[name])
-        out[label] = dict(
-            p_value=p_value, calibrated=p_value >= SBC_ALPHA, max_ecdf_difference=float(deviation)
-        )
-    return out
-
-
-def plot_sbc(pit, label, path):
-    """ArviZ's ECDF-PIT difference plot (`plot_ecdf_pit`, its `pot_c` test: the p-value in
-    each panel, the points that drive a departure flagged at `SBC_ALPHA`), one panel per
-    quantity, with the simultaneous envelope at `1 - SBC_ALPHA` of `len(pit)` independent
-    uniform PIT values (`arviz_stats.ecdf_utils.ecdf_pit`, 1,000 simulations; SBC's PIT
-    values are independent, one per dataset): a curve that leaves it anywhere fails the
-    report's family-wise 5% rule."""
-    collection = azp.plot_ecdf_pit(
-        sbc_datatree(pit), method="pot_c", envelope_prob=1 - SBC_ALPHA, backend="matplotlib"
-    )
-    x, _, lower, upper = ecdf_pit(
-        np.linspace(0, 1, len(pit)), 1 - SBC_ALPHA, 1000, rng=np.random.default_rng(0)
-    )
-    figure = collection.viz["figure"].item()
-    for axis in figure.axes:
-        axis.fill_between(x, lower - x, upper - x, step="post", color="C0", alpha=0.15, lw=0)
-    figure.suptitle(
-        f"SBC, {label} ({len(pit)} datasets): ECDF-PIT difference, "
-        f"{1 - SBC_ALPHA:.1%} simultaneous envelope",
-        y=1.04,
-    )
-    metrics.save_figure(figure, path, dpi=110, bbox_inches="tight")
-    plt.close(figure)
+    return nuts_pit(rng, result, truth, num_draws), record
 
 
 # ---------------------------------------------------------------------------------------------
@@ -466,8 +343,7 @@ def plot_yardstick(errors, path):
         fontsize=10,
     )
     fig.tight_layout()
-    metrics.save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    reports.save_figure(fig, path)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -578,8 +454,7 @@ def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
     right.set(ylabel="|E[log L̂] − log L| (nats)", title="Bias of the Eq. 5 estimator in log space")
     right.legend(fontsize=8)
     fig.tight_layout()
-    metrics.save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    reports.save_figure(fig, path)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -588,7 +463,7 @@ def plot_weights(tv_error, tv_error_independent, log_bias, sample_sizes, path):
 
 
 def main(args):
-    """The report, from its parsed command line (`metrics.report_arguments`)."""
+    """The report, from its parsed command line (`reports.report_arguments`)."""
     settings = QUICK if args.quick else DEFAULT
     start = time.perf_counter()
     keys = jax.random.split(jax.random.key(args.seed), 6)
@@ -611,7 +486,7 @@ def main(args):
         flush=True,
     )
     tail_errors, tail, tails = measure_tail(key_tail, problems, datasets[0], R, settings.nuts)
-    metrics.plot_tail(
+    reports.plot_tail(
         tail_errors, tail, args.out / "nuts_tail.png", "The yardstick under NUTS (random problems)"
     )
 
@@ -624,7 +499,7 @@ def main(args):
     )
     sbc_seconds = time.perf_counter() - start_sbc
     records.append(sbc_record)
-    metrics.plot_errors(records, args.out / "oracle_errors.png")
+    reports.plot_errors(records, args.out / "oracle_errors.png")
     sbc = {
         label: dict(num_datasets=len(pit), quantities=sbc_summary(pit))
         for label, pit in pits.items()
@@ -672,19 +547,14 @@ def main(args):
 
     seconds = time.perf_counter() - start
     report = dict(
-        config=dict(
-            seed=args.seed,
-            quick=args.quick,
+        config=reports.report_config(
+            args,
             nuts=dict(settings.nuts, num_chains=2),
             threshold_mcse=metrics.MAX_MCSE,
             nuts_replicates=R,
-            float64=bool(jnp.result_type(float) == jnp.float64),
-            versions=results.package_versions(),
         ),
         oracle=records,
-        max_error_mcse=max(r["max_error"] for r in records),
-        all_within_threshold=all(r["within_threshold"] for r in records),
-        report_verdict=metrics.report_verdict(records, tail),
+        **reports.oracle_verdicts(records, tail),
         all_diagnostics_within_limits=all(r["diagnostics_within_limits"] for r in records),
         nuts_tail=tails,
         sbc=sbc,
@@ -711,19 +581,11 @@ def main(args):
         ],
         seconds=seconds,
     )
-    metrics.write_report(args.out, report)
-    print(
-        f"Max error {report['max_error_mcse']:.2f} MCSE over {len(records)} problems (over all "
-        f"{report['report_verdict']['num_entries']} entries: threshold "
-        f"{report['report_verdict']['threshold']:.2f}, p-value "
-        f"{report['report_verdict']['p_value']:.3g}); "
-        f"report in {args.out} ({seconds:.0f} s)",
-        flush=True,
-    )
-    return report
+    summary = reports.verdict_line(report, f"{len(records)} problems")
+    return reports.finish_report(args.out, report, summary)
 
 
 if __name__ == "__main__":
-    metrics.run_report(
-        main, metrics.report_arguments(__doc__, "results/validation", "the < 1 minute version")
+    reports.run_report(
+        main, reports.report_arguments(__doc__, "results/validation", "the < 1 minute version")
     )
