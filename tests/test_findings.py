@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from ppl_imitation import cli, findings, results
+from ppl_imitation import cli, findings, results, sensitivity
 from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
 from ppl_imitation.agents.oracle import oracle_rewards
 from ppl_imitation.domains import make_domain
@@ -644,8 +644,8 @@ def test_evaluate_all_judges_beyond_the_paper_only_with_its_agents():
 
 def test_setting_of():
     ds = _make("flagworld", {"BE": np.zeros((2, STEPS))})
-    assert findings.setting_of(ds) == ""  # the defaults
-    assert findings.setting_of(ds.assign_attrs(config='{"setting": "prior-0.1"}')) == "prior-0.1"
+    assert sensitivity.setting_of(ds) == ""  # the defaults
+    assert sensitivity.setting_of(ds.assign_attrs(config='{"setting": "prior-0.1"}')) == "prior-0.1"
 
 
 def _verdict(verdict, mean, se, p, holm, **fields):
@@ -681,17 +681,17 @@ def test_sensitivity_cells_and_records():
     moved = _verdict(findings.DIFFERS, -2.0, 0.5, 0.01, findings.CANNOT_TELL)
     none = findings.Verdict("flagworld", "f", "", findings.CANNOT_TELL, "no SE", np.nan, np.nan, 1)
     same = _verdict(findings.AGREES, 0.75, 0.1, 0.02, "")
-    settings = {"s1": moved, "s2": findings.UNCHANGED, "s3": none, "s4": same,
-                "s5": findings.NOT_RUN, "s6": findings.ELSEWHERE}  # fmt: skip
-    row = findings.SensitivityRow("flagworld", "f", default, settings, {"s1": (-3.5, 0.4)})
+    settings = {"s1": moved, "s2": sensitivity.UNCHANGED, "s3": none, "s4": same,
+                "s5": sensitivity.NOT_RUN, "s6": sensitivity.ELSEWHERE}  # fmt: skip
+    row = sensitivity.SensitivityRow("flagworld", "f", default, settings, {"s1": (-3.5, 0.4)})
     names = list(settings)
-    assert findings.format_sensitivity(names, [row]).split("\n") == [
+    assert sensitivity.format_sensitivity(names, [row]).split("\n") == [
         "| experiment | finding | defaults | s1 | s2 | s3 | s4 | s5 | s6 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         "| flagworld | f | agrees (+1.50 ± 0.25) | differs (-2.00 ± 0.50; Δ -3.50 ± 0.40); "
         "Holm: cannot tell | unchanged | cannot tell | agrees (+0.75 ± 0.10) | not run | n/a |",
     ]
-    records = findings.sensitivity_records(names, [row])
+    records = sensitivity.sensitivity_records(names, [row])
     assert [(r["setting"], r["changed"], r["verdict"], r["holm"]) for r in records] == [
         ("defaults", False, findings.AGREES, findings.AGREES),
         ("s1", True, findings.DIFFERS, findings.CANNOT_TELL),
@@ -701,7 +701,7 @@ def test_sensitivity_cells_and_records():
     ]
     assert (records[1]["shift"], records[1]["shift_se"]) == (-3.5, 0.4)
     assert all(np.isnan([r["shift"], r["shift_se"]]).all() for r in records[:1] + records[2:])
-    assert all(set(findings.SENSITIVITY_COLUMNS) <= set(r) for r in records)
+    assert all(set(sensitivity.SENSITIVITY_COLUMNS) <= set(r) for r in records)
 
 
 def test_findings_command(tmp_path, capsys):
@@ -778,14 +778,14 @@ def test_judgings_change_only_margins_and_early():
     from "misses") and beyond a 5% one (agrees)."""
     misses = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum")
     early = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI ahead early")
-    tight, half = findings.JUDGINGS["margin-0.05"], findings.JUDGINGS["early-0.5"]
+    tight, half = sensitivity.JUDGINGS["margin-0.05"], sensitivity.JUDGINGS["early-0.5"]
     assert tight.applies(misses) and not tight.applies(early)
     assert half.applies(early) and not half.applies(misses)
     quickly = next(f for f in findings.FINDINGS["tutoring"] if f.name == "imitators learn quickly")
     assert half.applies(quickly) and tight.applies(quickly)  # "early window", a margin
     assert {c.early for c in half.apply(quickly).comparisons} == {0.5}
     beats = next(f for f in findings.FINDINGS["tutoring"] if f.name == "BEBI beats BE")
-    assert not any(j.applies(beats) for j in findings.JUDGINGS.values())
+    assert not any(j.applies(beats) for j in sensitivity.JUDGINGS.values())
     assert {c.margin for c in tight.apply(misses).comparisons} == {0.05}
     assert {c.early for c in half.apply(early).comparisons} == {0.5}
     assert tight.apply(early) == early

@@ -1,5 +1,5 @@
 """The sensitivity table: settings (`experiments.Setting`, `reproduce --setting`) change only
-the agents and parameters they name, and `findings.sensitivity` judges each finding on the
+the agents and parameters they name, and `sensitivity.sensitivity` judges each finding on the
 defaults' results with those agents replaced, so that a setting that reverses a comparison
 turns its verdict (and one that changes none of a finding's agents leaves it as it was)."""
 
@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from ppl_imitation import cli, experiments, findings, reproduce, results
+from ppl_imitation import cli, experiments, findings, reproduce, results, sensitivity
 from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
 from tests.test_findings import _holm
 
@@ -95,43 +95,47 @@ def test_sensitivity_replaces_the_settings_agents():
     # Under the prior, BE falls below EGBS and EGPS; the imitators were not run under it.
     changed = _dataset({"BE": 0.5, "EGBS": 1.0, "EGPS": 1.0}, setting="prior-0.1", seed=1)
     redraw = _dataset({"PSRL": 3.5, "PSBI": 3.0}, setting="redraw-50", seed=2)
-    combined = findings.combine_setting(base, changed)
+    combined = sensitivity.combine_setting(base, changed)
     assert [str(a) for a in combined["agent"].values] == [str(a) for a in base["agent"].values]
     for agent, source in (("BE", changed), ("BEBI", base)):
         np.testing.assert_array_equal(
             combined["reward"].sel(agent=agent), source["reward"].sel(agent=agent)
         )
-    names, rows = findings.sensitivity([redraw, changed, base])
-    assert names == ["prior-0.1", "redraw-50", *findings.JUDGINGS]  # in the registry order
+    names, rows = sensitivity.sensitivity([redraw, changed, base])
+    assert names == ["prior-0.1", "redraw-50", *sensitivity.JUDGINGS]  # in the registry order
     by_name = {r.finding: r for r in rows}
     paper = [f.name for f in findings.FINDINGS["flagworld"] if f.paper]
     assert [r.finding for r in rows] == paper + ["PSBI beats PSRL", "BE beats PSRL"]
     be = by_name["BE beats EGBS and EGPS"]
     assert be.default.verdict == findings.AGREES
     assert be.settings["prior-0.1"].verdict == findings.DIFFERS
-    assert be.settings["redraw-50"] == findings.UNCHANGED
+    assert be.settings["redraw-50"] == sensitivity.UNCHANGED
     # The prior changes BEBI, EGBI and EGNBI, which were not run under it: no verdict.
-    assert by_name["BEBI converges fastest"].settings["prior-0.1"] == findings.NOT_RUN
+    assert by_name["BEBI converges fastest"].settings["prior-0.1"] == sensitivity.NOT_RUN
     # Nor PSRL: BE under the prior against PSRL under the defaults would compare two settings.
     ps = by_name["BE beats PSRL"]
-    assert ps.settings["prior-0.1"] == findings.NOT_RUN
+    assert ps.settings["prior-0.1"] == sensitivity.NOT_RUN
     assert ps.default.verdict == findings.AGREES
     assert ps.settings["redraw-50"].verdict == findings.DIFFERS
     assert by_name["PSBI beats PSRL"].settings["redraw-50"].verdict == findings.DIFFERS
-    table = findings.format_sensitivity(names, rows)
+    table = sensitivity.format_sensitivity(names, rows)
     assert "| flagworld | BE beats EGBS and EGPS | agrees (" in table
     assert "| differs (" in table and "| unchanged |" in table and "| not run |" in table
-    records = findings.sensitivity_records(names, rows)
+    records = sensitivity.sensitivity_records(names, rows)
     assert len(records) == len(rows) + sum(
-        c not in (findings.NOT_RUN, findings.ELSEWHERE) for r in rows for c in r.settings.values()
+        c not in (sensitivity.NOT_RUN, sensitivity.ELSEWHERE)
+        for r in rows
+        for c in r.settings.values()
     )
     # A setting of other experiments only: not applicable to this one.
     loop = results.make_dataset(
         {"Oracle": np.ones((4, 40)), "BEBI": np.ones((4, 40))},
         experiment="loop", domain="loop", seed=0, config={},
     )  # fmt: skip
-    names, rows = findings.sensitivity([loop, base, redraw])
-    assert {r.settings["redraw-50"] for r in rows if r.experiment == "loop"} == {findings.ELSEWHERE}
+    names, rows = sensitivity.sensitivity([loop, base, redraw])
+    assert {r.settings["redraw-50"] for r in rows if r.experiment == "loop"} == {
+        sensitivity.ELSEWHERE
+    }
 
 
 def test_sensitivity_merges_agents_run_apart_shifts_where_verdicts_move_holm_over_all():
@@ -141,10 +145,10 @@ def test_sensitivity_merges_agents_run_apart_shifts_where_verdicts_move_holm_ove
     (plain Holm here), not over the strings of cells not judged."""
     base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
     changed = _dataset({"BE": 0.5, "EGBS": 1.0, "EGPS": 1.0}, setting="prior-0.1", seed=1)
-    whole = findings.sensitivity([base, changed])
+    whole = sensitivity.sensitivity([base, changed])
     agents = [str(a) for a in base["agent"].values]
     parts = [base.sel(agent=agents[:3]), base.sel(agent=agents[3:])]
-    assert findings.sensitivity([*parts, changed]) == whole
+    assert sensitivity.sensitivity([*parts, changed]) == whole
     names, rows = whole
     judged = [(r, c) for r in rows for c in r.settings.values() if isinstance(c, findings.Verdict)]
     for row in rows:
@@ -168,16 +172,16 @@ def test_sensitivity_merges_agents_run_apart_shifts_where_verdicts_move_holm_ove
 def test_sensitivity_errors():
     base = _dataset(BASE)
     with pytest.raises(ValueError, match="needs that experiment's results under the defaults"):
-        findings.sensitivity([_dataset({"BE": 1.0}, setting="prior-0.1")])
+        sensitivity.sensitivity([_dataset({"BE": 1.0}, setting="prior-0.1")])
     with pytest.raises(ValueError, match="holds other runs"):
-        findings.combine_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
+        sensitivity.combine_setting(base, _dataset({"BE": 1.0}, setting="prior-0.1", runs=RUNS - 1))
     changed = _dataset({"BE": 1.0}, setting="prior-0.1")
     for defaults, setting, names in (
         (base, base, "'none' and 'none'"),
         (changed, changed, "'prior-0.1' and 'prior-0.1'"),
     ):
         with pytest.raises(ValueError) as error:
-            findings.combine_setting(defaults, setting)
+            sensitivity.combine_setting(defaults, setting)
         assert str(error.value) == (
             f"results: expected the defaults' results and a setting's, got settings {names}"
         )
@@ -187,20 +191,20 @@ def test_sensitivity_errors():
     ):  # fmt: skip
         other = changed.assign_attrs({what: value})  # not the same bits for the others
         with pytest.raises(ValueError, match=f"results: {what} differs between the defaults"):
-            findings.combine_setting(base, other)
+            sensitivity.combine_setting(base, other)
     # A file without the attribute (commit is not required to load) is refused the same way.
     missing = changed.copy()
     missing.attrs = {k: v for k, v in changed.attrs.items() if k != "commit"}
     with pytest.raises(ValueError) as error:
-        findings.combine_setting(base, missing)
+        sensitivity.combine_setting(base, missing)
     assert str(error.value).startswith("results: commit differs between the defaults")
     assert str(error.value).endswith(" vs None)")
     shorter = _dataset({"BE": 1.0}, setting="prior-0.1").isel(step=slice(0, STEPS // 2))
     with pytest.raises(ValueError) as error:
-        findings.combine_setting(base, shorter)
+        sensitivity.combine_setting(base, shorter)
     assert str(error.value) == "results: setting 'prior-0.1' holds another number of steps"
     with pytest.raises(ValueError, match="setting: unknown name"):
-        findings.sensitivity([base, _dataset({"BE": 1.0}, setting="prior-7")])
+        sensitivity.sensitivity([base, _dataset({"BE": 1.0}, setting="prior-7")])
 
 
 def test_sensitivity_command(tmp_path, capsys):
@@ -216,12 +220,12 @@ def test_sensitivity_command(tmp_path, capsys):
     assert "| experiment | finding | defaults | epsilon-0.1 |" in printed
     with out.open() as file:
         rows = list(csv.DictReader(file))
-    assert list(rows[0]) == list(findings.SENSITIVITY_COLUMNS)
+    assert list(rows[0]) == list(sensitivity.SENSITIVITY_COLUMNS)
     be = [r for r in rows if r["finding"] == "BE beats EGBS and EGPS"]
     assert [(r["setting"], r["verdict"], r["changed"]) for r in be] == [
         ("defaults", "agrees", "False"),
         ("epsilon-0.1", "differs", "True"),
-        *((name, "agrees", "False") for name in findings.JUDGINGS),  # no margin, no "early"
+        *((name, "agrees", "False") for name in sensitivity.JUDGINGS),  # no margin, no "early"
     ]
     # The verdict moved: the paired change of the deciding BE − EGBS total, here EGBS's own.
     base, changed = (results.load(path) for path in paths)
@@ -243,9 +247,9 @@ def test_sensitivity_table_rows_have_the_headers_cells():
     """A Markdown table whatever the settings (none: the defaults and the judgings only)."""
     base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
     redraw = _dataset({"PSRL": 3.5, "PSBI": 3.0}, setting="redraw-50", seed=2)
-    judgings = len(findings.JUDGINGS)
+    judgings = len(sensitivity.JUDGINGS)
     for datasets, columns in (([base], 3 + judgings), ([base, redraw], 4 + judgings)):
-        lines = findings.format_sensitivity(*findings.sensitivity(datasets)).splitlines()
+        lines = sensitivity.format_sensitivity(*sensitivity.sensitivity(datasets)).splitlines()
         cells = [line.split("|") for line in lines]
         assert all(c[0] == c[-1] == "" for c in cells)  # starts and ends with `|`
         assert {len(c) - 2 for c in cells} == {columns}
