@@ -46,6 +46,7 @@ nav:
       - model: api/model.md
       - sparse_dirichlet: api/sparse_dirichlet.md
       - validation_metrics: api/validation_metrics.md
+      - validation_reports: api/validation_reports.md
       - domains: api/domains.md
       - planning: api/planning.md
       - agents: api/agents.md
@@ -58,6 +59,8 @@ nav:
       - gridplot: api/gridplot.md
       - testing: api/testing.md
       - findings: api/findings.md
+      - sensitivity: api/sensitivity.md
+      - runtime: api/runtime.md
       - study: api/study.md
 
 exclude_docs: |

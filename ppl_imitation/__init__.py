@@ -1,9 +1,17 @@
 """ppl_imitation: Bayesian imitation in reinforcement learning (Price & Boutilier, IJCAI 2003).
 
-Modules: `posterior` (closed-form imitation posterior), `model` (NumPyro oracle),
-`domains`, `environment` (the domains as pure environments), `gym` (as Gymnasium
-environments), `planning`, `agents`, `harness`, `experiments`, `results`, `plots`, `study`
-(the whole study on a Dask cluster), `cli`.
+Modules, in three kinds (docs/ARCHITECTURE.md):
+
+* the posterior and its oracle: `problem` (one checked posterior problem), `posterior` (the
+  closed-form imitation posterior), `model` (the exact joint model in NumPyro, the oracle),
+  `sparse_dirichlet`, `testing` (the kit that checks an outside implementation),
+  `validation_metrics` (the validation yardstick) and `validation_reports` (its reports'
+  figures and plumbing);
+* learning: `domains`, `environment` (the domains as pure environments), `gym` (as Gymnasium
+  environments), `planning`, `agents`, `harness` (vectorised runs);
+* the study: `experiments` (the registry), `reproduce`, `tuning`, `findings`, `results`,
+  `outputs` (safe writes), `plots`, `gridplot`, `study` (the whole study on a Dask cluster)
+  and `cli`.
 
 Importing the package registers the Gymnasium environments `ppl_imitation/<domain>-v0`, one
 per name of `domains.DOMAIN_NAMES` (nothing of JAX is imported until `gymnasium.make`).

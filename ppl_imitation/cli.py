@@ -249,7 +249,7 @@ def _epsilon_of(experiment, agent: str) -> str:
         return "not tuned"
 
 
-def _list() -> None:
+def _list(args: argparse.Namespace, progress) -> None:
     """Experiments, agents, ε and settings, in columns as wide as their longest entry."""
     from ppl_imitation import agents
 
@@ -282,13 +282,22 @@ def _list() -> None:
     print("grid domains (ppl-imitation render NAME): " + ", ".join(_grid_domains()))
 
 
-def _render(name: str) -> None:
+def _render(args: argparse.Namespace, progress) -> None:
     from ppl_imitation import domains, gridplot
 
     grid = _grid_domains()
-    if name not in grid:
-        raise ValueError(f"domain: cannot render {name!r}; expected one of {', '.join(grid)}")
-    print(gridplot.render(domains.make_domain(name)))
+    if args.domain not in grid:
+        raise ValueError(
+            f"domain: cannot render {args.domain!r}; expected one of {', '.join(grid)}"
+        )
+    print(gridplot.render(domains.make_domain(args.domain)))
+
+
+def _summarize(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import results
+
+    datasets = [results.load(path) for path in args.results]
+    print(results.format_csv(datasets) if args.csv else results.format_combined(datasets))
 
 
 def _merge(args: argparse.Namespace, progress) -> None:
@@ -309,6 +318,50 @@ def _merge(args: argparse.Namespace, progress) -> None:
         print(f"{what}: {path}")
 
 
+def _study(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import study
+
+    jobs = study.plan(
+        args.work,
+        experiment_names=args.experiments and tuple(args.experiments),
+        setting_names=args.settings and tuple(args.settings),
+        agent_names=args.agents and tuple(args.agents),
+        testing=args.testing,
+        runs=args.runs,
+        steps=args.steps,
+    )
+    paths = study.study(
+        jobs,
+        out=args.out,
+        seed=args.seed,
+        runs_per_task=args.runs_per_task,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=progress,
+    )
+    progress.line(f"wrote {len(paths)} files in {args.out}")
+
+
+def _use_epsilons(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import tuning
+
+    if args.setting:  # the table of a setting (`epsilon-from-0`), on its grid
+        table = experiments.get_setting(args.setting).epsilons
+        if table is None:
+            raise ValueError(f"setting: {args.setting!r} has no table of tuned ε")
+        grid = experiments.EPSILON_GRID_FROM_0
+    else:
+        table, grid = experiments.TUNED_EPSILONS_PATH, experiments.EPSILON_GRID
+    record = tuning.install_tuned_epsilons(args.file, table, grid, force=args.force)
+    if record.get("testing"):
+        print(
+            f"ppl-imitation: warning: {str(args.file)!r} is a tuning of the testing preset "
+            "(`tune --testing`), adopted because of --force",
+            file=sys.stderr,
+        )
+    print(f"{table}: now uses {record['epsilons']}")
+
+
 def _csv_path(path: Path | None) -> Path | None:
     """`--csv PATH`, checked before any work: PATH is not a folder, and its folder exists (or
     is made) and can be written. ValueError naming PATH."""
@@ -324,175 +377,120 @@ def _csv_path(path: Path | None) -> Path | None:
     return path
 
 
-def _run(args: argparse.Namespace, progress) -> None:
-    from ppl_imitation import outputs, reproduce, results, tuning
+def _table(table: str, records: list[dict], columns: tuple[str, ...], csv_path) -> None:
+    """Print `table`; with `--csv`, write `records` there as CSV (`outputs.write_files`)."""
+    from ppl_imitation import findings, outputs
 
-    if args.command == "list":
-        _list()
-    elif args.command == "render":
-        _render(args.domain)
-    elif args.command == "summarize":
-        datasets = [results.load(path) for path in args.results]
-        print(results.format_csv(datasets) if args.csv else results.format_combined(datasets))
-    elif args.command == "merge":
-        _merge(args, progress)
-    elif args.command == "study":
-        from ppl_imitation import study
-
-        jobs = study.plan(
-            args.work,
-            experiment_names=args.experiments and tuple(args.experiments),
-            setting_names=args.settings and tuple(args.settings),
-            agent_names=args.agents and tuple(args.agents),
-            testing=args.testing,
-            runs=args.runs,
-            steps=args.steps,
-        )
-        paths = study.study(
-            jobs,
-            out=args.out,
-            seed=args.seed,
-            runs_per_task=args.runs_per_task,
-            scheduler=args.scheduler,
-            workers=args.workers,
-            progress=progress,
-        )
-        progress.line(f"wrote {len(paths)} files in {args.out}")
-    elif args.command == "use-epsilons":
-        if args.setting:  # the table of a setting (`epsilon-from-0`), on its grid
-            table = experiments.get_setting(args.setting).epsilons
-            if table is None:
-                raise ValueError(f"setting: {args.setting!r} has no table of tuned ε")
-            grid = experiments.EPSILON_GRID_FROM_0
-        else:
-            table, grid = experiments.TUNED_EPSILONS_PATH, experiments.EPSILON_GRID
-        record = tuning.install_tuned_epsilons(args.file, table, grid, force=args.force)
-        if record.get("testing"):
-            print(
-                f"ppl-imitation: warning: {str(args.file)!r} is a tuning of the testing preset "
-                "(`tune --testing`), adopted because of --force",
-                file=sys.stderr,
-            )
-        print(f"{table}: now uses {record['epsilons']}")
-    elif args.command == "findings":
-        from ppl_imitation import findings
-
-        csv_path = _csv_path(args.csv)
-        verdicts = findings.evaluate_table([results.load(path) for path in args.results])
-        if not verdicts:
-            raise ValueError("results: no paper findings for these experiments")
-        print(findings.format_table(verdicts))
-        if csv_path:
-            findings.write_csv([v._asdict() for v in verdicts], csv_path)
-            print(f"csv: {csv_path}")
-    elif args.command == "sensitivity":
-        from ppl_imitation import findings
-
-        csv_path = _csv_path(args.csv)
-        names, rows = findings.sensitivity([results.load(path) for path in args.results])
-        if not rows:
-            raise ValueError("results: none of the defaults' results of a paper experiment")
-        print(findings.format_sensitivity(names, rows))
-        if csv_path:
-            records = findings.sensitivity_records(names, rows)
-            findings.write_csv(records, csv_path, findings.SENSITIVITY_COLUMNS)
-            print(f"csv: {csv_path}")
-    else:
-        experiment = get_experiment(args.experiment)
-        if getattr(args, "setting", None):
-            experiment = experiments.under_setting(experiment, args.setting)
-        preset = experiment.testing if args.testing else experiment.default
-        steps = args.steps or preset.steps
-        if args.command == "reproduce":
-            agent_names = tuple(args.agents or experiment.agents)
-            reproduce.check_agents(agent_names, experiment)
-            runs = args.runs or preset.runs
-            progress.line(
-                f"{reproduce.experiment_id(experiment)}: {len(agent_names)} agents, "
-                f"{runs} runs x {steps} steps"
-                + (
-                    f", runs slice {args.run_slice.index}/{args.run_slice.count}"
-                    if args.run_slice
-                    else ""
-                )
-            )
-            paths = reproduce.reproduce(
-                experiment,
-                runs=runs,
-                steps=steps,
-                agent_names=agent_names,
-                seed=args.seed,
-                out=args.out,
-                run_slice=args.run_slice,
-                resume=args.resume,
-                shard=not args.no_shard,
-                progress=progress,
-            )
-            for what, path in paths.items():
-                print(f"{what}: {path}")
-        else:
-            runs = preset.runs if args.testing else args.runs
-            agent_names = tuning.tune_agents(experiment, args.agents and tuple(args.agents))
-            grid = tuning.check_grid(args.grid)  # every argument checked before the folder
-            folder = outputs.prepare_folder(Path(args.out) / experiment.name)
-            chosen = tuning.tune(
-                experiment,
-                runs=runs,
-                steps=steps,
-                agent_names=agent_names,
-                seed=args.seed,
-                grid=grid,
-                shard=not args.no_shard,
-                progress=progress,
-            )
-            record = tuning.tuning_record(
-                experiment,
-                chosen,
-                runs=runs,
-                steps=steps,
-                seed=args.seed,
-                grid=grid,
-                testing=args.testing,
-            )
-            text = json.dumps(record, indent=2, sort_keys=True) + "\n"
-            paths = outputs.write_files(
-                folder, {"tuned_epsilons.json": lambda path: path.write_text(text)}
-            )
-            print(text, end="")
-            print(
-                f"written to {paths['tuned_epsilons.json']}; the shipped table is unchanged "
-                f"(to use these values: ppl-imitation use-epsilons {paths['tuned_epsilons.json']})"
-            )
+    print(table)
+    if csv_path:
+        text = findings.csv_text(records, columns)
+        outputs.write_files(csv_path.parent, {csv_path.name: lambda path: path.write_text(text)})
+        print(f"csv: {csv_path}")
 
 
-def enable_compile_cache() -> None:
-    """Keep compiled runs on disk so that a second `reproduce` skips most compile time.
+def _findings(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import findings, results
 
-    The folder is `$PPL_IMITATION_CACHE` (default `~/.cache/ppl_imitation/jax`); set it to
-    an empty string to disable the cache.
-    """
-    import jax
-
-    folder = os.environ.get("PPL_IMITATION_CACHE", "~/.cache/ppl_imitation/jax")
-    if folder:
-        jax.config.update("jax_compilation_cache_dir", os.path.expanduser(folder))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    csv_path = _csv_path(args.csv)
+    verdicts = findings.evaluate_table([results.load(path) for path in args.results])
+    if not verdicts:
+        raise ValueError("results: no paper findings for these experiments")
+    records = [v._asdict() for v in verdicts]
+    _table(findings.format_table(verdicts), records, findings.FINDINGS_COLUMNS, csv_path)
 
 
-def _use_every_core() -> None:
-    """One JAX CPU device per core, so that sharded runs use them all (docs/protocol.md §4.9).
+def _sensitivity(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import results, sensitivity
 
-    Left as it is when `XLA_FLAGS` already sets a host device count, or when JAX has started
-    (a caller that ran JAX before `main`).
-    """
-    import jax
+    csv_path = _csv_path(args.csv)
+    names, rows = sensitivity.sensitivity([results.load(path) for path in args.results])
+    if not rows:
+        raise ValueError("results: none of the defaults' results of a paper experiment")
+    records = sensitivity.sensitivity_records(names, rows)
+    table = sensitivity.format_sensitivity(names, rows)
+    _table(table, records, sensitivity.SENSITIVITY_COLUMNS, csv_path)
 
-    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
-        return
-    try:
-        jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
-    except RuntimeError:  # the backends are up already: keep their devices
-        pass
+
+def _experiment_preset(args: argparse.Namespace):
+    """The experiment `args` name (under `--setting`), its preset and the steps per run."""
+    experiment = get_experiment(args.experiment)
+    if getattr(args, "setting", None):
+        experiment = experiments.under_setting(experiment, args.setting)
+    preset = experiment.testing if args.testing else experiment.default
+    return experiment, preset, args.steps or preset.steps
+
+
+def _reproduce(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import reproduce
+
+    experiment, preset, steps = _experiment_preset(args)
+    agent_names = tuple(args.agents or experiment.agents)
+    reproduce.check_agents(agent_names, experiment)
+    runs = args.runs or preset.runs
+    run_slice = args.run_slice
+    progress.line(
+        f"{reproduce.experiment_id(experiment)}: {len(agent_names)} agents, "
+        f"{runs} runs x {steps} steps"
+        + (f", runs slice {run_slice.index}/{run_slice.count}" if run_slice else "")
+    )
+    paths = reproduce.reproduce(
+        experiment,
+        runs=runs,
+        steps=steps,
+        agent_names=agent_names,
+        seed=args.seed,
+        out=args.out,
+        run_slice=run_slice,
+        resume=args.resume,
+        shard=not args.no_shard,
+        progress=progress,
+    )
+    for what, path in paths.items():
+        print(f"{what}: {path}")
+
+
+def _tune(args: argparse.Namespace, progress) -> None:
+    from ppl_imitation import outputs, tuning
+
+    experiment, preset, steps = _experiment_preset(args)
+    runs = preset.runs if args.testing else args.runs
+    agent_names = tuning.tune_agents(experiment, args.agents and tuple(args.agents))
+    grid = tuning.check_grid(args.grid)  # every argument checked before the folder
+    folder = outputs.prepare_folder(Path(args.out) / experiment.name)
+    chosen = tuning.tune(
+        experiment,
+        runs=runs,
+        steps=steps,
+        agent_names=agent_names,
+        seed=args.seed,
+        grid=grid,
+        shard=not args.no_shard,
+        progress=progress,
+    )
+    record = tuning.tuning_record(
+        experiment, chosen, runs=runs, steps=steps, seed=args.seed, grid=grid, testing=args.testing
+    )
+    text = json.dumps(record, indent=2, sort_keys=True) + "\n"
+    paths = outputs.write_files(folder, {"tuned_epsilons.json": lambda path: path.write_text(text)})
+    print(text, end="")
+    print(
+        f"written to {paths['tuned_epsilons.json']}; the shipped table is unchanged "
+        f"(to use these values: ppl-imitation use-epsilons {paths['tuned_epsilons.json']})"
+    )
+
+
+COMMANDS = {  # one handler per command: `handler(args, progress)`
+    "list": _list,
+    "render": _render,
+    "summarize": _summarize,
+    "merge": _merge,
+    "study": _study,
+    "use-epsilons": _use_epsilons,
+    "findings": _findings,
+    "sensitivity": _sensitivity,
+    "reproduce": _reproduce,
+    "tune": _tune,
+}
 
 
 def _interruptible(work, progress) -> None:
@@ -556,14 +554,14 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")  # figures are drawn in the worker thread, to files only
-    from ppl_imitation import outputs, reproduce
+    from ppl_imitation import outputs, reproduce, runtime
 
     progress = reproduce.Progress(quiet=getattr(args, "quiet", False))
     try:
         with outputs.sigterm_as_interrupt():
-            enable_compile_cache()
-            _use_every_core()
-            _interruptible(lambda: _run(args, progress), progress)
+            runtime.enable_compile_cache()
+            runtime.use_every_core()
+            _interruptible(lambda: COMMANDS[args.command](args, progress), progress)
     except KeyboardInterrupt as interrupt:
         message = str(interrupt) or progress.on_interrupt
         print(f"\nppl-imitation: {message}", file=sys.stderr)

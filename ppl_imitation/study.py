@@ -29,7 +29,7 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, experiments, findings, results
+from ppl_imitation import agents, domains, experiments, findings, results, sensitivity
 from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS, SETTINGS, Experiment
 from ppl_imitation.outputs import folder_lock, one_line, output_writers, prepare_folder, write_files
 from ppl_imitation.reproduce import (
@@ -167,9 +167,9 @@ def tasks(jobs: list[Job], runs_per_task: int | None = None) -> list[Task]:
 def run_task(task: Task, seed: int) -> tuple[np.ndarray, dict | None]:
     """On a worker: the rewards `[stop - start, steps]` of `task` and, for a ⊥-enabled agent
     on a slice that starts at run 0, that run's final `NONE_MAP_RECORD`."""
-    from ppl_imitation import cli  # the worker's JAX set up as the command's
+    from ppl_imitation import runtime  # the worker's JAX set up as the command's
 
-    cli.enable_compile_cache()
+    runtime.enable_compile_cache()
     job, none, final = task.job, _none_agent(task), {}
     rewards = run_agent(
         job.experiment,
@@ -454,7 +454,7 @@ def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, P
         out = prepare_folder(folder / job.id)
         written = write_files(out, writers, progress=progress, replaces="none_map_*.png")
         paths |= {f"{job.id}/{name}": path for name, path in written.items()}
-    defaults = [ds for ds in merged.values() if not findings.setting_of(ds)]
+    defaults = [ds for ds in merged.values() if not sensitivity.setting_of(ds)]
     verdicts = findings.evaluate_table(defaults)
     tables = {}
     if verdicts:
@@ -464,11 +464,11 @@ def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, P
             findings.FINDINGS_COLUMNS,
         )
     if len(defaults) < len(merged):
-        names, rows = findings.sensitivity(list(merged.values()))
+        names, rows = sensitivity.sensitivity(list(merged.values()))
         tables["sensitivity"] = (
-            findings.format_sensitivity(names, rows),
-            findings.sensitivity_records(names, rows),
-            findings.SENSITIVITY_COLUMNS,
+            sensitivity.format_sensitivity(names, rows),
+            sensitivity.sensitivity_records(names, rows),
+            sensitivity.SENSITIVITY_COLUMNS,
         )
     for name, (table, records, columns) in tables.items():
         written = write_files(
