@@ -8,7 +8,8 @@ Modules, in three kinds (docs/ARCHITECTURE.md):
   `validation_metrics` (the validation yardstick) and `validation_reports` (its reports'
   figures and plumbing);
 * learning: `domains`, `environment` (the domains as pure environments), `gym` (as Gymnasium
-  environments), `planning`, `agents`, `harness` (vectorised runs);
+  environments), `planning`, `agents`, `world` (the learner's environment and the
+  mentors), `harness` (vectorised runs);
 * the study: `experiments` (the registry), `reproduce`, `tuning`, `findings`, `results`,
   `outputs` (safe writes), `plots`, `gridplot`, `study` (the whole study on a Dask cluster)
   and `cli`.

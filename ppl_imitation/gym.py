@@ -112,17 +112,16 @@ def _replay_draws():
     import jax
     import jax.numpy as jnp
 
-    from ppl_imitation import harness
+    from ppl_imitation import world as worlds
 
-    def draws(world: harness.World, run_key: jax.Array, n: int):
-        key_env, key_mentor, _ = jax.random.split(run_key, 3)
-        u = jax.random.uniform(key_env, (n,), world.knowledge.reward.dtype)
-        mentor_state, mentor_draws = harness.start_mentors(world, key_mentor, n)
+    def draws(world: worlds.World, run_key: jax.Array, n: int):
+        u, key_mentor, _ = worlds.split_run_key(world, run_key, n)
+        mentor_state, mentor_draws = worlds.start_mentors(world, key_mentor, n)
         if mentor_state is None:
             return u, jnp.zeros((n, 0), jnp.int32)
 
         def step(mentor_s, step_draws):
-            mentor_t = harness.step_mentors(world, step_draws, mentor_state, mentor_s)[0]
+            mentor_t = worlds.step_mentors(world, step_draws, mentor_state, mentor_s)[0]
             return mentor_t, mentor_t
 
         return u, jax.lax.scan(step, world.mentors.knowledge.start, mentor_draws)[1]
@@ -139,7 +138,7 @@ class _Replay:
     def __init__(self, learner: domains.Domain, mentors: Sequence[domains.Domain], run_key):
         import jax
 
-        from ppl_imitation import harness
+        from ppl_imitation import world
 
         if not (
             isinstance(run_key, jax.Array)
@@ -147,7 +146,7 @@ class _Replay:
             and run_key.shape == ()
         ):
             raise ValueError(f"reset: run_key must be one jax.random.key, got {run_key!r}")
-        self._world = harness.make_world(learner, mentors)
+        self._world = world.make_world(learner, mentors)
         self._run_key = run_key
         self._draw(FIRST_DRAWS)
 

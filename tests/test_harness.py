@@ -10,7 +10,7 @@ import jax
 import numpy as np
 import pytest
 
-from ppl_imitation import agents, domains, harness, planning, results
+from ppl_imitation import agents, domains, harness, planning, results, world
 
 
 @pytest.fixture(scope="module")
@@ -258,4 +258,4 @@ def test_a_mentor_whose_successors_are_not_learner_slots_is_refused():
     mentor = domains.make_domain("flagworld")
     other = mentor._replace(name="shifted", succ=np.roll(mentor.succ, 1, axis=0))
     with pytest.raises(ValueError, match="mentor domain 'shifted': its successor"):
-        harness.make_world(learner, other)
+        world.make_world(learner, other)

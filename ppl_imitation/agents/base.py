@@ -59,7 +59,7 @@ class Knowledge(NamedTuple):
         preds: `planning.Predecessors` of `succ`, int32/bool [S, K].
         support: int32 [E], the flat indices of the supported entries of `prior`
             (`posterior.supported_entries`), where whole MDPs are drawn; None in the
-            mentors' `Knowledge` (`harness.make_world`), which draws none.
+            mentors' `Knowledge` (`world.make_world`), which draws none.
     """
 
     succ: jax.Array
