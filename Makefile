@@ -44,8 +44,8 @@ benchmark: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_agents
 	$(BIN)/python -m benchmarks.bench_paper
 
-# The README's result tables and docs/figures/NAME_summary.txt, from the shipped results
-# (docs/results/NAME.nc, written by `ppl-imitation study`).
+# The result tables of README.md and docs/experiments.md, and docs/figures/NAME_summary.txt,
+# from the shipped results (docs/results/NAME.nc, written by `ppl-imitation study`).
 tables: $(STAMP)
 	$(BIN)/python docs/results/generate.py
 

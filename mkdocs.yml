@@ -25,11 +25,19 @@ nav:
       - The agents: agents.md
       - The protocol: protocol.md
       - The whole study: study.md
+      - The command line: command_line.md
+      - Reconstructed choices: reconstructed.md
   - Architecture: ARCHITECTURE.md
   - Using your own code:
       - The testing kit: testing.md
       - Gymnasium environments: environments.md
-  - Results: results.md
+  - Results:
+      - The figures: results.md
+      - The paper's experiments: experiments.md
+      - Beyond the paper: beyond.md
+      - Validation of the posterior: validation.md
+      - Speed: speed.md
+      - Status: status.md
   - Notebooks:
       - notebooks/README.md
       - Gallery: gallery.md
@@ -50,6 +58,7 @@ nav:
       - domains: api/domains.md
       - planning: api/planning.md
       - agents: api/agents.md
+      - world: api/world.md
       - harness: api/harness.md
       - environment: api/environment.md
       - gym: api/gym.md

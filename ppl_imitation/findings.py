@@ -478,8 +478,9 @@ _FINDINGS = [
     ),
 ]
 
-# Beyond the paper: the questions of posterior sampling (README, "Posterior sampling"), judged
-# where PSRL and PSBI are run (and under the redraw periods of the sensitivity table).
+# Beyond the paper: the questions of posterior sampling (docs/beyond.md, "Posterior
+# sampling"), judged where PSRL and PSBI are run (and under the redraw periods of the
+# sensitivity table).
 _FINDINGS += [
     finding
     for experiment in ("flagworld", "tutoring")

@@ -81,24 +81,39 @@ def _generator():
 
 
 def test_the_readme_tables_and_summaries_are_generated_from_the_shipped_results():
-    """Every generated table of the README and every `docs/figures/NAME_summary.txt` is what
-    `docs/results/generate.py` makes of the shipped `docs/results/NAME.nc` (`make tables`)."""
+    """Every generated table of the README and of the docs pages (`docs/experiments.md`) and
+    every `docs/figures/NAME_summary.txt` is what `docs/results/generate.py` makes of the
+    shipped `docs/results/NAME.nc` (`make tables`)."""
     generate = _generator()
     datasets = generate.load()
     for name, ds in datasets.items():  # the paper's protocol: 50 runs at its horizon, seed 0
         assert (ds.attrs["experiment"], ds.sizes["run"], ds.attrs["seed"]) == (name, 50, 0)
     expected = generate.files(datasets)
-    readme = expected[generate.README]
-    assert len(generate.MARK.findall(readme)) == 2 * len(datasets) + 1
+    experiments = ROOT / "docs" / "experiments.md"
+    pages = {path: text for path, text in expected.items() if path.suffix == ".md"}
+    assert set(pages) == {generate.README, experiments}
+    names = {path: [m["name"] for m in generate.MARK.finditer(t)] for path, t in pages.items()}
+    assert names[generate.README] == ["findings paper"]  # the README's table of all findings
+    assert sorted(names[experiments]) == sorted(generate.tables(datasets))  # each table, once
+    assert len(names[experiments]) == 2 * len(datasets) + 1
     for path, text in expected.items():
         assert path.read_text() == text, f"{path.relative_to(ROOT)}: run `make tables`"
 
 
-def test_the_findings_command_on_the_shipped_results_prints_the_readmes_table():
-    """`ppl-imitation findings docs/results/*.nc`, as a reader runs it, prints the README's
-    table of all the paper's findings, verdicts and Holm's column included."""
-    readme = (ROOT / "README.md").read_text()
-    table = readme.split("<!-- generated: findings paper -->\n```\n")[1].split("```")[0]
+def test_the_generator_rewrites_a_stale_table_and_refuses_a_broken_marker():
+    generate = _generator()
+    stale = "text\n<!-- generated: summary loop -->\n```\nold\n```\nmore\n"
+    assert generate.fill(stale, {"summary loop": "new"}) == stale.replace("old", "new")
+    with pytest.raises(ValueError, match="page.md: no table 'summary loop'"):
+        generate.fill(stale, {"summary chain": "new"}, "page.md")
+    with pytest.raises(ValueError, match="page.md: .* not followed by a ``` code block"):
+        generate.fill("<!-- generated: summary loop -->\n\n```\nold\n```\n", {}, "page.md")
+
+
+def test_the_findings_command_on_the_shipped_results_prints_the_pages_table():
+    """`ppl-imitation findings docs/results/*.nc`, as a reader runs it, prints the table of all
+    the paper's findings of the README and of the experiments page, verdicts and Holm's column
+    included."""
     printed = subprocess.run(
         [sys.executable, "-m", "ppl_imitation.cli", "findings"]
         + sorted(str(p) for p in (ROOT / "docs" / "results").glob("*.nc")),
@@ -106,4 +121,7 @@ def test_the_findings_command_on_the_shipped_results_prints_the_readmes_table():
         text=True,
         check=True,
     ).stdout
-    assert printed == table
+    for page in ("README.md", "docs/experiments.md"):
+        text = (ROOT / page).read_text()
+        table = text.split("<!-- generated: findings paper -->\n```\n")[1].split("```")[0]
+        assert printed == table, page

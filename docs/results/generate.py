@@ -1,12 +1,13 @@
-"""The README's result tables and the docs' summaries, generated from the shipped results.
+"""The result tables of the README and the docs pages, generated from the shipped results.
 
 `docs/results/NAME.nc` holds the per-run results of each paper experiment as
 `ppl-imitation study` wrote them (`results/NAME/results.nc`: rewards and windowed curves per
 agent, run and step, with the settings, commit and versions in the attributes). From them:
 
-* every README code block that follows a line `<!-- generated: KIND NAME -->`: `summary NAME`
-  (the summary table of `reproduce NAME`), `findings NAME` (`ppl-imitation findings` of that
-  experiment) and `findings paper` (of all six, Holm over the table);
+* every code block that follows a line `<!-- generated: KIND NAME -->` in `README.md` and in
+  the pages under `docs/` (`docs/experiments.md`): `summary NAME` (the summary table of
+  `reproduce NAME`), `findings NAME` (`ppl-imitation findings` of that experiment) and
+  `findings paper` (of all six, Holm over the table);
 * `docs/figures/NAME_summary.txt` (`summary.txt` of `reproduce NAME`).
 
     .venv/bin/python docs/results/generate.py           # rewrite them (make tables)
@@ -27,7 +28,15 @@ from ppl_imitation.experiments import PAPER_EXPERIMENTS
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
+MARKER = "<!-- generated: "
 MARK = re.compile(r"<!-- generated: (?P<name>[\w -]+?) -->\n```\n(?P<block>.*?)```", re.DOTALL)
+
+
+def pages() -> list[Path]:
+    """The README and every docs page that holds a generated table (a `MARKER` line)."""
+    docs = sorted(path for path in DOCS.rglob("*.md") if MARKER in path.read_text())
+    return [README, *docs]
 
 
 def load(folder: Path = RESULTS) -> dict:
@@ -45,14 +54,16 @@ def tables(datasets: dict) -> dict[str, str]:
     return out
 
 
-def fill(text: str, generated: dict[str, str]) -> str:
-    """`text` with the block after each marker replaced by its table. ValueError for a marker
-    of no table."""
+def fill(text: str, generated: dict[str, str], where: str = "README") -> str:
+    """`text` with the block after each marker replaced by its table. ValueError (naming
+    `where`) for a marker of no table, or one not followed at once by a code block."""
+    if text.count(MARKER) != len(MARK.findall(text)):
+        raise ValueError(f"{where}: a {MARKER}...--> line not followed by a ``` code block")
 
     def block(match: re.Match) -> str:
         name = match["name"]
         if name not in generated:
-            raise ValueError(f"README: no table {name!r}; expected one of {', '.join(generated)}")
+            raise ValueError(f"{where}: no table {name!r}; expected one of {', '.join(generated)}")
         return f"<!-- generated: {name} -->\n```\n{generated[name]}\n```"
 
     return MARK.sub(block, text)
@@ -60,7 +71,8 @@ def fill(text: str, generated: dict[str, str]) -> str:
 
 def files(datasets: dict) -> dict[Path, str]:
     """Every generated file and its text."""
-    out = {README: fill(README.read_text(), tables(datasets))}
+    generated = tables(datasets)
+    out = {path: fill(path.read_text(), generated, str(path.relative_to(ROOT))) for path in pages()}
     for name, ds in datasets.items():
         table = results.format_summary(results.summarize(ds))
         out[ROOT / "docs" / "figures" / f"{name}_summary.txt"] = (
