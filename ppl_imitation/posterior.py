@@ -1,33 +1,33 @@
 """The closed-form imitation posterior (Price & Boutilier, IJCAI 2003; docs/model.md §1.2-1.4).
 
-Index conventions. Arrays have leading batch axes ``...`` (usually states ``[S]``), then ``A``
-observer actions, then ``T`` successor slots: ``prior`` and ``observer_counts`` are
-``[..., A, T]``; ``mentor_counts`` is ``[..., T]`` for one mentor or ``[J, ..., T]`` for ``J``
-mentors. A prior entry of 0 marks an unsupported slot. ``alpha = prior + observer_counts`` is
+Index conventions. Arrays have leading batch axes `...` (usually states `[S]`), then `A`
+observer actions, then `T` successor slots: `prior` and `observer_counts` are
+`[..., A, T]`; `mentor_counts` is `[..., T]` for one mentor or `[J, ..., T]` for `J`
+mentors. A prior entry of 0 marks an unsupported slot. `alpha = prior + observer_counts` is
 the observer-only posterior (docs/model.md §1.1). The candidates for the mentor's action at a state
-are the ``A`` observer actions and, when ``none_prior`` (the Dirichlet prior of "none of the
-above", ``[..., T]``, docs/model.md §1.3) is given, ``⊥`` as index ``A``: weights have ``A' = A`` or
-``A + 1`` entries, one trailing axis per mentor.
+are the `A` observer actions and, when `none_prior` (the Dirichlet prior of "none of the
+above", `[..., T]`, docs/model.md §1.3) is given, `⊥` as index `A`: weights have `A' = A` or
+`A + 1` entries, one trailing axis per mentor.
 
-* Eq. 4: ``w(a) = P(π_m = a | H) ∝ P(π_m = a) L(a)`` with, exactly,
-  ``log L(a) = log B(alpha_a + c_m) - log B(alpha_a)``, or the paper's Eq. 5 estimator
-  ``L̂(a) = (1/K) Σ_k Π_t θ_kt^{c_mt}``, ``θ_k ~ Dir(alpha_a)``.
-* Eq. 3: ``P(D^a | H) = w(a) Dir(alpha_a + c_m) + (1 - w(a)) Dir(alpha_a)``. With ``J``
-  mentors (docs/model.md §1.4) it is a mixture over joint assignments ``(a_1, ..., a_J)``; mentors
+* Eq. 4: `w(a) = P(π_m = a | H) ∝ P(π_m = a) L(a)` with, exactly,
+  `log L(a) = log B(alpha_a + c_m) - log B(alpha_a)`, or the paper's Eq. 5 estimator
+  `L̂(a) = (1/K) Σ_k Π_t θ_kt^{c_mt}`, `θ_k ~ Dir(alpha_a)`.
+* Eq. 3: `P(D^a | H) = w(a) Dir(alpha_a + c_m) + (1 - w(a)) Dir(alpha_a)`. With `J`
+  mentors (docs/model.md §1.4) it is a mixture over joint assignments `(a_1, ..., a_J)`; mentors
   with the same action pool their counts in that action's row.
 
-Numerics: the exact weights use the Dirichlet-multinomial pmf of ``c_m`` (``L`` times the
-multinomial coefficient of ``c_m``, the same for every candidate), built from ``betaln``; in
+Numerics: the exact weights use the Dirichlet-multinomial pmf of `c_m` (`L` times the
+multinomial coefficient of `c_m`, the same for every candidate), built from `betaln`; in
 float32 their log-likelihood differences are off by about 1e-3 at counts near 2 x 10^5
 (weights off by a few 1e-4; float64 is exact to rounding), where the naive difference of
-``lgamma`` sums loses about one unit of log-likelihood. Dirichlet draws are made in log
+`lgamma` sums loses about one unit of log-likelihood. Dirichlet draws are made in log
 space, so tiny concentrations do not underflow, and rows with one supported slot are exact
 point masses.
 
-All functions are pure and work under ``jax.jit`` and ``jax.vmap``, in float32 and float64.
-Inputs are checked when concrete (``ValueError`` naming the argument); under a transformation
-only shapes are checked, unless through ``checked`` and ``raising``, which check the values
-with ``checkify`` (docs/testing.md). ``method``, ``num_samples`` and ``coupled`` must be
+All functions are pure and work under `jax.jit` and `jax.vmap`, in float32 and float64.
+Inputs are checked when concrete (`ValueError` naming the argument); under a transformation
+only shapes are checked, unless through `checked` and `raising`, which check the values
+with `checkify` (docs/testing.md). `method`, `num_samples` and `coupled` must be
 static.
 """
 
@@ -66,11 +66,11 @@ def log_beta(x, support):
     """Log multivariate Beta function over the supported slots.
 
     Args:
-      x: ``[..., T]``, positive on ``support``.
-      support: ``[..., T]`` bool.
+      x: `[..., T]`, positive on `support`.
+      support: `[..., T]` bool.
 
     Returns:
-      ``[...]``: ``Σ_t lgamma(x_t) - lgamma(Σ_t x_t)`` over the slots in ``support``.
+      `[...]`: `Σ_t lgamma(x_t) - lgamma(Σ_t x_t)` over the slots in `support`.
     """
     x = jnp.where(support, x, 1)
     log_gammas = jnp.sum(jnp.where(support, gammaln(x), 0), -1)
@@ -78,27 +78,27 @@ def log_beta(x, support):
 
 
 def state_prior(prior):
-    """The Dirichlet prior of a row the state's actions may all reach: ``max_a n^{s,a}``.
+    """The Dirichlet prior of a row the state's actions may all reach: `max_a n^{s,a}`.
 
-    The agents' prior of "none of the above" (``none_prior``, docs/model.md §1.3) and of the
+    The agents' prior of "none of the above" (`none_prior`, docs/model.md §1.3) and of the
     implicit imitator's mentor model: every successor some action supports, at that
-    action's strength. ``prior [..., A, T] -> [..., T]``.
+    action's strength. `prior [..., A, T] -> [..., T]`.
     """
     return jnp.max(jnp.asarray(prior), axis=-2)
 
 
 def log_marginal_likelihood(alpha, counts):
-    """Log probability of an ordered sequence with these counts under ``Dir(alpha)``.
+    """Log probability of an ordered sequence with these counts under `Dir(alpha)`.
 
-    ``log L = log B(alpha + counts) - log B(alpha)`` over the slots where ``alpha > 0`` (Eq. 4);
-    ``-inf`` when ``counts`` fall on an unsupported slot. Inputs are not checked.
+    `log L = log B(alpha + counts) - log B(alpha)` over the slots where `alpha > 0` (Eq. 4);
+    `-inf` when `counts` fall on an unsupported slot. Inputs are not checked.
 
     Args:
-      alpha: ``[..., T]`` Dirichlet parameters, 0 on unsupported slots.
-      counts: ``[..., T]`` (broadcast against ``alpha``).
+      alpha: `[..., T]` Dirichlet parameters, 0 on unsupported slots.
+      counts: `[..., T]` (broadcast against `alpha`).
 
     Returns:
-      ``[...]`` log-likelihoods.
+      `[...]` log-likelihoods.
     """
     support = alpha > 0
     impossible = jnp.any((counts > 0) & ~support, -1)
@@ -117,30 +117,30 @@ def mentor_action_posterior(
     key=None,
     num_samples=10,
 ):
-    """Posterior over the mentor's action at each state, ``P(π_m(s) = a | H)`` (Eq. 4).
+    """Posterior over the mentor's action at each state, `P(π_m(s) = a | H)` (Eq. 4).
 
     Args:
-      prior: ``[..., A, T]`` Dirichlet prior ``n``, 0 on unsupported slots.
-      observer_counts: ``[..., A, T]``.
-      mentor_counts: ``[..., T]``.
-      action_prior: ``[..., A']`` (broadcast), ``P(π_m(s) = a)``; default uniform over the
-        ``A'`` candidates (``1 / (A + 1)`` each with ``⊥``).
-      none_prior: ``[..., T]`` Dirichlet prior of ``⊥``; ``None`` (default) leaves ``⊥`` out.
-      method: ``"exact"`` (Dirichlet-multinomial ratio) or ``"sampled"`` (Eq. 5 with
-        ``num_samples`` draws per candidate, needs ``key``).
-      key: PRNG key, for ``method="sampled"``.
-      num_samples: ``K`` in Eq. 5 (the paper uses 10).
+      prior: `[..., A, T]` Dirichlet prior `n`, 0 on unsupported slots.
+      observer_counts: `[..., A, T]`.
+      mentor_counts: `[..., T]`.
+      action_prior: `[..., A']` (broadcast), `P(π_m(s) = a)`; default uniform over the
+        `A'` candidates (`1 / (A + 1)` each with `⊥`).
+      none_prior: `[..., T]` Dirichlet prior of `⊥`; `None` (default) leaves `⊥` out.
+      method: `"exact"` (Dirichlet-multinomial ratio) or `"sampled"` (Eq. 5 with
+        `num_samples` draws per candidate, needs `key`).
+      key: PRNG key, for `method="sampled"`.
+      num_samples: `K` in Eq. 5 (the paper uses 10).
 
     Returns:
-      ``[..., A']`` weights, ``⊥`` last when ``none_prior`` is given. A candidate whose prior
+      `[..., A']` weights, `⊥` last when `none_prior` is given. A candidate whose prior
       does not support every successor the mentor produced gets weight 0; inputs where no
-      candidate with positive prior probability does raise ``ValueError``.
+      candidate with positive prior probability does raise `ValueError`.
 
     Examples:
       Two actions, two successors, uniform prior; the observer saw action 0 lead to slot 0
       twice and action 1 to slot 1 twice, the mentor went to slot 0 once. Then
-      ``L(a) = alpha_a0 / Σ_t alpha_at`` is 3/4 and 1/4; with ``⊥`` (prior ``[1, 1]``)
-      ``L(⊥) = 1/2``, and each candidate has prior 1/3:
+      `L(a) = alpha_a0 / Σ_t alpha_at` is 3/4 and 1/4; with `⊥` (prior `[1, 1]`)
+      `L(⊥) = 1/2`, and each candidate has prior 1/3:
 
       >>> prior = np.ones((2, 2))
       >>> observer_counts = np.array([[2.0, 0.0], [0.0, 2.0]])
@@ -179,23 +179,23 @@ def mentor_action_posterior(
 def joint_mentor_posterior(
     prior, observer_counts, mentor_counts, *, action_prior=None, none_prior=None
 ):
-    """Exact posterior over the joint assignment of ``J`` mentors' actions (docs/model.md §1.4).
+    """Exact posterior over the joint assignment of `J` mentors' actions (docs/model.md §1.4).
 
-    ``P(a_1..a_J | H) ∝ Π_j P(a_j) Π_a B(alpha_a + Σ_{j: a_j = a} c^j) / B(alpha_a)``, times
-    ``B(n_⊥ + c^j) / B(n_⊥)`` for each mentor with ``a_j = ⊥`` (each such mentor has its own
-    unknown action, so ``⊥`` mentors do not pool). Enumerates ``A'^J`` assignments per state.
+    `P(a_1..a_J | H) ∝ Π_j P(a_j) Π_a B(alpha_a + Σ_{j: a_j = a} c^j) / B(alpha_a)`, times
+    `B(n_⊥ + c^j) / B(n_⊥)` for each mentor with `a_j = ⊥` (each such mentor has its own
+    unknown action, so `⊥` mentors do not pool). Enumerates `A'^J` assignments per state.
 
     Args:
-      prior: ``[..., A, T]``.
-      observer_counts: ``[..., A, T]``.
-      mentor_counts: ``[J, ..., T]``.
-      action_prior: ``[J, ..., A']`` (broadcast), each mentor's ``P(π_m^j(s) = a)``; default
+      prior: `[..., A, T]`.
+      observer_counts: `[..., A, T]`.
+      mentor_counts: `[J, ..., T]`.
+      action_prior: `[J, ..., A']` (broadcast), each mentor's `P(π_m^j(s) = a)`; default
         uniform.
-      none_prior: ``[..., T]`` Dirichlet prior of ``⊥``; ``None`` leaves ``⊥`` out.
+      none_prior: `[..., T]` Dirichlet prior of `⊥`; `None` leaves `⊥` out.
 
     Returns:
-      ``[..., A', ..., A']`` joint weights, one trailing axis per mentor (``J = 1`` gives
-      ``mentor_action_posterior``); see ``marginal_mentor_posteriors``.
+      `[..., A', ..., A']` joint weights, one trailing axis per mentor (`J = 1` gives
+      `mentor_action_posterior`); see `marginal_mentor_posteriors`.
     """
     problem, _ = _inputs(
         prior,
@@ -214,11 +214,11 @@ def marginal_mentor_posteriors(joint, num_mentors):
     """Each mentor's marginal action posterior from a joint one.
 
     Args:
-      joint: ``[..., A', ..., A']`` with ``num_mentors`` trailing axes.
-      num_mentors: ``J``.
+      joint: `[..., A', ..., A']` with `num_mentors` trailing axes.
+      num_mentors: `J`.
 
     Returns:
-      ``[J, ..., A']``.
+      `[J, ..., A']`.
     """
     if not 1 <= num_mentors <= np.ndim(joint):
         raise ValueError(
@@ -230,22 +230,22 @@ def marginal_mentor_posteriors(joint, num_mentors):
 
 
 def posterior_moments(prior, observer_counts, mentor_counts, weights):
-    """Mean and variance of every ``D^{s,a}_t`` under the Eq. 3 mixture.
+    """Mean and variance of every `D^{s,a}_t` under the Eq. 3 mixture.
 
     Args:
-      prior: ``[..., A, T]``.
-      observer_counts: ``[..., A, T]``.
-      mentor_counts: ``[..., T]``, or ``[J, ..., T]`` for ``J`` mentors.
-      weights: ``[..., A']`` as from ``mentor_action_posterior`` (a ``⊥`` column only lowers
-        the mass of the mentor components), or ``[..., A', ..., A']`` from
-        ``joint_mentor_posterior``.
+      prior: `[..., A, T]`.
+      observer_counts: `[..., A, T]`.
+      mentor_counts: `[..., T]`, or `[J, ..., T]` for `J` mentors.
+      weights: `[..., A']` as from `mentor_action_posterior` (a `⊥` column only lowers
+        the mass of the mentor components), or `[..., A', ..., A']` from
+        `joint_mentor_posterior`.
 
     Returns:
-      ``(mean, var)``, each ``[..., A, T]``; 0 on unsupported slots.
+      `(mean, var)`, each `[..., A, T]`; 0 on unsupported slots.
 
     Examples:
-      The problem of ``mentor_action_posterior``'s example: row 0 is ``0.75 Dir([4, 1]) +
-      0.25 Dir([3, 1])``, with mean ``0.75 [4, 1] / 5 + 0.25 [3, 1] / 4``:
+      The problem of `mentor_action_posterior`'s example: row 0 is `0.75 Dir([4, 1]) +
+      0.25 Dir([3, 1])`, with mean `0.75 [4, 1] / 5 + 0.25 [3, 1] / 4`:
 
       >>> prior = np.ones((2, 2))
       >>> observer_counts = np.array([[2.0, 0.0], [0.0, 2.0]])
@@ -265,27 +265,27 @@ def sample_dynamics(
 ):
     """Transition rows drawn from the imitation posterior (docs/model.md §1.2).
 
-    ``coupled=True`` draws the exact joint: one mentor action per state from ``weights`` (all
-    mentors' actions, for joint weights), then ``D^{s,a} ~ Dir(alpha + counts of the mentors
-    assigned to a)``; drawing ``⊥`` gives no row the counts. ``coupled=False`` is the paper's
-    factored form: every ``(s, a)`` draws its own assignment, so each row has its exact Eq. 3
+    `coupled=True` draws the exact joint: one mentor action per state from `weights` (all
+    mentors' actions, for joint weights), then `D^{s,a} ~ Dir(alpha + counts of the mentors
+    assigned to a)`; drawing `⊥` gives no row the counts. `coupled=False` is the paper's
+    factored form: every `(s, a)` draws its own assignment, so each row has its exact Eq. 3
     marginal but rows at one state are independent.
 
     Args:
       key: PRNG key.
-      prior: ``[..., A, T]``.
-      observer_counts: ``[..., A, T]``.
-      mentor_counts: ``[..., T]``, or ``[J, ..., T]``.
-      weights: ``[..., A']``, or ``[..., A', ..., A']`` for ``J`` mentors.
+      prior: `[..., A, T]`.
+      observer_counts: `[..., A, T]`.
+      mentor_counts: `[..., T]`, or `[J, ..., T]`.
+      weights: `[..., A']`, or `[..., A', ..., A']` for `J` mentors.
       num_samples: number of draws.
       coupled: one assignment per state (exact joint) or per row (factored).
-      support: ``None``, or ``supported_entries(prior)``: then the Gammas are drawn at those
+      support: `None`, or `supported_entries(prior)`: then the Gammas are drawn at those
         entries alone, one sample at a time (the same distribution, another random stream;
         for sparse priors such as whole MDPs, where it saves the draws on unsupported slots
         and the memory of all samples' intermediates at once).
 
     Returns:
-      ``[num_samples, ..., A, T]`` rows, exactly 0 on unsupported slots.
+      `[num_samples, ..., A, T]` rows, exactly 0 on unsupported slots.
     """
     problem, weights = _inputs(
         prior, observer_counts, mentor_counts, weights=weights, num_samples=num_samples
@@ -310,9 +310,9 @@ SUPPORT_BUCKETS = 16
 
 
 def supported_entries(prior):
-    """The flat indices ``int32 [E]`` of the supported entries (``prior > 0``) of ``prior
-    [..., A, T]`` in C order, padded with ``prior.size`` (no entry) up to a multiple of
-    ``ceil(prior.size / SUPPORT_BUCKETS)``: ``sample_dynamics``'s ``support`` (NumPy, once
+    """The flat indices `int32 [E]` of the supported entries (`prior > 0`) of `prior
+    [..., A, T]` in C order, padded with `prior.size` (no entry) up to a multiple of
+    `ceil(prior.size / SUPPORT_BUCKETS)`: `sample_dynamics`'s `support` (NumPy, once
     per prior)."""
     prior = np.asarray(prior)
     index = np.flatnonzero(prior > 0)
@@ -373,8 +373,8 @@ def _joint_mentor_posterior(alpha, mentor_counts, none_prior, log_action_prior):
 
 @jax.jit
 def _mixture(alpha, mentor_counts, weights):
-    """The Eq. 3 mixture's components: probabilities ``[..., K, 1, 1]`` and Dirichlet
-    concentrations ``[..., K, A, T]``, one per joint assignment ``k``."""
+    """The Eq. 3 mixture's components: probabilities `[..., K, 1, 1]` and Dirichlet
+    concentrations `[..., K, A, T]`, one per joint assignment `k`."""
     batch, num_actions = alpha.shape[:-2], alpha.shape[-2]
     table = _assignments(_num_choices(weights, mentor_counts), mentor_counts.shape[0])
     counts = jnp.moveaxis(mentor_counts, 0, -2)[..., None, :, :]  # [..., 1, J, T]
@@ -420,21 +420,21 @@ def _sample_dynamics(key, alpha, mentor_counts, weights, support, *, num_samples
 
 
 def _num_choices(weights, mentor_counts):
-    """``A'``, the candidates of a mentor's action, from joint weights ``[..., A', ..., A']``
+    """`A'`, the candidates of a mentor's action, from joint weights `[..., A', ..., A']`
     (1 without mentors: their weights have no mentor axis)."""
     return weights.shape[-1] if mentor_counts.shape[0] else 1
 
 
 def _assignments(num_choices, num_mentors):
-    """``[A'^J, J]``: every joint assignment, in the C order of ``J`` axes of size ``A'``."""
+    """`[A'^J, J]`: every joint assignment, in the C order of `J` axes of size `A'`."""
     product = list(itertools.product(range(num_choices), repeat=num_mentors))
     return np.array(product, np.int32).reshape(len(product), num_mentors)  # J = 0: [[]]
 
 
 def _carries(table, num_actions, *, with_none=False):
-    """``[K, R, J]`` bool: assignment ``k`` puts mentor ``j``'s counts in row ``r``.
+    """`[K, R, J]` bool: assignment `k` puts mentor `j`'s counts in row `r`.
 
-    The rows are the ``A`` actions, then (``with_none``) one private ``⊥`` row per mentor.
+    The rows are the `A` actions, then (`with_none`) one private `⊥` row per mentor.
     """
     carries = table[:, None, :] == np.arange(num_actions)[:, None]
     if with_none:
@@ -444,15 +444,15 @@ def _carries(table, num_actions, *, with_none=False):
 
 
 def _log_multiset_coefficient(a, n):
-    """``log Γ(a + n) / (Γ(a) n!)``, accurate for large ``n`` or ``a``."""
+    """`log Γ(a + n) / (Γ(a) n!)`, accurate for large `n` or `a`."""
     return -betaln(a, n + 1) - jnp.log(a + n)
 
 
 def _log_dirichlet_multinomial(alpha, counts):
-    """Dirichlet-multinomial log pmf of ``counts`` (exactly 0 for zero counts).
+    """Dirichlet-multinomial log pmf of `counts` (exactly 0 for zero counts).
 
-    Equals ``log_marginal_likelihood`` plus the log multinomial coefficient of ``counts``.
-    ``alpha [..., T]`` (0 = unsupported), ``counts [..., T]`` broadcast; returns ``[...]``.
+    Equals `log_marginal_likelihood` plus the log multinomial coefficient of `counts`.
+    `alpha [..., T]` (0 = unsupported), `counts [..., T]` broadcast; returns `[...]`.
     """
     support, hit = alpha > 0, counts > 0
     alpha, counts = jnp.broadcast_arrays(jnp.where(support, alpha, 0), jnp.where(hit, counts, 0))
@@ -465,7 +465,7 @@ def _log_dirichlet_multinomial(alpha, counts):
 
 
 def _log_multinomial(counts):
-    """Log multinomial coefficient ``log N! / Π_t c_t!``, ``[..., T] -> [...]``."""
+    """Log multinomial coefficient `log N! / Π_t c_t!`, `[..., T] -> [...]`."""
     return gammaln(jnp.sum(counts, -1) + 1) - jnp.sum(gammaln(counts + 1), -1)
 
 
@@ -475,18 +475,18 @@ EQ5_CHUNK = 16
 
 
 def _log_likelihood_sampled(key, alpha, mentor_counts, num_samples):
-    """Eq. 5 in log space: ``log (1/K) Σ_k Π_t θ_kt^{c_t}``, ``θ_k ~ Dir(alpha)``.
+    """Eq. 5 in log space: `log (1/K) Σ_k Π_t θ_kt^{c_t}`, `θ_k ~ Dir(alpha)`.
 
-    ``alpha [..., A', T]``, ``mentor_counts [..., T]``; returns ``[..., A']``.
+    `alpha [..., A', T]`, `mentor_counts [..., T]`; returns `[..., A']`.
 
-    Only the slots ``H`` the mentor reached (``c_t > 0``) enter the product, and by the
-    Dirichlet's aggregation property ``(θ_H, 1 - Σ_H θ_t) ~ Dir(alpha_H, Σ_{t ∉ H} alpha_t)``.
-    So with independent ``G_t ~ Gamma(alpha_t)``, ``t ∈ H``, and ``G_rest ~ Gamma(Σ_{t ∉ H}
-    alpha_t)``, ``Σ_t c_t log θ_t = Σ_H c_t log G_t - N log(Σ_H G_t + G_rest)``, ``N = Σ_t
-    c_t``: the same estimator, drawn with ``|H| + 1`` Gammas per sample and candidate instead
-    of ``T``. Rows of at most ``EQ5_CHUNK`` slots draw every slot; wider rows go through
-    ``H`` in chunks of ``EQ5_CHUNK`` slots (chunk ``i`` with ``fold_in(key, i)``), as many
-    chunks as the largest ``|H|`` of the batch needs.
+    Only the slots `H` the mentor reached (`c_t > 0`) enter the product, and by the
+    Dirichlet's aggregation property `(θ_H, 1 - Σ_H θ_t) ~ Dir(alpha_H, Σ_{t ∉ H} alpha_t)`.
+    So with independent `G_t ~ Gamma(alpha_t)`, `t ∈ H`, and `G_rest ~ Gamma(Σ_{t ∉ H}
+    alpha_t)`, `Σ_t c_t log θ_t = Σ_H c_t log G_t - N log(Σ_H G_t + G_rest)`, `N = Σ_t
+    c_t`: the same estimator, drawn with `|H| + 1` Gammas per sample and candidate instead
+    of `T`. Rows of at most `EQ5_CHUNK` slots draw every slot; wider rows go through
+    `H` in chunks of `EQ5_CHUNK` slots (chunk `i` with `fold_in(key, i)`), as many
+    chunks as the largest `|H|` of the batch needs.
     """
     num_slots = alpha.shape[-1]
     if num_slots <= EQ5_CHUNK:
@@ -546,10 +546,10 @@ def _log_likelihood_sampled(key, alpha, mentor_counts, num_samples):
 
 
 def sample_log_dirichlet(key, concentration):
-    """``log θ`` for ``θ ~ Dir(concentration)`` along the last axis; ``-inf`` where it is 0.
+    """`log θ` for `θ ~ Dir(concentration)` along the last axis; `-inf` where it is 0.
 
-    The project's Dirichlet (and Gamma) sampler, ``_log_gamma`` below; also
-    ``sparse_dirichlet.SparseDirichlet.sample``'s. ``concentration [..., T]`` gives ``[..., T]``.
+    The project's Dirichlet (and Gamma) sampler, `_log_gamma` below; also
+    `sparse_dirichlet.SparseDirichlet.sample`'s. `concentration [..., T]` gives `[..., T]`.
     """
     support = concentration > 0
     log_g = _log_gamma(key, jnp.where(support, concentration, 1))
@@ -557,16 +557,16 @@ def sample_log_dirichlet(key, concentration):
 
 
 def _log_gamma(key, alpha):
-    """``log G``, ``G ~ Gamma(alpha, 1)`` elementwise (exact; Marsaglia & Tsang 2000).
+    """`log G`, `G ~ Gamma(alpha, 1)` elementwise (exact; Marsaglia & Tsang 2000).
 
     Vectorised rejection: a first round proposes for every element; each later round
-    proposes for (at most ``n // 16 + 64`` of) the elements not yet accepted, gathered into a
+    proposes for (at most `n // 16 + 64` of) the elements not yet accepted, gathered into a
     small buffer, until all are accepted. Acceptance is at least 0.95 per proposal, so the
     later rounds cost a few percent of the first; about 5x faster on CPU than
-    ``jax.random.loggamma`` (a rejection loop per element, with a key split per element) for
-    10^4 to 10^6 draws. ``alpha < 1`` is boosted: ``log G(alpha) = log G(alpha + 1) +
-    log(U) / alpha``. The acceptance test is written in ``log v = 3 log1p(c x)``, which the
-    log-space draw needs. Round ``i`` draws its uniforms with ``fold_in(key, i)``.
+    `jax.random.loggamma` (a rejection loop per element, with a key split per element) for
+    10^4 to 10^6 draws. `alpha < 1` is boosted: `log G(alpha) = log G(alpha + 1) +
+    log(U) / alpha`. The acceptance test is written in `log v = 3 log1p(c x)`, which the
+    log-space draw needs. Round `i` draws its uniforms with `fold_in(key, i)`.
     """
     shape, alpha = alpha.shape, alpha.reshape(-1)  # flat draws compile several times faster
     num = alpha.shape[0]
@@ -627,12 +627,12 @@ def _inputs(
     num_samples=1,
 ):
     """Checks and converts the arguments of every public function: the options here, the
-    problem by ``CheckedProblem.from_arrays`` and ``CheckedProblem.check`` (see the module
+    problem by `CheckedProblem.from_arrays` and `CheckedProblem.check` (see the module
     docstring).
 
-    ``joint`` says whether ``mentor_counts`` has a mentor axis (``None``: infer from its rank);
-    the functions that compute weights (``joint`` not ``None``) complete ``action_prior``
-    with its default. Returns ``(problem, weights)`` (``weights`` shape-checked, or None).
+    `joint` says whether `mentor_counts` has a mentor axis (`None`: infer from its rank);
+    the functions that compute weights (`joint` not `None`) complete `action_prior`
+    with its default. Returns `(problem, weights)` (`weights` shape-checked, or None).
     """
     if method not in METHODS:
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
@@ -657,19 +657,19 @@ def _inputs(
 
 
 def checked(function):
-    """``function``, a public function of this module, with its value checks under ``jax.jit``.
+    """`function`, a public function of this module, with its value checks under `jax.jit`.
 
-    On concrete arguments it is ``function`` (which raises ``ValueError``). On traced ones
-    (under ``jax.jit``, ``jax.vmap``, ``lax.scan``) it adds ``checkify.check``s of the same
+    On concrete arguments it is `function` (which raises `ValueError`). On traced ones
+    (under `jax.jit`, `jax.vmap`, `lax.scan`) it adds `checkify.check`s of the same
     value conditions with the same messages: entries finite and non-negative, every prior row
     with a supported slot, no counts on unsupported slots, action priors and weights summing to
     1, mentor counts that some candidate with positive prior probability supports, no weight
-    on a candidate that does not. Under ``vmap`` the reported index is within one mapped slice.
-    Functionalise the outermost function with ``raising`` (or ``checkify.checkify``); without
-    it JAX refuses to stage the checks. checkify cannot batch a while loop, so do not ``vmap``
-    ``checked(sample_dynamics)`` inside ``raising``: give it leading batch axes instead.
+    on a candidate that does not. Under `vmap` the reported index is within one mapped slice.
+    Functionalise the outermost function with `raising` (or `checkify.checkify`); without
+    it JAX refuses to stage the checks. checkify cannot batch a while loop, so do not `vmap`
+    `checked(sample_dynamics)` inside `raising`: give it leading batch axes instead.
 
-    Example: ``raising(jax.jit(jax.vmap(checked(mentor_action_posterior))))(prior, ...)``.
+    Example: `raising(jax.jit(jax.vmap(checked(mentor_action_posterior))))(prior, ...)`.
     """
     if function not in _CHECKABLE:
         names = ", ".join(f.__name__ for f in _CHECKABLE)
@@ -697,11 +697,11 @@ def checked(function):
 
 
 def raising(function):
-    """``function`` under ``checkify.checkify``, raising ``ValueError`` when a check fails.
+    """`function` under `checkify.checkify`, raising `ValueError` when a check fails.
 
-    Wrap the outermost function: it may be jitted and vmapped and call ``checked``
-    functions. The ``ValueError`` has the message of the first failed check, e.g.
-    ``"mentor_counts: expected finite, non-negative entries (first at index (0, 2))"``.
+    Wrap the outermost function: it may be jitted and vmapped and call `checked`
+    functions. The `ValueError` has the message of the first failed check, e.g.
+    `"mentor_counts: expected finite, non-negative entries (first at index (0, 2))"`.
     """
     checkified = checkify.checkify(function)
 

@@ -34,7 +34,7 @@ class CheckedProblem(NamedTuple):
 
     @property
     def alpha(self):
-        """``[..., A, T]``: the observer-only posterior ``prior + observer_counts``."""
+        """`[..., A, T]`: the observer-only posterior `prior + observer_counts`."""
         return self.prior + self.observer_counts
 
     @property
@@ -46,8 +46,8 @@ class CheckedProblem(NamedTuple):
         return self.prior.shape[-2] + (self.none_prior is not None)
 
     def arguments(self):
-        """``(prior, observer_counts, mentor_counts)`` as the posterior functions take them:
-        ``mentor_counts [..., T]`` for one mentor, ``[J, ..., T]`` for several."""
+        """`(prior, observer_counts, mentor_counts)` as the posterior functions take them:
+        `mentor_counts [..., T]` for one mentor, `[J, ..., T]` for several."""
         mentor_counts = self.mentor_counts[0] if self.num_mentors == 1 else self.mentor_counts
         return self.prior, self.observer_counts, mentor_counts
 
@@ -66,12 +66,12 @@ class CheckedProblem(NamedTuple):
         """The checked `CheckedProblem` of the public arguments (shapes here, values by `check`).
 
         Args:
-          prior, observer_counts: ``[..., A, T]``.
-          mentor_counts: ``[J, ..., T]``, or ``[..., T]`` (one mentor) when ``mentor_axis``
-            is False; ``mentor_axis=None`` infers it from the rank.
-          none_prior: ``[..., T]``, or None.
-          action_prior: broadcast to ``[J, ..., A']`` (``[..., A']`` without a mentor axis);
-            completed with the uniform prior when ``complete_action_prior``.
+          prior, observer_counts: `[..., A, T]`.
+          mentor_counts: `[J, ..., T]`, or `[..., T]` (one mentor) when `mentor_axis`
+            is False; `mentor_axis=None` infers it from the rank.
+          none_prior: `[..., T]`, or None.
+          action_prior: broadcast to `[J, ..., A']` (`[..., A']` without a mentor axis);
+            completed with the uniform prior when `complete_action_prior`.
         """
         arrays = {
             "prior": prior,
@@ -124,8 +124,8 @@ class CheckedProblem(NamedTuple):
         return cls(prior, observer_counts, mentor_counts, none_prior, action_prior, mentor_axis)
 
     def as_weights(self, weights):
-        """``weights`` in the problem's dtype, shape-checked: ``[..., A', ..., A']`` (``J``
-        axes, ``A' = A`` or ``A + 1``; ``[...]`` for no mentor)."""
+        """`weights` in the problem's dtype, shape-checked: `[..., A', ..., A']` (`J`
+        axes, `A' = A` or `A + 1`; `[...]` for no mentor)."""
         batch, num_actions = self.prior.shape[:-2], self.prior.shape[-2]
         weights = jnp.asarray(weights, self.prior.dtype)
         per_mentor = weights.shape[-1:] if weights.ndim > len(batch) else ()
@@ -143,7 +143,7 @@ class CheckedProblem(NamedTuple):
         return weights
 
     def check(self, weights=None):
-        """Raises ``ValueError`` on the first failed value condition (with ``weights``, those
+        """Raises `ValueError` on the first failed value condition (with `weights`, those
         of the weights too); does nothing when some array is a tracer."""
         arrays = [*self[:5], weights]
         if any(isinstance(x, jax.core.Tracer) for x in arrays):
@@ -160,12 +160,12 @@ class CheckedProblem(NamedTuple):
 
 
 def value_conditions(problem, *, weights=None, xp=jnp):
-    """The value conditions, ``(name, what, mask)`` in the order they are reported.
+    """The value conditions, `(name, what, mask)` in the order they are reported.
 
-    ``mask`` is True where the condition fails. ``xp`` is ``numpy`` (concrete arrays: the eager
+    `mask` is True where the condition fails. `xp` is `numpy` (concrete arrays: the eager
     checks stop at the first failure, so later masks never see invalid values) or
-    ``jax.numpy`` (traced arrays, for ``posterior.checked``). The index reported for mentor
-    counts is that of the caller's form (``problem.mentor_axis``).
+    `jax.numpy` (traced arrays, for `posterior.checked`). The index reported for mentor
+    counts is that of the caller's form (`problem.mentor_axis`).
     """
     prior, observer_counts, mentor_counts, none_prior, action_prior, mentor_axis = problem
     named = {

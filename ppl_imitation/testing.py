@@ -1,22 +1,22 @@
 """A test-oracle kit for implementations of the imitation posterior (see docs/testing.md).
 
-Random posterior problems (seeded with ``random_problem``, or as ``hypothesis`` strategies
-with ``problems``) and checks that compare a function with the exact closed form of
-docs/model.md: ``check_mentor_weights`` (Eq. 4, or the joint weights of several mentors),
-``check_posterior_moments`` (the Eq. 3 mixture) and ``check_transition_draws`` (draws, by a
-statistical test with a stated false-alarm rate). The expected values (``exact_weights``,
-``exact_moments``) are computed here in float64 NumPy, independently of
-``ppl_imitation.posterior``. A failed check raises ``AssertionError`` naming the problem
+Random posterior problems (seeded with `random_problem`, or as `hypothesis` strategies
+with `problems`) and checks that compare a function with the exact closed form of
+docs/model.md: `check_mentor_weights` (Eq. 4, or the joint weights of several mentors),
+`check_posterior_moments` (the Eq. 3 mixture) and `check_transition_draws` (draws, by a
+statistical test with a stated false-alarm rate). The expected values (`exact_weights`,
+`exact_moments`) are computed here in float64 NumPy, independently of
+`ppl_imitation.posterior`. A failed check raises `AssertionError` naming the problem
 (index, kind, seed), the entry (state, action, slot) and expected vs got.
 
-Shapes: ``S`` states, ``A`` actions, ``T`` successor slots, ``J`` mentors, ``A'``
-candidates for a mentor's action (``A``, or ``A + 1`` with ``⊥`` as index ``A``). The
-functions checked are called as in ``ppl_imitation.posterior``. Every check has the same
-``joint`` keyword: by default (one mentor) ``mentor_counts`` is ``[S, T]``, the default
-problems are the one-mentor kinds and a problem with several mentors is a ``ValueError``;
-with ``joint=True`` ``mentor_counts`` is ``[J, S, T]`` (also for ``J = 1``) and the default
-problems include the ``"mentors"`` kind. Weights are ``[S, A']`` for one mentor,
-``[S, A', ..., A']`` (one axis per mentor) for ``J``.
+Shapes: `S` states, `A` actions, `T` successor slots, `J` mentors, `A'`
+candidates for a mentor's action (`A`, or `A + 1` with `⊥` as index `A`). The
+functions checked are called as in `ppl_imitation.posterior`. Every check has the same
+`joint` keyword: by default (one mentor) `mentor_counts` is `[S, T]`, the default
+problems are the one-mentor kinds and a problem with several mentors is a `ValueError`;
+with `joint=True` `mentor_counts` is `[J, S, T]` (also for `J = 1`) and the default
+problems include the `"mentors"` kind. Weights are `[S, A']` for one mentor,
+`[S, A', ..., A']` (one axis per mentor) for `J`.
 """
 
 import itertools
@@ -47,7 +47,7 @@ MAX_SHOWN = 5  # entries shown in a failure message
 
 
 class Problem(NamedTuple):
-    """One posterior problem; ``random_problem(seed, kind)`` makes it again."""
+    """One posterior problem; `random_problem(seed, kind)` makes it again."""
 
     prior: np.ndarray  # [S, A, T] Dirichlet prior, 0 on unsupported slots
     observer_counts: np.ndarray  # [S, A, T]
@@ -62,25 +62,25 @@ class Problem(NamedTuple):
 
 
 def random_problem(seed, kind="homogeneous", *, sizes=None):
-    """A random posterior problem of one kind, a pure function of ``(seed, kind)``.
+    """A random posterior problem of one kind, a pure function of `(seed, kind)`.
 
-    Kinds: ``"homogeneous"`` (one mentor, observer actions only); ``"none"`` (with ``⊥``,
-    whose prior covers every slot some action supports); ``"mentors"`` (``J`` = 2 or 3
-    mentors, with ``⊥`` in half of them); ``"sparse"`` (unsupported slots, a padding slot,
-    a row with one supported slot, concentrations down to 0.01); ``"extreme"`` (mentor counts
+    Kinds: `"homogeneous"` (one mentor, observer actions only); `"none"` (with `⊥`,
+    whose prior covers every slot some action supports); `"mentors"` (`J` = 2 or 3
+    mentors, with `⊥` in half of them); `"sparse"` (unsupported slots, a padding slot,
+    a row with one supported slot, concentrations down to 0.01); `"extreme"` (mentor counts
     0 or 10^4 to 10^6 per state, observer counts 0 or about 10^3 per row). Half of the
-    problems have a random positive action prior. Sizes: ``S`` 1-3, ``A`` 2-4 (2-3 with
-    several mentors), ``T`` 2-5, unless ``sizes`` fixes them (the rest of the problem is the
+    problems have a random positive action prior. Sizes: `S` 1-3, `A` 2-4 (2-3 with
+    several mentors), `T` 2-5, unless `sizes` fixes them (the rest of the problem is the
     same either way). Every mentor's counts at a state come from one candidate (drawn at
     random), so some candidate supports them, as the closed form requires.
 
     Args:
       seed: an integer >= 0.
-      kind: one of ``KINDS``.
-      sizes: ``(S, A, T)``, or None (random); fixed sizes let a jitted function compile once.
+      kind: one of `KINDS`.
+      sizes: `(S, A, T)`, or None (random); fixed sizes let a jitted function compile once.
 
     Returns:
-      A ``Problem`` (float64 arrays).
+      A `Problem` (float64 arrays).
     """
     if kind not in KINDS:
         raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
@@ -147,15 +147,15 @@ def random_problem(seed, kind="homogeneous", *, sizes=None):
 
 
 def problem_set(num=20, *, kinds=KINDS, seed=0, sizes=None):
-    """``num`` problems, ``random_problem(seed + i, kinds[i % len(kinds)], sizes=sizes)``."""
+    """`num` problems, `random_problem(seed + i, kinds[i % len(kinds)], sizes=sizes)`."""
     return [random_problem(seed + i, kinds[i % len(kinds)], sizes=sizes) for i in range(num)]
 
 
 def problems(kinds=KINDS, *, sizes=None):
-    """A ``hypothesis`` strategy of ``random_problem(seed, kind, sizes=sizes)``, kind in kinds.
+    """A `hypothesis` strategy of `random_problem(seed, kind, sizes=sizes)`, kind in kinds.
 
-    Needs the ``testing`` extra (``pip install 'ppl-imitation[testing]'``). Hypothesis shrinks
-    the seed and the kind (towards the first of ``kinds``), not the arrays.
+    Needs the `testing` extra (`pip install 'ppl-imitation[testing]'`). Hypothesis shrinks
+    the seed and the kind (towards the first of `kinds`), not the arrays.
     """
     try:
         from hypothesis import strategies
@@ -180,12 +180,12 @@ def problems(kinds=KINDS, *, sizes=None):
 def exact_weights(problem):
     """The exact posterior over the mentors' actions (Eq. 4; several mentors, docs/model.md).
 
-    ``P(a_1..a_J | H) ∝ Π_j P(a_j) Π_a L(alpha_a; Σ_{j: a_j = a} c^j) Π_{j: a_j = ⊥}
-    L(n_⊥; c^j)`` with ``log L(alpha; c) = log B(alpha + c) - log B(alpha)`` over the slots
-    ``alpha`` supports (``-inf`` when ``c`` falls outside them), in float64.
+    `P(a_1..a_J | H) ∝ Π_j P(a_j) Π_a L(alpha_a; Σ_{j: a_j = a} c^j) Π_{j: a_j = ⊥}
+    L(n_⊥; c^j)` with `log L(alpha; c) = log B(alpha + c) - log B(alpha)` over the slots
+    `alpha` supports (`-inf` when `c` falls outside them), in float64.
 
     Returns:
-      ``[S, A']`` for one mentor, ``[S, A', ..., A']`` (``J`` axes) for ``J`` mentors.
+      `[S, A']` for one mentor, `[S, A', ..., A']` (`J` axes) for `J` mentors.
     """
     alpha, counts = _alpha(problem), problem.mentor_counts
     (num_mentors, num_states, _), num_actions = counts.shape, alpha.shape[1]
@@ -205,14 +205,14 @@ def exact_weights(problem):
 
 
 def exact_moments(problem, weights=None):
-    """Mean and variance of every ``D^{s,a}_t`` under the Eq. 3 mixture, in float64.
+    """Mean and variance of every `D^{s,a}_t` under the Eq. 3 mixture, in float64.
 
     Args:
-      problem: a ``Problem``.
-      weights: as ``exact_weights(problem)`` returns (its default).
+      problem: a `Problem`.
+      weights: as `exact_weights(problem)` returns (its default).
 
     Returns:
-      ``(mean, var)``, each ``[S, A, T]``.
+      `(mean, var)`, each `[S, A, T]`.
     """
     p, moments = _components(problem, weights, orders=2)  # [S, K], [r, S, K, A, T]
     mean = np.einsum("sk,skat->sat", p, moments[0])
@@ -226,7 +226,7 @@ def _alpha(problem):
 
 
 def _log_likelihood(alpha, counts):
-    """``log B(alpha + c) - log B(alpha)`` over ``alpha > 0``; ``-inf`` off the support."""
+    """`log B(alpha + c) - log B(alpha)` over `alpha > 0`; `-inf` off the support."""
     alpha, counts = np.broadcast_arrays(alpha, counts)
     support = alpha > 0
     a, c = np.where(support, alpha, 1.0), np.where(support, counts, 0.0)
@@ -236,21 +236,21 @@ def _log_likelihood(alpha, counts):
 
 
 def _assignments(num_choices, num_mentors):
-    """``[A'^J, J]``: every joint assignment, in the C order of ``J`` axes of size ``A'``."""
+    """`[A'^J, J]`: every joint assignment, in the C order of `J` axes of size `A'`."""
     return np.array(list(itertools.product(range(num_choices), repeat=num_mentors)))
 
 
 def _carries(table, num_actions):
-    """``[K, A, J]``: assignment ``k`` gives mentor ``j``'s counts to action ``a``."""
+    """`[K, A, J]`: assignment `k` gives mentor `j`'s counts to action `a`."""
     return (table[:, None, :] == np.arange(num_actions)[:, None]).astype(float)
 
 
 def _components(problem, weights, *, orders):
-    """The mixture over joint assignments: ``p [S, K]`` and raw moments ``[r, S, K, A, T]``.
+    """The mixture over joint assignments: `p [S, K]` and raw moments `[r, S, K, A, T]`.
 
-    Given assignment ``k``, row ``a`` is ``Dir(alpha_a + loads_ka)``, so ``D_t`` is
-    ``Beta(c_t, c_0 - c_t)`` with ``E[D_t^r] = Π_{i<r} (c_t + i) / (c_0 + i)``; rows are
-    independent given ``k``. Returned for ``r = 1..orders``.
+    Given assignment `k`, row `a` is `Dir(alpha_a + loads_ka)`, so `D_t` is
+    `Beta(c_t, c_0 - c_t)` with `E[D_t^r] = Π_{i<r} (c_t + i) / (c_0 + i)`; rows are
+    independent given `k`. Returned for `r = 1..orders`.
     """
     weights = exact_weights(problem) if weights is None else np.asarray(weights, float)
     alpha, counts = _alpha(problem), problem.mentor_counts
@@ -269,28 +269,28 @@ def _components(problem, weights, *, orders):
 
 
 def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5):
-    """Checks ``fn``'s mentor-action weights against ``exact_weights``.
+    """Checks `fn`'s mentor-action weights against `exact_weights`.
 
-    ``fn(prior, observer_counts, mentor_counts, **options)`` is called like
-    ``posterior.mentor_action_posterior`` (``joint=False``: one mentor, ``mentor_counts
-    [S, T]``, returns ``[S, A']``) or ``posterior.joint_mentor_posterior`` (``joint=True``:
-    ``mentor_counts [J, S, T]``, returns ``[S, A', ..., A']``). ``options`` holds
-    ``none_prior [S, T]`` and ``action_prior`` (``[S, A']``, or ``[J, S, A']`` when joint)
+    `fn(prior, observer_counts, mentor_counts, **options)` is called like
+    `posterior.mentor_action_posterior` (`joint=False`: one mentor, `mentor_counts
+    [S, T]`, returns `[S, A']`) or `posterior.joint_mentor_posterior` (`joint=True`:
+    `mentor_counts [J, S, T]`, returns `[S, A', ..., A']`). `options` holds
+    `none_prior [S, T]` and `action_prior` (`[S, A']`, or `[J, S, A']` when joint)
     where the problem has them.
 
     The weights must first be, at every state, finite and non-negative and sum to 1 (to
-    ``problem.SUM_TOL``) over the candidates; a problem where they are not fails on that alone
+    `problem.SUM_TOL`) over the candidates; a problem where they are not fails on that alone
     (with the sum found), before any entry is compared.
 
     Args:
       fn: the function checked.
-      problems: ``Problem``s; default ``problem_set()`` of the kinds ``joint`` takes.
+      problems: `Problem`s; default `problem_set()` of the kinds `joint` takes.
       joint: the calling convention above (the same keyword in every check).
-      rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``
-        (float32 rounding passes on ``problem_set()``: the project's float32 functions stay
-        within a fifth of it there; on ``"extreme"`` problems with mentor counts near 10^5 or
+      rtol, atol: an entry passes when `|got - expected| <= atol + rtol |expected|`
+        (float32 rounding passes on `problem_set()`: the project's float32 functions stay
+        within a fifth of it there; on `"extreme"` problems with mentor counts near 10^5 or
         more, float32 weights can be off by a few 1e-4, which fails it: check those in
-        float64, ``jax.enable_x64``, as docs/testing.md does).
+        float64, `jax.enable_x64`, as docs/testing.md does).
 
     Raises:
       AssertionError: naming the problem, the entries (state, candidates), expected vs got.
@@ -313,19 +313,19 @@ def check_mentor_weights(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-5
 
 
 def check_posterior_moments(fn, problems=None, *, joint=False, rtol=1e-4, atol=1e-9):
-    """Checks ``fn``'s Eq. 3 mixture moments against ``exact_moments``.
+    """Checks `fn`'s Eq. 3 mixture moments against `exact_moments`.
 
-    ``fn(prior, observer_counts, mentor_counts, weights)`` is called like
-    ``posterior.posterior_moments`` with the exact weights (so only the moments are checked)
-    and returns ``(mean, var)``, each ``[S, A, T]``.
+    `fn(prior, observer_counts, mentor_counts, weights)` is called like
+    `posterior.posterior_moments` with the exact weights (so only the moments are checked)
+    and returns `(mean, var)`, each `[S, A, T]`.
 
     Args:
       fn: the function checked.
-      problems: ``Problem``s; default ``problem_set()`` of the kinds ``joint`` takes.
-      joint: as in ``check_mentor_weights``: ``mentor_counts [S, T]`` and weights ``[S, A']``
-        (one mentor), or ``[J, S, T]`` and joint weights.
-      rtol, atol: an entry passes when ``|got - expected| <= atol + rtol |expected|``; the
-        small ``atol`` keeps the variances of large counts (about 10^-7) meaningful.
+      problems: `Problem`s; default `problem_set()` of the kinds `joint` takes.
+      joint: as in `check_mentor_weights`: `mentor_counts [S, T]` and weights `[S, A']`
+        (one mentor), or `[J, S, T]` and joint weights.
+      rtol, atol: an entry passes when `|got - expected| <= atol + rtol |expected|`; the
+        small `atol` keeps the variances of large counts (about 10^-7) meaningful.
 
     Raises:
       AssertionError: naming the problem, the entries (state, action, slot), expected vs got.
@@ -354,41 +354,41 @@ def check_transition_draws(
     coupled=True,
     false_alarm_rate=1e-3,
 ):
-    """Checks ``sample_fn``'s transition draws against the exact posterior, statistically.
+    """Checks `sample_fn`'s transition draws against the exact posterior, statistically.
 
-    ``sample_fn(key, prior, observer_counts, mentor_counts, weights, num_samples=N)`` is
-    called like ``posterior.sample_dynamics`` with the exact weights and a JAX key per problem
-    (``fold_in(key, index)``) and returns ``[N, S, A, T]`` rows.
+    `sample_fn(key, prior, observer_counts, mentor_counts, weights, num_samples=N)` is
+    called like `posterior.sample_dynamics` with the exact weights and a JAX key per problem
+    (`fold_in(key, index)`) and returns `[N, S, A, T]` rows.
 
-    Exact checks: the shape, finite entries in ``[0, 1]`` (to 1e-6), rows summing to 1
+    Exact checks: the shape, finite entries in `[0, 1]` (to 1e-6), rows summing to 1
     (to 1e-4), 0 on unsupported slots (to 1e-6). Statistical checks, per problem: the sample
-    means of ``D_t``, of ``D_t²`` (every state, action, supported slot) and of
-    ``D^a_t D^b_t`` (every state, pair of actions ``a < b``, slot) against their exact values
+    means of `D_t`, of `D_t²` (every state, action, supported slot) and of
+    `D^a_t D^b_t` (every state, pair of actions `a < b`, slot) against their exact values
     under the coupled joint (one assignment of the mentors' actions per state) or, with
-    ``coupled=False``, the factored one (rows independent, each with its Eq. 3 marginal).
-    Every statistic lies in ``[0, 1]``, so Bernstein's inequality with its exact variance
-    ``σ²`` bounds the chance that its mean over ``N`` draws is off by ``ε`` or more by
-    ``2 exp(-N ε² / (2 σ² + 2 ε / 3))``; ``ε`` is set so that this is ``false_alarm_rate / M``
-    for the ``M`` statistics of all problems together (Bonferroni). So the chance that a
-    correct sampler fails is at most ``false_alarm_rate``, for any ``N`` (not only
-    asymptotically); ``ε`` is about ``σ sqrt(2 log(2 M / rate) / N)``.
+    `coupled=False`, the factored one (rows independent, each with its Eq. 3 marginal).
+    Every statistic lies in `[0, 1]`, so Bernstein's inequality with its exact variance
+    `σ²` bounds the chance that its mean over `N` draws is off by `ε` or more by
+    `2 exp(-N ε² / (2 σ² + 2 ε / 3))`; `ε` is set so that this is `false_alarm_rate / M`
+    for the `M` statistics of all problems together (Bonferroni). So the chance that a
+    correct sampler fails is at most `false_alarm_rate`, for any `N` (not only
+    asymptotically); `ε` is about `σ sqrt(2 log(2 M / rate) / N)`.
 
     What it detects: a wrong mean or second moment of any entry (wrong weights, counts in the
-    wrong row, a wrong Dirichlet parameter, ``⊥`` ignored) and a wrong coupling of two rows
+    wrong row, a wrong Dirichlet parameter, `⊥` ignored) and a wrong coupling of two rows
     at one state at the same slot (factored draws where the coupled joint is asked for, or
-    the reverse), each once the difference exceeds ``ε``. What it cannot: dependence between
+    the reverse), each once the difference exceeds `ε`. What it cannot: dependence between
     states, between different slots of two rows, or between draws (e.g. one draw repeated,
     unless its values happen to be far off), moments of order three and above, and
-    differences below ``ε`` (so ``N`` sets the power).
+    differences below `ε` (so `N` sets the power).
 
     Args:
       sample_fn: the sampler checked.
-      problems: ``Problem``s; default ``problem_set(10)`` of the kinds ``joint`` takes.
+      problems: `Problem`s; default `problem_set(10)` of the kinds `joint` takes.
       key: JAX PRNG key.
-      joint: as in ``check_mentor_weights``: ``mentor_counts [S, T]`` and weights ``[S, A']``
-        (one mentor), or ``[J, S, T]`` and joint weights.
-      num_draws: ``N``.
-      coupled: the joint expected: coupled (``posterior.sample_dynamics``'s default) or
+      joint: as in `check_mentor_weights`: `mentor_counts [S, T]` and weights `[S, A']`
+        (one mentor), or `[J, S, T]` and joint weights.
+      num_draws: `N`.
+      coupled: the joint expected: coupled (`posterior.sample_dynamics`'s default) or
         factored.
       false_alarm_rate: the chance, at most, that a correct sampler fails the check.
 
@@ -460,8 +460,8 @@ class _Statistic(NamedTuple):
 
 
 def _problems(problems, joint, num=20):
-    """The problems of a check: ``problems``, or ``problem_set(num)`` of the kinds ``joint``
-    takes (one mentor unless ``joint``)."""
+    """The problems of a check: `problems`, or `problem_set(num)` of the kinds `joint`
+    takes (one mentor unless `joint`)."""
     if problems is None:
         return problem_set(num, kinds=KINDS if joint else _ONE_MENTOR_KINDS)
     problems = list(problems)
@@ -477,7 +477,7 @@ def _problems(problems, joint, num=20):
 
 
 def _arguments(problem, joint):
-    """``prior, observer_counts, mentor_counts`` (``[J, S, T]`` if ``joint``, else ``[S, T]``),
+    """`prior, observer_counts, mentor_counts` (`[J, S, T]` if `joint`, else `[S, T]`),
     float64 NumPy."""
     mentor_counts = problem.mentor_counts if joint else problem.mentor_counts[0]
     return problem.prior, problem.observer_counts, mentor_counts
@@ -511,7 +511,7 @@ def _call(name, fn, index, problem, *args, **kwargs):
 
 
 def _entry(problem, name, index):
-    """``weights[state 0, action 2]`` etc.: the entry of an output array in words."""
+    """`weights[state 0, action 2]` etc.: the entry of an output array in words."""
     num_actions = problem.prior.shape[1]
     if name == "weights":
         actions = ", ".join("⊥" if a == num_actions else str(a) for a in index[1:])
@@ -521,7 +521,7 @@ def _entry(problem, name, index):
 
 
 def _compare(index, problem, pairs, rtol, atol):
-    """Failures of ``got`` against ``expected`` for every ``name: (expected, got)``."""
+    """Failures of `got` against `expected` for every `name: (expected, got)`."""
     failures = []
     for name, (expected, got) in pairs.items():
         got = None if got is None else np.asarray(got, float)
@@ -549,9 +549,9 @@ def _compare(index, problem, pairs, rtol, atol):
 
 
 def _not_a_distribution(index, problem, weights, shape):
-    """``[failure]`` if ``weights`` of ``shape`` are not, at some state, finite, non-negative
-    and summing to 1 over the candidates (to ``SUM_TOL``); ``[]`` otherwise (also for another
-    shape, which ``_compare`` reports)."""
+    """`[failure]` if `weights` of `shape` are not, at some state, finite, non-negative
+    and summing to 1 over the candidates (to `SUM_TOL`); `[]` otherwise (also for another
+    shape, which `_compare` reports)."""
     weights = np.asarray(weights, float)
     if weights.shape != shape:
         return []
@@ -600,7 +600,7 @@ def _check_rows(index, problem, draws, num_draws):
 
 
 def _draw_statistics(index, problem, weights, draws, coupled):
-    """The statistics of ``check_transition_draws`` with their exact means and variances."""
+    """The statistics of `check_transition_draws` with their exact means and variances."""
     p, raw = _components(problem, weights, orders=4)  # p [S, K], raw [4, S, K, A, T]
     mixed = np.einsum("sk,rskat->rsat", p, raw)  # E[D^r] under the mixture, [4, S, A, T]
     supported = _alpha(problem) > 0
@@ -645,7 +645,7 @@ def _draw_statistics(index, problem, weights, draws, coupled):
 
 
 def _report(name, problems, failures):
-    """Raises ``AssertionError`` on the problem with the worst failure, if any."""
+    """Raises `AssertionError` on the problem with the worst failure, if any."""
     if not failures:
         return
     failed = {f.problem for f in failures}

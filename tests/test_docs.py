@@ -8,6 +8,7 @@ import doctest
 import importlib
 import importlib.util
 import pkgutil
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -49,6 +50,18 @@ def test_docstring_examples(test):
     runner = doctest.DocTestRunner(optionflags=FLAGS)
     runner.run(test, out=lambda text: print(text, end=""))
     assert runner.failures == 0, f"{runner.failures} failing example(s) in {test.name}"
+
+
+def test_docstrings_are_markdown_as_the_site_renders_them():
+    # mkdocstrings renders Markdown: a reST double-backtick literal shows its backticks.
+    sources = [*(ROOT / "ppl_imitation").rglob("*.py"), *(ROOT / "validation").glob("*.py")]
+    offenders = [
+        f"{path.relative_to(ROOT)}:{number}"
+        for path in sources
+        for number, line in enumerate(path.read_text().splitlines(), 1)
+        if re.search(r"(?<!`)``[^`]", line)
+    ]
+    assert not offenders, f"reST literals (``x``) where Markdown (`x`) renders: {offenders}"
 
 
 def test_notebooks_are_stripped_as_nbstripout_strips_them():

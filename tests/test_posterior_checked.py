@@ -20,7 +20,7 @@ DRAWS = functools.partial(P.sample_dynamics, jax.random.key(0), num_samples=3)
 
 
 def call(function, **changes):
-    """``function``'s arguments for PROBLEM, with ``changes`` (name: (index, value))."""
+    """`function`'s arguments for PROBLEM, with `changes` (name: (index, value))."""
     arguments = {
         "prior": PROBLEM.prior,
         "observer_counts": PROBLEM.observer_counts,
@@ -62,17 +62,17 @@ def function_of(entry):
 
 
 def checked_of(entry):
-    """``checked(f)``, with the partial's arguments of ``entry`` kept."""
+    """`checked(f)`, with the partial's arguments of `entry` kept."""
     if isinstance(entry, functools.partial):
         return functools.partial(P.checked(entry.func), *entry.args, **entry.keywords)
     return P.checked(entry)
 
 
 def checked_jit(entry, *, vmap=False):
-    """``raising(jit(checked(f)))``, or with ``vmap`` inside the jit.
+    """`raising(jit(checked(f)))`, or with `vmap` inside the jit.
 
     checkify cannot vmap a while loop (sample_dynamics' Gamma draws loop), so
-    sample_dynamics is batched by its leading batch axes instead of ``vmap``.
+    sample_dynamics is batched by its leading batch axes instead of `vmap`.
     """
     inner = checked_of(entry)
     vmap = vmap and function_of(entry) is not P.sample_dynamics
@@ -80,8 +80,8 @@ def checked_jit(entry, *, vmap=False):
 
 
 def eager_message(function, arguments) -> str:
-    """The eager ``ValueError``'s message of ``function(**arguments)``, after checking that
-    ``raising(jit(checked(function)))`` raises it too."""
+    """The eager `ValueError`'s message of `function(**arguments)`, after checking that
+    `raising(jit(checked(function)))` raises it too."""
     with pytest.raises(ValueError) as eager:
         function(**arguments)
     with pytest.raises(ValueError) as jitted:
