@@ -51,6 +51,8 @@ nav:
   - API reference:
       - problem: api/problem.md
       - posterior: api/posterior.md
+      - likelihood: api/likelihood.md
+      - gamma: api/gamma.md
       - model: api/model.md
       - sparse_dirichlet: api/sparse_dirichlet.md
       - validation_metrics: api/validation_metrics.md

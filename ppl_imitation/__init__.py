@@ -3,7 +3,8 @@
 Modules, in three kinds (docs/ARCHITECTURE.md):
 
 * the posterior and its oracle: `problem` (one checked posterior problem), `posterior` (the
-  closed-form imitation posterior), `model` (the exact joint model in NumPyro, the oracle),
+  closed-form imitation posterior, built on `likelihood`, the mentor's likelihood, and
+  `gamma`, the Gamma draws), `model` (the exact joint model in NumPyro, the oracle),
   `sparse_dirichlet`, `testing` (the kit that checks an outside implementation),
   `validation_metrics` (the validation yardstick) and `validation_reports` (its reports'
   figures and plumbing);

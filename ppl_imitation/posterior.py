@@ -39,8 +39,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.experimental import checkify
-from jax.scipy.special import betaln, gammaln, logsumexp, ndtri
 
+from ppl_imitation import gamma, likelihood
+from ppl_imitation.gamma import sample_log_dirichlet
+from ppl_imitation.likelihood import log_beta, log_marginal_likelihood
 from ppl_imitation.problem import CheckedProblem, value_conditions
 
 __all__ = [
@@ -62,21 +64,6 @@ __all__ = [
 METHODS = ("exact", "sampled")
 
 
-def log_beta(x, support):
-    """Log multivariate Beta function over the supported slots.
-
-    Args:
-      x: `[..., T]`, positive on `support`.
-      support: `[..., T]` bool.
-
-    Returns:
-      `[...]`: `Σ_t lgamma(x_t) - lgamma(Σ_t x_t)` over the slots in `support`.
-    """
-    x = jnp.where(support, x, 1)
-    log_gammas = jnp.sum(jnp.where(support, gammaln(x), 0), -1)
-    return log_gammas - gammaln(jnp.sum(jnp.where(support, x, 0), -1))
-
-
 def state_prior(prior):
     """The Dirichlet prior of a row the state's actions may all reach: `max_a n^{s,a}`.
 
@@ -85,25 +72,6 @@ def state_prior(prior):
     action's strength. `prior [..., A, T] -> [..., T]`.
     """
     return jnp.max(jnp.asarray(prior), axis=-2)
-
-
-def log_marginal_likelihood(alpha, counts):
-    """Log probability of an ordered sequence with these counts under `Dir(alpha)`.
-
-    `log L = log B(alpha + counts) - log B(alpha)` over the slots where `alpha > 0` (Eq. 4);
-    `-inf` when `counts` fall on an unsupported slot. Inputs are not checked.
-
-    Args:
-      alpha: `[..., T]` Dirichlet parameters, 0 on unsupported slots.
-      counts: `[..., T]` (broadcast against `alpha`).
-
-    Returns:
-      `[...]` log-likelihoods.
-    """
-    support = alpha > 0
-    impossible = jnp.any((counts > 0) & ~support, -1)
-    log_l = log_beta(alpha + counts, support) - log_beta(alpha, support)
-    return jnp.where(impossible, -jnp.inf, log_l)
 
 
 def mentor_action_posterior(
@@ -344,9 +312,9 @@ def _mentor_action_posterior(
         alpha if none_prior is None else jnp.concatenate([alpha, none_prior[..., None, :]], -2)
     )
     if method == "exact":
-        log_l = _log_dirichlet_multinomial(candidates, mentor_counts[..., None, :])
+        log_l = likelihood.log_dirichlet_multinomial(candidates, mentor_counts[..., None, :])
     else:
-        log_l = _log_likelihood_sampled(key, candidates, mentor_counts, num_samples)
+        log_l = likelihood.log_likelihood_sampled(key, candidates, mentor_counts, num_samples)
     return jax.nn.softmax(log_action_prior + log_l, -1)
 
 
@@ -362,11 +330,11 @@ def _joint_mentor_posterior(alpha, mentor_counts, none_prior, log_action_prior):
     counts = jnp.moveaxis(mentor_counts, 0, -2)  # [..., J, T]
     loads = jnp.asarray(carries, alpha.dtype) @ counts[..., None, :, :]  # [..., K, R, T]
     log_joint = sum(p[..., table[:, j]] for j, p in enumerate(log_action_prior))
-    log_joint += jnp.sum(_log_dirichlet_multinomial(rows[..., None, :, :], loads), -1)
+    log_joint += jnp.sum(likelihood.log_dirichlet_multinomial(rows[..., None, :, :], loads), -1)
     # Each row's pmf holds the multinomial coefficient of its counts; where a row pools
     # several mentors, swap it for the product of theirs (the same for every assignment).
-    own = jnp.einsum("krj,...j->...kr", carries, _log_multinomial(counts))
-    pooling = jnp.where(carries.sum(-1) > 1, own - _log_multinomial(loads), 0)
+    own = jnp.einsum("krj,...j->...kr", carries, likelihood.log_multinomial(counts))
+    pooling = jnp.where(carries.sum(-1) > 1, own - likelihood.log_multinomial(loads), 0)
     joint = jax.nn.softmax(log_joint + jnp.sum(pooling, -1), -1)
     return joint.reshape((*batch, *(num_choices,) * num_mentors))
 
@@ -411,7 +379,7 @@ def _sample_dynamics(key, alpha, mentor_counts, weights, support, *, num_samples
 
     def one_sample(key, concentration):  # [..., A, T] -> [..., A, T], Gammas at `support`
         flat = concentration.reshape(-1)  # the padding of `support` reads 1, and is dropped
-        drawn = _log_gamma(key, flat.at[support].get(mode="fill", fill_value=1))
+        drawn = gamma.log_gamma(key, flat.at[support].get(mode="fill", fill_value=1))
         log_g = jnp.full_like(flat, -jnp.inf).at[support].set(drawn, mode="drop")
         return jnp.exp(jax.nn.log_softmax(log_g.reshape(concentration.shape), -1))
 
@@ -441,176 +409,6 @@ def _carries(table, num_actions, *, with_none=False):
         own_none = (table == num_actions)[:, None, :] & np.eye(table.shape[1], dtype=bool)
         carries = np.concatenate([carries, own_none], 1)
     return carries
-
-
-def _log_multiset_coefficient(a, n):
-    """`log Γ(a + n) / (Γ(a) n!)`, accurate for large `n` or `a`."""
-    return -betaln(a, n + 1) - jnp.log(a + n)
-
-
-def _log_dirichlet_multinomial(alpha, counts):
-    """Dirichlet-multinomial log pmf of `counts` (exactly 0 for zero counts).
-
-    Equals `log_marginal_likelihood` plus the log multinomial coefficient of `counts`.
-    `alpha [..., T]` (0 = unsupported), `counts [..., T]` broadcast; returns `[...]`.
-    """
-    support, hit = alpha > 0, counts > 0
-    alpha, counts = jnp.broadcast_arrays(jnp.where(support, alpha, 0), jnp.where(hit, counts, 0))
-    # The slots and the row total in one call: Σ_t log ((α_t, c_t)) - log ((Σα, Σc)).
-    a = jnp.concatenate([alpha, jnp.sum(alpha, -1, keepdims=True)], -1)
-    n = jnp.concatenate([counts, jnp.sum(counts, -1, keepdims=True)], -1)
-    terms = jnp.where(n > 0, _log_multiset_coefficient(jnp.where(a > 0, a, 1), n), 0)
-    log_pmf = jnp.sum(terms[..., :-1], -1) - terms[..., -1]
-    return jnp.where(jnp.any(hit & ~support, -1), -jnp.inf, log_pmf)
-
-
-def _log_multinomial(counts):
-    """Log multinomial coefficient `log N! / Π_t c_t!`, `[..., T] -> [...]`."""
-    return gammaln(jnp.sum(counts, -1) + 1) - jnp.sum(gammaln(counts + 1), -1)
-
-
-# Rows wider than this draw Eq. 5's θ only at the slots the mentor reached, this many slots
-# at a time, plus one Gamma for the rest of the row (`_log_likelihood_sampled`).
-EQ5_CHUNK = 16
-
-
-def _log_likelihood_sampled(key, alpha, mentor_counts, num_samples):
-    """Eq. 5 in log space: `log (1/K) Σ_k Π_t θ_kt^{c_t}`, `θ_k ~ Dir(alpha)`.
-
-    `alpha [..., A', T]`, `mentor_counts [..., T]`; returns `[..., A']`.
-
-    Only the slots `H` the mentor reached (`c_t > 0`) enter the product, and by the
-    Dirichlet's aggregation property `(θ_H, 1 - Σ_H θ_t) ~ Dir(alpha_H, Σ_{t ∉ H} alpha_t)`.
-    So with independent `G_t ~ Gamma(alpha_t)`, `t ∈ H`, and `G_rest ~ Gamma(Σ_{t ∉ H}
-    alpha_t)`, `Σ_t c_t log θ_t = Σ_H c_t log G_t - N log(Σ_H G_t + G_rest)`, `N = Σ_t
-    c_t`: the same estimator, drawn with `|H| + 1` Gammas per sample and candidate instead
-    of `T`. Rows of at most `EQ5_CHUNK` slots draw every slot; wider rows go through
-    `H` in chunks of `EQ5_CHUNK` slots (chunk `i` with `fold_in(key, i)`), as many
-    chunks as the largest `|H|` of the batch needs.
-    """
-    num_slots = alpha.shape[-1]
-    if num_slots <= EQ5_CHUNK:
-        shape = (num_samples,) + alpha.shape
-        log_theta = sample_log_dirichlet(key, jnp.broadcast_to(alpha, shape))
-        c = mentor_counts[..., None, :]  # [..., 1, T]
-        log_terms = jnp.sum(jnp.where(c > 0, c * log_theta, 0), -1)  # [K, ..., A']
-        return logsumexp(log_terms, 0) - jnp.log(num_samples)
-    hit = mentor_counts > 0
-    num_hits = jnp.sum(hit, -1)  # [...]
-    # The reached slots first, padded to whole chunks.
-    num_chunks = -(-num_slots // EQ5_CHUNK)
-    order = jnp.argsort(~hit, -1, stable=True)
-    order = jnp.pad(order, [(0, 0)] * (order.ndim - 1) + [(0, num_chunks * EQ5_CHUNK - num_slots)])
-    out_shape = (num_samples,) + alpha.shape[:-1]  # [K, ..., A']
-    key_chunks, key_rest = jax.random.split(key)
-
-    def chunk(state):
-        i, weighted, log_total, impossible = state
-        position = i * EQ5_CHUNK + jnp.arange(EQ5_CHUNK)
-        slot = jnp.take_along_axis(
-            order, jnp.broadcast_to(position, order.shape[:-1] + (EQ5_CHUNK,)), -1
-        )
-        in_h = position < num_hits[..., None]  # [..., m]
-        a = jnp.take_along_axis(
-            alpha, jnp.broadcast_to(slot[..., None, :], alpha.shape[:-1] + (EQ5_CHUNK,)), -1
-        )
-        counts = jnp.where(in_h, jnp.take_along_axis(mentor_counts, slot, -1), 0)[..., None, :]
-        drawn = in_h[..., None, :] & (a > 0)  # [..., A', m]
-        shape = (num_samples,) + a.shape
-        log_g = _log_gamma(
-            jax.random.fold_in(key_chunks, i), jnp.broadcast_to(jnp.where(drawn, a, 1), shape)
-        )
-        weighted += jnp.sum(jnp.where(drawn, counts * log_g, 0), -1)
-        log_total = jnp.logaddexp(log_total, logsumexp(jnp.where(drawn, log_g, -jnp.inf), -1))
-        impossible |= jnp.any(in_h[..., None, :] & (a <= 0), -1)
-        return i + 1, weighted, log_total, impossible
-
-    init = (
-        jnp.int32(0),
-        jnp.zeros(out_shape, alpha.dtype),
-        jnp.full(out_shape, -jnp.inf, alpha.dtype),
-        jnp.zeros(alpha.shape[:-1], bool),
-    )
-    last = jnp.max(num_hits, initial=0)
-    _, weighted, log_total, impossible = jax.lax.while_loop(
-        lambda state: state[0] * EQ5_CHUNK < last, chunk, init
-    )
-    alpha_rest = jnp.sum(jnp.where(hit[..., None, :], 0, alpha), -1)  # [..., A']
-    log_rest = _log_gamma(
-        key_rest, jnp.broadcast_to(jnp.where(alpha_rest > 0, alpha_rest, 1), out_shape)
-    )
-    log_total = jnp.logaddexp(log_total, jnp.where(alpha_rest > 0, log_rest, -jnp.inf))
-    log_terms = weighted - jnp.sum(mentor_counts, -1)[..., None] * log_total
-    log_l = logsumexp(log_terms, 0) - jnp.log(num_samples)
-    return jnp.where(impossible, -jnp.inf, log_l)
-
-
-def sample_log_dirichlet(key, concentration):
-    """`log θ` for `θ ~ Dir(concentration)` along the last axis; `-inf` where it is 0.
-
-    The project's Dirichlet (and Gamma) sampler, `_log_gamma` below; also
-    `sparse_dirichlet.SparseDirichlet.sample`'s. `concentration [..., T]` gives `[..., T]`.
-    """
-    support = concentration > 0
-    log_g = _log_gamma(key, jnp.where(support, concentration, 1))
-    return jax.nn.log_softmax(jnp.where(support, log_g, -jnp.inf), -1)
-
-
-def _log_gamma(key, alpha):
-    """`log G`, `G ~ Gamma(alpha, 1)` elementwise (exact; Marsaglia & Tsang 2000).
-
-    Vectorised rejection: a first round proposes for every element; each later round
-    proposes for (at most `n // 16 + 64` of) the elements not yet accepted, gathered into a
-    small buffer, until all are accepted. Acceptance is at least 0.95 per proposal, so the
-    later rounds cost a few percent of the first; about 5x faster on CPU than
-    `jax.random.loggamma` (a rejection loop per element, with a key split per element) for
-    10^4 to 10^6 draws. `alpha < 1` is boosted: `log G(alpha) = log G(alpha + 1) +
-    log(U) / alpha`. The acceptance test is written in `log v = 3 log1p(c x)`, which the
-    log-space draw needs. Round `i` draws its uniforms with `fold_in(key, i)`.
-    """
-    shape, alpha = alpha.shape, alpha.reshape(-1)  # flat draws compile several times faster
-    num = alpha.shape[0]
-    boost = alpha < 1
-    d = jnp.where(boost, alpha + 1, alpha) - 1 / 3
-    c = jax.lax.rsqrt(9 * d)
-
-    def propose(i, alpha, boost, d, c):
-        # Two uniforms: the normal proposal's and the acceptance's. The boost's uniform is
-        # the accepted one rescaled: given `x`, `u` is accepted when `log u < bound(x) <= 0`,
-        # and then `log u - bound(x)` is the log of a uniform independent of `x`.
-        u = jax.random.uniform(jax.random.fold_in(key, i), (2,) + alpha.shape, alpha.dtype)
-        x = ndtri(u[0])
-        valid = c * x > -1
-        log_v = 3 * jnp.log1p(jnp.where(valid, c * x, 0))
-        bound = 0.5 * x * x + d * (log_v - jnp.expm1(log_v))
-        log_u = jnp.log1p(-u[1])  # 1 - u[1] is uniform on (0, 1]: never log 0
-        accept = valid & (log_u < bound)
-        log_boost = jnp.where(boost, (log_u - bound) / alpha, 0)
-        return accept, jnp.log(d) + log_v + log_boost
-
-    done, log_g = propose(0, alpha, boost, d, c)
-    capacity = min(num, num // 16 + 64)
-
-    def retry(state):
-        # The elements not yet accepted (at most `capacity` of them; `num`: no element),
-        # gathered once, then proposed for in rounds on that small buffer alone.
-        i, done, log_g = state
-        index = jnp.nonzero(~done, size=capacity, fill_value=num)[0]
-        params = tuple(x.at[index].get(mode="fill", fill_value=1) for x in (alpha, boost, d, c))
-
-        def round_(sub):
-            i, sub_done, sub_log_g = sub
-            accept, proposal = propose(i, *params)
-            take = accept & ~sub_done
-            return i + 1, sub_done | accept, jnp.where(take, proposal, sub_log_g)
-
-        sub = (i, index == num, jnp.zeros(capacity, alpha.dtype))
-        i, sub_done, sub_log_g = jax.lax.while_loop(lambda sub: ~jnp.all(sub[1]), round_, sub)
-        done = done.at[index].set(sub_done, mode="drop")
-        return i, done, log_g.at[index].set(sub_log_g, mode="drop")
-
-    _, _, log_g = jax.lax.while_loop(lambda state: ~jnp.all(state[1]), retry, (1, done, log_g))
-    return log_g.reshape(shape)
 
 
 def _inputs(

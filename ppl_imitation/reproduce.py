@@ -7,8 +7,8 @@ saved as it finishes (`parts/<agent>.nc`, the format `merge` reads, recording ev
 that can change them), so an interrupted run continues with `resume=True`; the outputs are
 written all or none (`ppl_imitation.outputs`); parts of agents not in this run are kept. For
 a ⊥-enabled agent, the final record of its first run (`agent.internals`: the mentor counts and
-weights, kept in `parts/<agent>.none.npz`) is drawn by `none_weight_map`: where its ⊥ weight
-goes.
+weights, kept in `parts/<agent>.none.npz`) is drawn by `none_map.none_weight_map`: where its
+⊥ weight goes.
 """
 
 import contextlib
@@ -26,7 +26,7 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, gridplot, harness, results
+from ppl_imitation import agents, domains, harness, results
 from ppl_imitation.experiments import (
     Experiment,
     agent_settings,
@@ -36,6 +36,7 @@ from ppl_imitation.experiments import (
     mentor_domains,
     registry_agent,
 )
+from ppl_imitation.none_map import NONE_MAP_RECORD, NONE_MAP_SUFFIX, none_map_writer
 from ppl_imitation.outputs import folder_lock, output_writers, prepare_folder, write_files
 
 PARTS = "parts"  # the folder of finished agents' results, inside the output folder
@@ -580,49 +581,6 @@ def reproduce(
         return paths
 
 
-NONE_MAP_RECORD = ("mentor_counts", "weights")  # of `agent.internals`, for the ⊥ map
-NONE_MAP_SUFFIX = ".none.npz"  # beside an agent's part: its first run's NONE_MAP_RECORD
-
-
 def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     with open(path, "wb") as file:  # a file, so that NumPy adds no suffix to the name
         np.savez(file, **arrays)
-
-
-def none_map_writer(experiment: Experiment, name: str, record: Path, *, steps: int, run: int):
-    """The writer of `none_map_<name>.png` (`none_weight_map`) from the ⊥-map record of a
-    part (`NONE_MAP_SUFFIX`: run `run`'s `NONE_MAP_RECORD` after `steps` steps)."""
-    with np.load(record) as arrays:
-        first = dict(arrays)
-    return lambda path: none_weight_map(experiment, name, first, run=run, steps=steps, path=path)
-
-
-def none_weight_map(
-    experiment: Experiment,
-    name: str,
-    internals: dict[str, np.ndarray],
-    *,
-    steps: int,
-    path: Path,
-    run: int = 0,
-) -> np.ndarray:
-    """Where the ⊥ weight goes (docs/model.md): the final `w_s(⊥)` of one run of agent
-    `name` (a ⊥-enabled imitator; `internals`: its `agent.internals` record after `steps`
-    steps of run `run`, at least `mentor_counts [J, S, T]` and `weights [S, A + 1]`),
-    averaged per cell over its states weighted by the mentor's visits, drawn on the map.
-    Returns the `[height, width]` map."""
-    learner = build(experiment, name, agent_settings(experiment, name))[1]
-    if learner.grid is None:
-        raise ValueError(f"experiment: {experiment.name!r} has no grid domain to draw on")
-    visits = np.asarray(internals["mentor_counts"]).sum((0, -1))
-    none_weight = np.asarray(internals["weights"])[:, -1]
-    values = gridplot.cell_map(learner, none_weight, visits)
-    gridplot.plot_cell_map(
-        learner,
-        values,
-        path,
-        title=f"{experiment.name}, {name}: final P(mentor action = ⊥), run {run}, {steps} steps "
-        "(mean over each cell's states, weighted by mentor visits)",
-        label="w(⊥)",
-    )
-    return values

@@ -18,7 +18,7 @@ from jax.scipy.special import gammaln
 from numpyro.distributions import constraints
 from numpyro.distributions.transforms import Transform, biject_to
 
-from ppl_imitation import posterior
+from ppl_imitation.gamma import sample_log_dirichlet
 
 __all__ = ["SparseDirichlet", "SparseSimplex", "SparseStickBreakingTransform"]
 
@@ -156,13 +156,13 @@ class SparseDirichlet(dist.Distribution):
         return SparseSimplex(self.concentration > 0)
 
     def sample(self, key, sample_shape=()):
-        # The project's one Gamma sampler (`posterior.sample_log_dirichlet`). No published
+        # The project's one Gamma sampler (`gamma.sample_log_dirichlet`). No published
         # random stream comes from here: NUTS starts from `init_to_uniform` in the
         # unconstrained space and `infer_discrete` conditions on the draws of `D`.
         mask = self.concentration > 0
         shape = sample_shape + self.batch_shape + self.event_shape
         concentration = jnp.broadcast_to(self.concentration, shape)
-        value = jnp.exp(posterior.sample_log_dirichlet(key, concentration))
+        value = jnp.exp(sample_log_dirichlet(key, concentration))
         # As numpyro's Dirichlet: no exact zeros on the support (finite log density).
         return jnp.where(mask, jnp.maximum(value, jnp.finfo(value.dtype).tiny), 0.0)
 

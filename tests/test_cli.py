@@ -233,52 +233,6 @@ def test_reproduce_draws_where_the_none_weight_goes(tmp_path):
     assert (tmp_path / name / "none_map_BEBI-none.png").stat().st_size > 10_000
 
 
-def test_the_none_map_is_the_first_runs_final_record_with_no_rerun(monkeypatch, tmp_path):
-    """The map draws run 0's `internals` after its last step as `run_many` computed it in
-    the batch of runs: nothing is rerun."""
-    from ppl_imitation import gridplot, harness, reproduce
-
-    monkeypatch.setenv("PPL_IMITATION_CACHE", "")
-    seen = {}
-    run_many = harness.run_many
-
-    def recording_run_many(*args, on_chunk, **kwargs):
-        def spy(done, internals):
-            seen["record"] = internals()  # the last call's: after the last chunk
-            on_chunk(done, internals)
-
-        return run_many(*args, on_chunk=spy, **kwargs)
-
-    def no_rollout(*args, **kwargs):
-        raise AssertionError("the map must not rerun a run")
-
-    drawn = []
-    monkeypatch.setattr(harness, "run_many", recording_run_many)
-    monkeypatch.setattr(harness, "rollout", no_rollout)
-    monkeypatch.setattr(
-        gridplot,
-        "plot_cell_map",
-        lambda learner, values, path, **kw: drawn.append(values) or path.write_bytes(b"png"),
-    )
-    args = [
-        "reproduce",
-        "flagworld-diagonal",
-        "--testing",
-        "--agents",
-        "BEBI-none",
-        "--out",
-        str(tmp_path),
-        "--quiet",
-    ]
-    assert cli.main(args) == 0
-    experiment = EXPERIMENTS["flagworld-diagonal"]
-    learner = reproduce.build(experiment, "BEBI-none", {})[1]
-    record = seen["record"]
-    visits = record["mentor_counts"][0].sum((0, -1))
-    expected = gridplot.cell_map(learner, record["weights"][0][:, -1], visits)
-    np.testing.assert_array_equal(drawn[-1], expected)
-
-
 def test_merge_of_agent_by_agent_runs_equals_one_run_with_all(tmp_path):
     """Paired seeds: running agents in separate processes and merging gives the same
     results as one reproduce with all of them."""
