@@ -31,10 +31,9 @@ import xarray as xr
 
 from ppl_imitation import agents, domains, experiments, findings, results, sensitivity
 from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS, SETTINGS, Experiment
+from ppl_imitation.none_map import NONE_MAP_RECORD, NONE_MAP_SUFFIX, none_map_writer
 from ppl_imitation.outputs import folder_lock, one_line, output_writers, prepare_folder, write_files
 from ppl_imitation.reproduce import (
-    NONE_MAP_RECORD,
-    NONE_MAP_SUFFIX,
     PARTS,
     Interrupted,
     Progress,
@@ -43,7 +42,6 @@ from ppl_imitation.reproduce import (
     experiment_config,
     experiment_id,
     none_enabled,
-    none_map_writer,
     part_attrs,
     run_agent,
     save_arrays,
@@ -102,12 +100,12 @@ def plan(
     steps: int | None = None,
 ) -> list[Job]:
     """The jobs of `work` (`WORK`): `paper`, the defaults of the paper's experiments;
-    `settings`, those and every setting of the sensitivity table (`experiments.SETTINGS`) on
-    its experiments; `beyond`, the defaults of the other experiments; `all`, everything.
-    Restricted to `experiment_names`, `setting_names` and `agent_names` when given (an
-    experiment or setting left without agents is left out); sizes from the `testing` preset or
-    the default one, or `runs` and `steps`. ValueError naming a bad name, or when nothing is
-    left."""
+    `settings`, those, every setting of the sensitivity table (`experiments.SETTINGS`) on its
+    experiments and the defaults of any other experiment a setting is run on; `beyond`, the
+    defaults of the other experiments; `all`, everything. Restricted to `experiment_names`,
+    `setting_names` and `agent_names` when given (an experiment or setting left without
+    agents is left out); sizes from the `testing` preset or the default one, or `runs` and
+    `steps`. ValueError naming a bad name, or when nothing is left."""
     if work not in WORK:
         raise ValueError(f"work: unknown {work!r}; expected one of {', '.join(WORK)}")
     _check_names("experiments", experiment_names, EXPERIMENTS)
@@ -116,9 +114,13 @@ def plan(
     _check_names("agents", agent_names, list(dict.fromkeys(agents.AGENT_NAMES + tuple(variants))))
     if runs is not None and runs < 1 or steps is not None and steps < 1:
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
+    settings = [s for s in SETTINGS.values() if s.name in (setting_names or SETTINGS)]
+    judged = list(
+        dict.fromkeys([*PAPER_EXPERIMENTS, *(n for s in settings for n in s.experiments)])
+    )
     wanted = {
         "paper": PAPER_EXPERIMENTS,
-        "settings": PAPER_EXPERIMENTS,
+        "settings": judged,  # a setting's cells are judged against its experiment's defaults
         "beyond": [n for n in EXPERIMENTS if n not in PAPER_EXPERIMENTS],
         "all": list(EXPERIMENTS),
     }[work]
@@ -128,8 +130,7 @@ def plan(
     if work in ("settings", "all"):
         chosen += [
             experiments.under_setting(EXPERIMENTS[n], s.name)
-            for s in SETTINGS.values()
-            if s.name in (setting_names or SETTINGS)
+            for s in settings
             for n in s.experiments
             if n in (experiment_names or EXPERIMENTS)
         ]

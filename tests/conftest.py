@@ -1,4 +1,5 @@
-"""Shared test configuration: CPU only, and a compile cache shared by the test workers.
+"""Shared test configuration: CPU only, and a compile cache shared by the test workers; the
+fixtures that test files of several modules use.
 
 The persistent compile cache (`.jax_cache/`, ignored by git) lets the two pytest-xdist
 workers, and the subprocesses some tests start, reuse each other's compiled programs; it does
@@ -8,8 +9,27 @@ not change any result.
 import os
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
 )
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+
+
+@pytest.fixture
+def no_compute(monkeypatch):
+    """`harness.run_many` as rewards 0 (nothing compiled or run); returns the `shard` of each
+    call."""
+    from ppl_imitation import harness
+
+    seen = []
+
+    def fake_run_many(key, agent, learner, mentor, *, num_runs, num_steps, runs, shard, **_):
+        seen.append(shard)
+        return np.zeros((len(runs), num_steps), np.float32)
+
+    monkeypatch.setattr(harness, "run_many", fake_run_many)
+    return seen

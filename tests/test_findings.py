@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from ppl_imitation import cli, findings, results, sensitivity
-from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
+from ppl_imitation import cli, findings, results
+from ppl_imitation.agents import AGENT_NAMES, EPSILON_GREEDY_AGENTS
 from ppl_imitation.agents.oracle import oracle_rewards
 from ppl_imitation.domains import make_domain
-from ppl_imitation.experiments import EXPERIMENTS
+from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS
 
 RUNS, STEPS = 20, 400
 QUARTER = STEPS // 4
@@ -619,14 +619,17 @@ def test_the_registrys_builders():
 
 
 def test_every_paper_experiment_has_findings():
-    assert set(findings.FINDINGS) == {
-        "loop",
-        "chain",
-        "flagworld",
-        "flagworld-moved-goal",
-        "tutoring",
-        "nosouth",
-    }
+    """Every paper experiment has findings (which ones: `PROTOCOL`); every finding is one of
+    a registered experiment, filed under it, about agents that experiment can run (registry
+    agents and its variants), with a paper finding's agents among those it runs by default."""
+    assert set(PAPER_EXPERIMENTS) <= set(findings.FINDINGS) <= set(EXPERIMENTS)
+    for name, group in findings.FINDINGS.items():
+        experiment = EXPERIMENTS[name]
+        for finding in group:
+            assert finding.experiment == name and finding.comparisons, finding.name
+            assert finding.agents <= set(AGENT_NAMES) | set(experiment.variants), finding.name
+            assert not finding.paper or finding.agents <= set(experiment.agents), finding.name
+            assert {c.measure for c in finding.comparisons} <= set(findings.MEASURES)
 
 
 def test_evaluate_all_judges_beyond_the_paper_only_with_its_agents():
@@ -640,12 +643,6 @@ def test_evaluate_all_judges_beyond_the_paper_only_with_its_agents():
     assert {v.verdict for v in verdicts[:-1]} == {findings.CANNOT_TELL}
     assert np.isfinite(verdicts[-1].mean)
     assert findings.evaluate_all(_make("flagworld-ablation-prior", rewards)) == []
-
-
-def test_setting_of():
-    ds = _make("flagworld", {"BE": np.zeros((2, STEPS))})
-    assert sensitivity.setting_of(ds) == ""  # the defaults
-    assert sensitivity.setting_of(ds.assign_attrs(config='{"setting": "prior-0.1"}')) == "prior-0.1"
 
 
 def _verdict(verdict, mean, se, p, holm, **fields):
@@ -670,38 +667,6 @@ def test_format_table():
         "loop        imitators not separated  agrees   agrees       S one",
         "flagworld   BE beats EGBS and EGPS   differs  cannot tell  S two",
     ]
-
-
-def test_sensitivity_cells_and_records():
-    """A cell: the verdict with its deciding mean ± SE, the paired shift where the verdict
-    moved, Holm's verdict where it differs (not where Holm was not run, ""); a verdict
-    without a statistic alone; the strings of cells not judged as they are. The records: one
-    per setting judged, the defaults' verdict for an unchanged one, none for one not run."""
-    default = _verdict(findings.AGREES, 1.5, 0.25, 0.001, findings.AGREES)
-    moved = _verdict(findings.DIFFERS, -2.0, 0.5, 0.01, findings.CANNOT_TELL)
-    none = findings.Verdict("flagworld", "f", "", findings.CANNOT_TELL, "no SE", np.nan, np.nan, 1)
-    same = _verdict(findings.AGREES, 0.75, 0.1, 0.02, "")
-    settings = {"s1": moved, "s2": sensitivity.UNCHANGED, "s3": none, "s4": same,
-                "s5": sensitivity.NOT_RUN, "s6": sensitivity.ELSEWHERE}  # fmt: skip
-    row = sensitivity.SensitivityRow("flagworld", "f", default, settings, {"s1": (-3.5, 0.4)})
-    names = list(settings)
-    assert sensitivity.format_sensitivity(names, [row]).split("\n") == [
-        "| experiment | finding | defaults | s1 | s2 | s3 | s4 | s5 | s6 |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-        "| flagworld | f | agrees (+1.50 ± 0.25) | differs (-2.00 ± 0.50; Δ -3.50 ± 0.40); "
-        "Holm: cannot tell | unchanged | cannot tell | agrees (+0.75 ± 0.10) | not run | n/a |",
-    ]
-    records = sensitivity.sensitivity_records(names, [row])
-    assert [(r["setting"], r["changed"], r["verdict"], r["holm"]) for r in records] == [
-        ("defaults", False, findings.AGREES, findings.AGREES),
-        ("s1", True, findings.DIFFERS, findings.CANNOT_TELL),
-        ("s2", False, findings.AGREES, findings.AGREES),
-        ("s3", True, findings.CANNOT_TELL, ""),
-        ("s4", True, findings.AGREES, ""),
-    ]
-    assert (records[1]["shift"], records[1]["shift_se"]) == (-3.5, 0.4)
-    assert all(np.isnan([r["shift"], r["shift_se"]]).all() for r in records[:1] + records[2:])
-    assert all(set(sensitivity.SENSITIVITY_COLUMNS) <= set(r) for r in records)
 
 
 def test_findings_command(tmp_path, capsys):
@@ -770,27 +735,3 @@ def test_a_csv_only_with_csv_path_checked_first(command, tmp_path, monkeypatch, 
         err = captured.err.strip().splitlines()
         assert captured.out == "" and len(err) == 1, captured
         assert err[0].startswith(f"ppl-imitation: error: csv: {bad!r}")
-
-
-def test_judgings_change_only_margins_and_early():
-    """A judging (a margin or where "early" ends, made otherwise on the same results) changes
-    only what it names; EGNBI at 93% of its ε-Oracle is within a 10% margin of it (differs
-    from "misses") and beyond a 5% one (agrees)."""
-    misses = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum")
-    early = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI ahead early")
-    tight, half = sensitivity.JUDGINGS["margin-0.05"], sensitivity.JUDGINGS["early-0.5"]
-    assert tight.applies(misses) and not tight.applies(early)
-    assert half.applies(early) and not half.applies(misses)
-    quickly = next(f for f in findings.FINDINGS["tutoring"] if f.name == "imitators learn quickly")
-    assert half.applies(quickly) and tight.applies(quickly)  # "early window", a margin
-    assert {c.early for c in half.apply(quickly).comparisons} == {0.5}
-    beats = next(f for f in findings.FINDINGS["tutoring"] if f.name == "BEBI beats BE")
-    assert not any(j.applies(beats) for j in sensitivity.JUDGINGS.values())
-    assert {c.margin for c in tight.apply(misses).comparisons} == {0.05}
-    assert {c.early for c in half.apply(early).comparisons} == {0.5}
-    assert tight.apply(early) == early
-    rng = np.random.default_rng(4)
-    egnbi = 0.93 * _curve("flagworld", "EGNBI") + NOISE * rng.normal(size=(RUNS, STEPS))
-    ds = _make("flagworld", {"EGNBI": egnbi})
-    assert misses.verdict(ds).verdict == findings.DIFFERS
-    assert tight.apply(misses).verdict(ds).verdict == findings.AGREES

@@ -10,7 +10,7 @@ import jax
 import numpy as np
 import pytest
 
-from ppl_imitation import agents, domains, harness, planning, results, world
+from ppl_imitation import agents, domains, harness, planning, results
 
 
 @pytest.fixture(scope="module")
@@ -251,11 +251,3 @@ def test_runs_sharded_over_two_host_devices_equal_the_unsharded_runs():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("equal")
-
-
-def test_a_mentor_whose_successors_are_not_learner_slots_is_refused():
-    learner = domains.make_domain("flagworld")
-    mentor = domains.make_domain("flagworld")
-    other = mentor._replace(name="shifted", succ=np.roll(mentor.succ, 1, axis=0))
-    with pytest.raises(ValueError, match="mentor domain 'shifted': its successor"):
-        world.make_world(learner, other)

@@ -8,7 +8,6 @@ import hashlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -245,41 +244,6 @@ def test_existing_parts_without_resume_are_refused(tmp_path, capsys):
     assert _checksums(tmp_path) == before
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes in read-only folders")
-def test_a_read_only_folder_is_refused(tmp_path, capsys):
-    tmp_path.chmod(0o500)
-    try:
-        assert cli.main(REPRODUCE + ["--out", str(tmp_path / "results")]) == 2
-    finally:
-        tmp_path.chmod(0o700)
-    assert "out: cannot write" in capsys.readouterr().err
-
-
-def test_a_write_failure_leaves_the_previous_outputs_byte_identical(tmp_path, monkeypatch, capsys):
-    args = REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]
-    assert cli.main(args) == 0
-    folder = tmp_path / "chain"
-    before = _checksums(folder)
-    original = plots.plot_learning_curves
-
-    def full_disk(ds, path):
-        Path(path).write_bytes(b"half a figure")
-        raise OSError(errno.ENOSPC, "No space left on device", str(path))
-
-    monkeypatch.setattr(plots, "plot_learning_curves", full_disk)
-    assert cli.main(args + ["--seed", "1"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "No space left on device" in err[0]
-    now = _checksums(folder)
-    assert {k: v for k, v in now.items() if not k.startswith(reproduce.PARTS)} == before
-    assert list(now.keys() - before.keys()) == [f"{reproduce.PARTS}/Oracle.nc"]  # kept
-    monkeypatch.setattr(plots, "plot_learning_curves", original)
-    assert cli.main(args[:-1] + ["--seed", "1", "--resume"]) == 0
-    assert "Oracle: kept from" in capsys.readouterr().out
-    assert results.load(folder / "results.nc").attrs["seed"] == 1
-    assert sorted(_checksums(folder)) == sorted(before)
-
-
 def test_a_stop_request_ends_a_run_between_chunks_and_the_bar_shows_rate():
     progress = reproduce.Progress()
     progress.interactive = True  # as on a terminal
@@ -333,22 +297,6 @@ def test_version_and_usage():
     result = _cli()
     assert result.returncode == 2 and "usage: ppl-imitation" in result.stderr
     assert "reproduce" in result.stderr
-
-
-@pytest.fixture
-def no_compute(monkeypatch):
-    """`harness.run_many` as rewards 0 (nothing compiled or run); returns the `shard` of each
-    call."""
-    from ppl_imitation import harness
-
-    seen = []
-
-    def fake_run_many(key, agent, learner, mentor, *, num_runs, num_steps, runs, shard, **_):
-        seen.append(shard)
-        return np.zeros((len(runs), num_steps), np.float32)
-
-    monkeypatch.setattr(harness, "run_many", fake_run_many)
-    return seen
 
 
 @pytest.mark.parametrize(
@@ -439,55 +387,13 @@ def test_resume_names_an_agent_setting_that_differs(tmp_path, no_compute, monkey
     assert (parts / "EGPS.nc").is_file()
 
 
-def _lock_holder(folder: Path) -> subprocess.Popen:
-    """A child process holding `folder` (`outputs.folder_lock`) until its stdin closes."""
-    child = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from ppl_imitation import outputs\n"
-         f"with outputs.folder_lock({str(folder)!r}):\n"
-         "    print('held', flush=True); sys.stdin.read()"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    assert child.stdout.readline() == "held\n"
-    return child
-
-
-def test_a_second_command_into_a_held_folder_refuses_at_once(tmp_path, no_compute, capsys):
-    folder = tmp_path / "chain"
-    _previous_outputs(folder)
-    holder = _lock_holder(folder)
-    try:
-        before = _checksums(tmp_path)
-        for args in (REPRODUCE + ["--agents", "Oracle"], ["tune", "chain", "--testing"]):
-            assert cli.main(args + ["--out", str(tmp_path)]) == 2
-            err = capsys.readouterr().err.strip().splitlines()
-            assert err == [
-                f"ppl-imitation: error: out: {str(folder)!r} is in use by another "
-                f"ppl-imitation command (pid {holder.pid} on {socket.gethostname()}); wait for "
-                "it to end, or write elsewhere (--out)"
-            ]
-            assert _checksums(tmp_path) == before
-        assert no_compute == []  # refused before any compute
-    finally:
-        holder.communicate("", timeout=60)
-    assert holder.returncode == 0
-    assert not (folder / outputs.LOCK_NAME).exists()  # released as the holder ends
-    assert cli.main(REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]) == 0
-
-
-def test_a_stale_lock_is_taken_over_and_another_hosts_lock_is_obeyed(tmp_path, no_compute, capsys):
-    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                           capture_output=True, text=True, check=True)  # fmt: skip
-    lock = tmp_path / "chain" / outputs.LOCK_NAME
-    lock.parent.mkdir()
-    args = REPRODUCE + ["--agents", "Oracle", "--out", str(tmp_path), "--quiet"]
-    lock.write_text(json.dumps({"pid": int(ended.stdout), "host": socket.gethostname()}))
-    assert cli.main(args) == 0
-    assert no_compute and not lock.exists()
-    assert (lock.parent / "results.nc").is_file()
-    lock.write_text(json.dumps({"pid": int(ended.stdout), "host": "elsewhere"}))
-    no_compute.clear()
-    assert cli.main(args) == 2
-    err = capsys.readouterr().err
-    pid = ended.stdout.strip()
-    assert f"(pid {pid} on elsewhere) (if it has ended, delete {str(lock)!r})" in err
-    assert no_compute == [] and lock.exists()
+def test_reproduce_setting_errors_are_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    for argv, message in (
+        (["loop", "--setting", "redraw-1"], "not on 'loop'"),
+        (["loop", "--setting", "prior-0.1", "--agents", "Oracle", "BE"], "does not change Oracle"),
+        (["loop", "--setting", "prior"], "unknown name 'prior'"),
+    ):
+        assert cli.main(["reproduce", *argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0] and not out.exists()

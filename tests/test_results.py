@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from ppl_imitation import results
+from tests.test_sensitivity import _dataset as _setting_results
 
 
 def _dataset(rewards):
@@ -234,3 +235,10 @@ def test_windowed_sums_the_last_window_steps():
     many = np.random.default_rng(0).integers(0, 3, (2, 3, 500)).astype(float)
     expected = [[np.convolve(row, np.ones(200))[:500] for row in run] for run in many]
     np.testing.assert_array_equal(results.windowed(many), expected)
+
+
+def test_merge_refuses_results_of_different_settings():
+    base = _setting_results({"BE": 1.0})
+    other = _setting_results({"BEBI": 1.0}, setting="prior-0.1")
+    with pytest.raises(ValueError, match="config 'setting' differs"):
+        results.merge([base, other])

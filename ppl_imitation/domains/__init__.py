@@ -19,6 +19,7 @@ from ppl_imitation.domains.nosouth import make_nosouth
 from ppl_imitation.domains.tutoring import make_tutoring
 
 __all__ = [
+    "DOMAINS",
     "DOMAIN_NAMES",
     "Domain",
     "GridLayout",
@@ -28,7 +29,8 @@ __all__ = [
     "mentor_domain",
 ]
 
-_MAKERS: dict[str, Callable[..., Domain]] = {
+# The registry of domains: name -> maker (keyword parameters are the reconstructed choices).
+DOMAINS: dict[str, Callable[..., Domain]] = {
     "loop": make_loop,
     "chain": make_chain,
     "flagworld": make_flagworld,
@@ -38,11 +40,11 @@ _MAKERS: dict[str, Callable[..., Domain]] = {
     "nosouth": make_nosouth,
 }
 
-DOMAIN_NAMES: tuple[str, ...] = tuple(_MAKERS)
+DOMAIN_NAMES: tuple[str, ...] = tuple(DOMAINS)
 
 
 def _check_name(name: str) -> None:
-    if name not in _MAKERS:
+    if name not in DOMAINS:
         raise ValueError(f"unknown domain {name!r}; valid choices: {', '.join(DOMAIN_NAMES)}")
 
 
@@ -59,7 +61,7 @@ def make_domain(name: str, **params) -> Domain:
         'flagworld'
     """
     _check_name(name)
-    maker = _MAKERS[name]
+    maker = DOMAINS[name]
     valid = tuple(inspect.signature(maker).parameters)
     for key in params:
         if key not in valid:

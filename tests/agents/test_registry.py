@@ -3,14 +3,19 @@ of the settings."""
 
 import pytest
 
-from ppl_imitation import agents, domains
+from ppl_imitation import agents, domains, experiments
 
 
 def test_registry_builds_every_agent_with_its_default_settings():
     learner = domains.make_domain("chain")
-    assert agents.AGENT_NAMES == (
-        "Oracle", "EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI", "PSRL", "PSBI"
-    )  # fmt: skip
+    # The registry's names, the paper's agents first and then the posterior-sampling ones,
+    # in the order `list` shows them; the ε-greedy agents are those with an ε.
+    assert agents.AGENT_NAMES == tuple(agents.AGENTS)
+    named = experiments.PAPER_AGENTS + experiments.SAMPLING_AGENTS
+    assert [name for name in agents.AGENT_NAMES if name in named] == list(named)
+    assert agents.EPSILON_GREEDY_AGENTS == tuple(
+        name for name in agents.AGENT_NAMES if "epsilon" in agents.default_settings(name)
+    )
     assert agents.default_settings("EGBS") == {"epsilon": 0.1}
     assert agents.default_settings("EGPS") == {
         "epsilon": 0.1,
@@ -27,7 +32,7 @@ def test_registry_builds_every_agent_with_its_default_settings():
 @pytest.mark.parametrize(
     "name, settings, message",
     [
-        ("Nobody", {}, "valid choices: Oracle, EGBS, EGPS, BE, BEBI, EGBI, EGNBI, PSRL, PSBI"),
+        ("Nobody", {}, f"valid choices: {', '.join(agents.AGENT_NAMES)}$"),
         ("EGBS", {"ps_backups": 3}, "valid choices: epsilon"),
         ("Oracle", {"epsilon": 0.1}, "valid choices: none"),
         ("EGPS", {"epsilon": 1.5}, "epsilon must lie in [0, 1]"),

@@ -1,23 +1,17 @@
-"""The `Domain` record's conventions (`domains/base.py`, docs/domains.md §2), on every domain:
-shapes and discount, slot layout, prior support, reset rows, the loop-built reference."""
+"""The `Domain` record's conventions (`domains/base.py`, docs/domains.md §2), on every domain
+of the registry (`DOMAIN_NAMES`): shapes and discount, slot layout, prior support, reset
+rows, all against the domain's loop-built reference (`tests/reference.py`'s `DOMAINS`).
+
+Each check takes the domain alone and reads what it expects from the domain's reference, so
+a new domain is checked here without a line of this file; what is particular to one domain
+(its documented sizes, discount and resets) is in its own test file (`test_<module>.py`).
+"""
 
 import numpy as np
 import pytest
 
 from ppl_imitation.domains import DOMAIN_NAMES, dense_transitions, make_domain
 from tests import reference as ref
-
-# (S, A, T) of each domain; T is the largest prior support.
-SHAPES = {
-    "loop": (9, 2, 9),
-    "chain": (5, 2, 5),
-    "flagworld": (264, 4, 9),
-    "flagworld-moved-goal": (264, 4, 9),
-    "flagworld-diagonal": (264, 8, 9),
-    "tutoring": (243, 5, 243),
-    "nosouth": (64, 4, 9),
-}
-GAMMAS = {"loop": 0.95, "chain": 0.95}  # 0.99 otherwise
 
 
 @pytest.fixture(scope="module", params=DOMAIN_NAMES)
@@ -26,12 +20,18 @@ def domain(request):
 
 
 def test_shapes_and_discount(domain):
-    assert domain.probs.shape == SHAPES[domain.name]
-    assert domain.succ.shape == domain.reward.shape == SHAPES[domain.name][::2]
+    """`[S, A, T]` with `S` and `A` those of the reference and `T` its widest prior row; the
+    discount in (0, 1), and the one asked for."""
+    expected = ref.DOMAINS[domain.name]()
+    num_states, num_actions, _ = expected.probs.shape
+    shape = (num_states, num_actions, int(expected.support.sum(axis=1).max()))
+    assert domain.probs.shape == shape
+    assert domain.succ.shape == domain.reward.shape == shape[::2]
     assert domain.prior.shape == domain.probs.shape
     assert domain.succ.dtype == np.int32
     assert domain.start == 0
-    assert domain.gamma == GAMMAS.get(domain.name, 0.99)
+    assert 0.0 < domain.gamma < 1.0
+    assert make_domain(domain.name, gamma=0.5).gamma == 0.5
 
 
 def test_dense_rows_sum_to_one(domain):
@@ -87,22 +87,13 @@ def test_reset_rows_are_known_point_masses(domain):
     np.testing.assert_array_equal(domain.prior[domain.reset], probs)
 
 
-NUM_RESETS = {
-    "loop": 0,
-    "chain": 0,
-    "flagworld": 8,
-    "flagworld-moved-goal": 8,
-    "flagworld-diagonal": 8,
-    "tutoring": 1,
-}
-
-
 def test_reset_states_and_rewards(domain):
-    assert domain.reset.sum() == NUM_RESETS.get(domain.name, 1)
+    """As many reset states as the reference, each paying the reference's reward of its step
+    to the start; a grid domain's reset states are its goal cell's."""
+    expected = ref.DOMAINS[domain.name]()
+    assert domain.reset.sum() == expected.reset.sum()
+    resets = np.flatnonzero(domain.reset)
+    np.testing.assert_array_equal(domain.reward[resets, 0], expected.reward[resets, domain.start])
     if domain.grid is not None:
         goal = domain.grid.marks["G"]
         np.testing.assert_array_equal(domain.reset, (domain.grid.cell == goal).all(axis=1))
-    if domain.name.startswith("flagworld"):  # the goal pays the number of flags held
-        paid = domain.reward[domain.reset, 0]
-        held = [bin(f).count("1") for f in domain.grid.flags[domain.reset]]
-        np.testing.assert_array_equal(paid, held)

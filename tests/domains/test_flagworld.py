@@ -1,6 +1,7 @@
-"""FlagWorld and its variants (`domains/flagworld.py`): the moved goal shares the mentor's state
-indexing, the diagonal mentor moves diagonally within the learner's slots, the reward on
-arrival is the default's reward moved onto the move into the goal."""
+"""FlagWorld and its variants (`domains/flagworld.py`): their sizes, discount and resets as
+docs/domains.md §2.4-2.5 states them, the goal pays the number of flags held, the moved goal
+shares the mentor's state indexing, the diagonal mentor moves diagonally within the learner's
+slots, the reward on arrival is the default's reward moved onto the move into the goal."""
 
 import numpy as np
 import pytest
@@ -8,6 +9,28 @@ import pytest
 from ppl_imitation import domains
 from ppl_imitation.domains import DOMAIN_NAMES, dense_transitions, make_domain, mentor_domain
 from ppl_imitation.planning import average_reward_per_step, value_iteration
+
+FLAGWORLDS = [name for name in DOMAIN_NAMES if name.startswith("flagworld")]
+
+
+@pytest.mark.parametrize(
+    "name, actions",
+    [("flagworld", 4), ("flagworld-moved-goal", 4), ("flagworld-diagonal", 8)],
+)
+def test_sizes_discount_and_resets(name, actions):
+    domain = make_domain(name)
+    # S = 33 free cells x 2^3 flag sets; T: the 3 x 3 block around a cell.
+    assert domain.probs.shape == (264, actions, 9)
+    assert domain.gamma == 0.99
+    assert domain.reset.sum() == 8  # the goal cell, with each of the 8 flag sets
+
+
+@pytest.mark.parametrize("name", FLAGWORLDS)
+def test_the_goal_pays_the_number_of_flags_held(name):
+    domain = make_domain(name)
+    paid = domain.reward[domain.reset, 0]
+    held = [bin(f).count("1") for f in domain.grid.flags[domain.reset]]
+    np.testing.assert_array_equal(paid, held)
 
 
 def test_moved_goal_shares_the_mentor_state_indexing():

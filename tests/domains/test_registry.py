@@ -10,7 +10,7 @@ from tests import reference as ref
 @pytest.mark.parametrize(
     ("name", "params", "message"),
     [
-        ("maze", {}, "unknown domain 'maze'; valid choices: loop, chain, flagworld"),
+        ("maze", {}, f"unknown domain 'maze'; valid choices: {', '.join(DOMAIN_NAMES)}$"),
         ("loop", {"slip": 0.1}, "unknown parameter 'slip'.*valid choices: gamma, prior_strength"),
         ("loop", {"prior_strength": 0.0}, "prior_strength must be > 0"),
         ("chain", {"gamma": 1.0}, r"gamma must lie in \(0, 1\)"),

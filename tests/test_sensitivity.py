@@ -1,80 +1,20 @@
-"""The sensitivity table: settings (`experiments.Setting`, `reproduce --setting`) change only
-the agents and parameters they name, and `sensitivity.sensitivity` judges each finding on the
-defaults' results with those agents replaced, so that a setting that reverses a comparison
-turns its verdict (and one that changes none of a finding's agents leaves it as it was)."""
+"""The sensitivity table (`ppl_imitation.sensitivity`): `sensitivity.sensitivity` judges each
+finding on the defaults' results with the agents a setting (`experiments.Setting`) changes
+replaced by their run under it, so that a setting that reverses a comparison turns its verdict
+(and one that changes none of a finding's agents leaves it as it was); the judgings (a margin,
+or where "early" ends, made otherwise) change only what they name; the table's cells, records
+and command.
+
+The synthetic results and Holm's rule written out plainly are those of `tests/test_findings.py`.
+"""
 
 import csv
-import json
 
 import numpy as np
 import pytest
 
-from ppl_imitation import cli, experiments, findings, reproduce, results, sensitivity
-from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
-from tests.test_findings import _holm
-
-RUNS, STEPS = 20, 400
-
-
-def test_a_setting_changes_only_its_agents_and_parameters():
-    flagworld = EXPERIMENTS["flagworld"]
-    prior = under_setting(flagworld, "prior-0.1")
-    assert prior.agents == ("EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")  # not the Oracle
-    assert prior.setting == "prior-0.1" and reproduce.experiment_id(prior) == "flagworld@prior-0.1"
-    _, learner, (mentor,) = reproduce.build(prior, "BE", {})
-    supported = learner.prior > 0
-    assert np.all(learner.prior[supported] == 0.1)
-    _, default, _ = reproduce.build(flagworld, "BE", {})
-    assert np.all(default.prior[default.prior > 0] == 1.0)
-    epsilon = under_setting(flagworld, "epsilon-0.1")
-    assert experiments.agent_settings(epsilon, "EGBI") == {"epsilon": 0.1}
-    tuned = experiments.tuned_epsilons()["flagworld"]["EGBI"]
-    assert experiments.agent_settings(flagworld, "EGBI") == {"epsilon": tuned}
-    # The reward on arrival is the learner's and the mentor's (the mentor's moves must be
-    # moves between the learner's slots).
-    arrival = under_setting(flagworld, "reward-on-arrival")
-    _, learner, (mentor,) = reproduce.build(arrival, "Oracle", {})
-    np.testing.assert_array_equal(learner.succ, mentor.succ)
-    assert not np.array_equal(learner.succ, default.succ)
-    redraw = under_setting(flagworld, "redraw-1")
-    assert redraw.agents == ("PSRL", "PSBI")
-    assert reproduce.resolved_settings(redraw, "PSBI")["resample_every"] == 1
-    config = reproduce.experiment_config(redraw, runs=2, steps=10, agent_names=redraw.agents)
-    assert config["setting"] == "redraw-1" and config["agents"]["PSRL"]["resample_every"] == 1
-
-
-def test_epsilon_from_0_reads_its_own_table(monkeypatch, tmp_path):
-    table = tmp_path / "from_0.json"
-    chosen = {"EGBS": 0.0, "EGPS": 0.005, "EGBI": 0.01, "EGNBI": 0.2}
-    table.write_text(json.dumps({"epsilons": {"loop": chosen, "chain": {"EGBS": 0.0}}}))
-    monkeypatch.setitem(SETTINGS, "epsilon-from-0", SETTINGS["epsilon-from-0"]._replace(
-        epsilons=table))  # fmt: skip
-    loop = under_setting(EXPERIMENTS["loop"], "epsilon-from-0")
-    assert {a: experiments.agent_settings(loop, a)["epsilon"] for a in chosen} == chosen
-    with pytest.raises(ValueError, match="has no ε of EGPS, EGBI, EGNBI on 'chain'"):
-        under_setting(EXPERIMENTS["chain"], "epsilon-from-0")
-
-
-def test_setting_errors():
-    with pytest.raises(ValueError, match="setting: unknown name 'prior'; expected one of"):
-        under_setting(EXPERIMENTS["loop"], "prior")
-    with pytest.raises(ValueError, match="'redraw-1' is run on flagworld, tutoring, not on"):
-        under_setting(EXPERIMENTS["loop"], "redraw-1")
-    twice = under_setting(EXPERIMENTS["flagworld"], "prior-0.1")
-    with pytest.raises(ValueError, match="setting"):
-        under_setting(twice, "epsilon-0.1")
-
-
-def test_reproduce_setting_errors_are_one_line(tmp_path, capsys):
-    out = tmp_path / "out"
-    for argv, message in (
-        (["loop", "--setting", "redraw-1"], "not on 'loop'"),
-        (["loop", "--setting", "prior-0.1", "--agents", "Oracle", "BE"], "does not change Oracle"),
-        (["loop", "--setting", "prior"], "unknown name 'prior'"),
-    ):
-        assert cli.main(["reproduce", *argv, "--out", str(out)]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and message in err[0] and not out.exists()
+from ppl_imitation import cli, findings, results, sensitivity
+from tests.test_findings import NOISE, RUNS, STEPS, _curve, _holm, _make, _verdict
 
 
 def _dataset(rates, *, setting="", seed=0, runs=RUNS):
@@ -236,13 +176,6 @@ def test_sensitivity_command(tmp_path, capsys):
     assert cli.main(["sensitivity", str(tmp_path / "none.nc"), "--csv", str(out)]) == 2
 
 
-def test_merge_refuses_results_of_different_settings():
-    base = _dataset({"BE": 1.0})
-    other = _dataset({"BEBI": 1.0}, setting="prior-0.1")
-    with pytest.raises(ValueError, match="config 'setting' differs"):
-        results.merge([base, other])
-
-
 def test_sensitivity_table_rows_have_the_headers_cells():
     """A Markdown table whatever the settings (none: the defaults and the judgings only)."""
     base = _dataset(BASE | {"PSRL": 2.0, "PSBI": 2.5})
@@ -254,3 +187,65 @@ def test_sensitivity_table_rows_have_the_headers_cells():
         assert all(c[0] == c[-1] == "" for c in cells)  # starts and ends with `|`
         assert {len(c) - 2 for c in cells} == {columns}
         assert {c.strip() for c in cells[1][1:-1]} == {"---"}
+
+
+def test_setting_of():
+    ds = _make("flagworld", {"BE": np.zeros((2, STEPS))})
+    assert sensitivity.setting_of(ds) == ""  # the defaults
+    assert sensitivity.setting_of(ds.assign_attrs(config='{"setting": "prior-0.1"}')) == "prior-0.1"
+
+
+def test_sensitivity_cells_and_records():
+    """A cell: the verdict with its deciding mean ± SE, the paired shift where the verdict
+    moved, Holm's verdict where it differs (not where Holm was not run, ""); a verdict
+    without a statistic alone; the strings of cells not judged as they are. The records: one
+    per setting judged, the defaults' verdict for an unchanged one, none for one not run."""
+    default = _verdict(findings.AGREES, 1.5, 0.25, 0.001, findings.AGREES)
+    moved = _verdict(findings.DIFFERS, -2.0, 0.5, 0.01, findings.CANNOT_TELL)
+    none = findings.Verdict("flagworld", "f", "", findings.CANNOT_TELL, "no SE", np.nan, np.nan, 1)
+    same = _verdict(findings.AGREES, 0.75, 0.1, 0.02, "")
+    settings = {"s1": moved, "s2": sensitivity.UNCHANGED, "s3": none, "s4": same,
+                "s5": sensitivity.NOT_RUN, "s6": sensitivity.ELSEWHERE}  # fmt: skip
+    row = sensitivity.SensitivityRow("flagworld", "f", default, settings, {"s1": (-3.5, 0.4)})
+    names = list(settings)
+    assert sensitivity.format_sensitivity(names, [row]).split("\n") == [
+        "| experiment | finding | defaults | s1 | s2 | s3 | s4 | s5 | s6 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| flagworld | f | agrees (+1.50 ± 0.25) | differs (-2.00 ± 0.50; Δ -3.50 ± 0.40); "
+        "Holm: cannot tell | unchanged | cannot tell | agrees (+0.75 ± 0.10) | not run | n/a |",
+    ]
+    records = sensitivity.sensitivity_records(names, [row])
+    assert [(r["setting"], r["changed"], r["verdict"], r["holm"]) for r in records] == [
+        ("defaults", False, findings.AGREES, findings.AGREES),
+        ("s1", True, findings.DIFFERS, findings.CANNOT_TELL),
+        ("s2", False, findings.AGREES, findings.AGREES),
+        ("s3", True, findings.CANNOT_TELL, ""),
+        ("s4", True, findings.AGREES, ""),
+    ]
+    assert (records[1]["shift"], records[1]["shift_se"]) == (-3.5, 0.4)
+    assert all(np.isnan([r["shift"], r["shift_se"]]).all() for r in records[:1] + records[2:])
+    assert all(set(sensitivity.SENSITIVITY_COLUMNS) <= set(r) for r in records)
+
+
+def test_judgings_change_only_margins_and_early():
+    """A judging (a margin or where "early" ends, made otherwise on the same results) changes
+    only what it names; EGNBI at 93% of its ε-Oracle is within a 10% margin of it (differs
+    from "misses") and beyond a 5% one (agrees)."""
+    misses = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI misses the optimum")
+    early = next(f for f in findings.FINDINGS["flagworld"] if f.name == "EGNBI ahead early")
+    tight, half = sensitivity.JUDGINGS["margin-0.05"], sensitivity.JUDGINGS["early-0.5"]
+    assert tight.applies(misses) and not tight.applies(early)
+    assert half.applies(early) and not half.applies(misses)
+    quickly = next(f for f in findings.FINDINGS["tutoring"] if f.name == "imitators learn quickly")
+    assert half.applies(quickly) and tight.applies(quickly)  # "early window", a margin
+    assert {c.early for c in half.apply(quickly).comparisons} == {0.5}
+    beats = next(f for f in findings.FINDINGS["tutoring"] if f.name == "BEBI beats BE")
+    assert not any(j.applies(beats) for j in sensitivity.JUDGINGS.values())
+    assert {c.margin for c in tight.apply(misses).comparisons} == {0.05}
+    assert {c.early for c in half.apply(early).comparisons} == {0.5}
+    assert tight.apply(early) == early
+    rng = np.random.default_rng(4)
+    egnbi = 0.93 * _curve("flagworld", "EGNBI") + NOISE * rng.normal(size=(RUNS, STEPS))
+    ds = _make("flagworld", {"EGNBI": egnbi})
+    assert misses.verdict(ds).verdict == findings.DIFFERS
+    assert tight.apply(misses).verdict(ds).verdict == findings.AGREES

@@ -1,0 +1,116 @@
+"""The registries of experiments and settings (`ppl_imitation.experiments`): every experiment
+names registered domains and agents (or its own variants) that build with their settings and
+mentors the learner can watch; every setting is run on registered experiments and changes
+registered agents, and `under_setting` turns an experiment into the run under it, changing
+only the agents and parameters the setting names.
+
+The registry checks take their entries from `EXPERIMENTS` and `SETTINGS`, so a new entry is
+checked without a line here (`tests/test_extending.py` adds one through the registry alone).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from ppl_imitation import experiments, reproduce
+from ppl_imitation.agents import AGENT_NAMES
+from ppl_imitation.domains import DOMAIN_NAMES, check_mentor
+from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS.values(), ids=list(EXPERIMENTS))
+def test_every_experiment_builds_its_agents_domains_and_mentors(experiment):
+    """Its id is its key; its learner and mentor domains are registered; its agents are
+    registry agents or its own variants (each of a registry agent, under a label no registry
+    agent has), once each; its settings are for agents it can run; its presets are positive,
+    the testing one no larger than the default; every agent builds with its settings (tuned ε
+    included) on the learner of its domain parameters, and every mentor can be watched."""
+    assert EXPERIMENTS[experiment.name] is experiment
+    assert experiment.domain in DOMAIN_NAMES
+    mentors = experiments.mentor_domains(experiment)
+    assert mentors and set(mentors) <= set(DOMAIN_NAMES)
+    reproduce.check_agents(experiment.agents, experiment)  # known, and none twice
+    for label, variant in experiment.variants.items():
+        assert label not in AGENT_NAMES and variant.agent in AGENT_NAMES, label
+    assert set(experiment.settings) <= set(AGENT_NAMES) | set(experiment.variants)
+    assert experiment.default.runs >= 1 and experiment.default.steps >= 1
+    assert 1 <= experiment.testing.runs <= experiment.default.runs
+    assert 1 <= experiment.testing.steps <= experiment.default.steps
+    for label in experiment.agents:
+        settings = experiments.agent_settings(experiment, label)
+        agent, learner, mentor_domains = reproduce.build(experiment, label, settings)
+        assert agent.name == experiments.registry_agent(experiment, label)
+        assert learner.name == experiment.domain
+        assert [m.name for m in mentor_domains] == list(mentors)
+        for mentor in mentor_domains:
+            check_mentor(learner, mentor)
+
+
+@pytest.mark.parametrize("setting", SETTINGS.values(), ids=list(SETTINGS))
+def test_every_setting_is_run_on_registered_experiments_with_registered_agents(setting):
+    """Its id is its key; it is run on registered experiments, runs agents it changes, and
+    changes registry agents only; on each of its experiments `under_setting` runs its agents,
+    records its name, and every agent builds with its settings and domain parameters."""
+    assert SETTINGS[setting.name] is setting and setting.choice
+    assert setting.experiments and set(setting.experiments) <= set(EXPERIMENTS)
+    assert setting.agents and set(setting.agents) <= set(setting.changes) <= set(AGENT_NAMES)
+    assert len(set(setting.agents)) == len(setting.agents)
+    for name in setting.experiments:
+        under = under_setting(EXPERIMENTS[name], setting.name)
+        assert (under.agents, under.setting) == (setting.agents, setting.name)
+        assert reproduce.experiment_id(under) == f"{name}@{setting.name}"
+        for label in under.agents:
+            settings = experiments.agent_settings(under, label)
+            assert settings.items() >= setting.settings.items(), label
+            agent, learner, _ = reproduce.build(under, label, settings)
+            assert agent.name == label and learner.name == EXPERIMENTS[name].domain
+
+
+def test_a_setting_changes_only_its_agents_and_parameters():
+    flagworld = EXPERIMENTS["flagworld"]
+    prior = under_setting(flagworld, "prior-0.1")
+    assert prior.agents == ("EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")  # not the Oracle
+    assert prior.setting == "prior-0.1" and reproduce.experiment_id(prior) == "flagworld@prior-0.1"
+    _, learner, (mentor,) = reproduce.build(prior, "BE", {})
+    supported = learner.prior > 0
+    assert np.all(learner.prior[supported] == 0.1)
+    _, default, _ = reproduce.build(flagworld, "BE", {})
+    assert np.all(default.prior[default.prior > 0] == 1.0)
+    epsilon = under_setting(flagworld, "epsilon-0.1")
+    assert experiments.agent_settings(epsilon, "EGBI") == {"epsilon": 0.1}
+    tuned = experiments.tuned_epsilons()["flagworld"]["EGBI"]
+    assert experiments.agent_settings(flagworld, "EGBI") == {"epsilon": tuned}
+    # The reward on arrival is the learner's and the mentor's (the mentor's moves must be
+    # moves between the learner's slots).
+    arrival = under_setting(flagworld, "reward-on-arrival")
+    _, learner, (mentor,) = reproduce.build(arrival, "Oracle", {})
+    np.testing.assert_array_equal(learner.succ, mentor.succ)
+    assert not np.array_equal(learner.succ, default.succ)
+    redraw = under_setting(flagworld, "redraw-1")
+    assert redraw.agents == ("PSRL", "PSBI")
+    assert reproduce.resolved_settings(redraw, "PSBI")["resample_every"] == 1
+    config = reproduce.experiment_config(redraw, runs=2, steps=10, agent_names=redraw.agents)
+    assert config["setting"] == "redraw-1" and config["agents"]["PSRL"]["resample_every"] == 1
+
+
+def test_epsilon_from_0_reads_its_own_table(monkeypatch, tmp_path):
+    table = tmp_path / "from_0.json"
+    chosen = {"EGBS": 0.0, "EGPS": 0.005, "EGBI": 0.01, "EGNBI": 0.2}
+    table.write_text(json.dumps({"epsilons": {"loop": chosen, "chain": {"EGBS": 0.0}}}))
+    monkeypatch.setitem(SETTINGS, "epsilon-from-0", SETTINGS["epsilon-from-0"]._replace(
+        epsilons=table))  # fmt: skip
+    loop = under_setting(EXPERIMENTS["loop"], "epsilon-from-0")
+    assert {a: experiments.agent_settings(loop, a)["epsilon"] for a in chosen} == chosen
+    with pytest.raises(ValueError, match="has no ε of EGPS, EGBI, EGNBI on 'chain'"):
+        under_setting(EXPERIMENTS["chain"], "epsilon-from-0")
+
+
+def test_setting_errors():
+    with pytest.raises(ValueError, match="setting: unknown name 'prior'; expected one of"):
+        under_setting(EXPERIMENTS["loop"], "prior")
+    with pytest.raises(ValueError, match="'redraw-1' is run on flagworld, tutoring, not on"):
+        under_setting(EXPERIMENTS["loop"], "redraw-1")
+    twice = under_setting(EXPERIMENTS["flagworld"], "prior-0.1")
+    with pytest.raises(ValueError, match="setting"):
+        under_setting(twice, "epsilon-0.1")
