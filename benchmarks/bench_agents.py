@@ -49,12 +49,11 @@ def _measure(experiment_name: str, agent_name: str, runs: int, steps: int, overr
     import jax
     import numpy as np
 
-    from ppl_imitation import harness, reproduce
-    from ppl_imitation.experiments import agent_settings, evaluation_key, get_experiment
+    from ppl_imitation import harness
+    from ppl_imitation.experiments import evaluation_key, get_experiment, resolve
 
     experiment = get_experiment(experiment_name)
-    settings = agent_settings(experiment, agent_name) | overrides
-    agent, learner, mentor = reproduce.build(experiment, agent_name, settings)
+    agent, learner, mentor = resolve(experiment, agent_name, overrides).build()
     key = evaluation_key(0)
 
     def call():

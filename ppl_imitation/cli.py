@@ -20,12 +20,7 @@ from pathlib import Path
 
 from ppl_imitation import __version__, experiments
 from ppl_imitation.agents import EPSILON_GREEDY_AGENTS
-from ppl_imitation.experiments import (
-    EXPERIMENTS,
-    agent_settings,
-    get_experiment,
-    tuned_epsilons,
-)
+from ppl_imitation.experiments import EXPERIMENTS, get_experiment, resolve, tuned_epsilons
 
 GRACE_S = 1.5  # how long Ctrl-C waits for the worker to stop cleanly before leaving
 
@@ -244,7 +239,7 @@ def _grid_domains() -> list[str]:
 
 def _epsilon_of(experiment, agent: str) -> str:
     try:
-        return str(agent_settings(experiment, agent)["epsilon"])
+        return str(resolve(experiment, agent).settings["epsilon"])
     except ValueError:  # no tuned ε
         return "not tuned"
 

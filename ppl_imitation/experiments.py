@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import jax
 
+from ppl_imitation import agents, domains
 from ppl_imitation.agents import EPSILON, EPSILON_GREEDY_AGENTS
 from ppl_imitation.domains import mentor_domain
 
@@ -341,13 +342,6 @@ def registry_agent(experiment: Experiment, label: str) -> str:
     return experiment.variants[label].agent if label in experiment.variants else label
 
 
-def learner_params(experiment: Experiment, label: str) -> dict:
-    """The learner-domain parameters of the experiment's agent `label`: the experiment's,
-    then its variant's."""
-    own = experiment.variants[label].domain_params if label in experiment.variants else {}
-    return dict(experiment.domain_params) | dict(own)
-
-
 def get_experiment(name: str) -> Experiment:
     """The registered experiment `name`; ValueError listing the valid names otherwise."""
     if name not in EXPERIMENTS:
@@ -366,23 +360,87 @@ def tuned_epsilons(table: Path | None = None) -> dict[str, dict[str, float]]:
     return json.loads(Path(table).read_text())["epsilons"]
 
 
-def agent_settings(experiment: Experiment, agent: str, overrides: dict | None = None) -> dict:
-    """Keyword settings for `agents.make_agent`: the variant's and the experiment's, then
-    `overrides`, plus the tuned ε of an ε-greedy agent that has none by then (`agent` is a
-    registry name or a variant label). ValueError naming the missing entry when
-    `tuned_epsilons.json` has no ε for it."""
-    settings = dict(experiment.variants[agent].settings) if agent in experiment.variants else {}
-    settings |= experiment.settings.get(agent, {}) | (overrides or {})
-    if registry_agent(experiment, agent) in EPSILON_GREEDY_AGENTS and "epsilon" not in settings:
+class ResolvedAgent(NamedTuple):
+    """An experiment's agent label resolved once (`resolve`): what runs, on what, with which
+    settings, and where each setting came from. `reproduce`, the study, the tuning and the
+    validation pass this record on; the results' config records its fields.
+
+    Fields:
+      experiment: the experiment's name.
+      label: the experiment's name for the agent (a registry agent or a variant).
+      agent: its registry name (`agents.AGENT_NAMES`).
+      settings: every keyword setting of `agents.make_agent`, complete.
+      sources: setting -> where its value came from: "registry" (the agent's default),
+        "variant", "experiment" (the experiment's or its setting's), "given" (the caller's
+        override) or "tuned" (`tuned_epsilons.json`).
+      learner: the learner's domain; learner_params: its parameters (the experiment's,
+        then the variant's).
+      mentors: the mentors' domains, one per mentor; mentor_params: their parameters.
+    """
+
+    experiment: str
+    label: str
+    agent: str
+    settings: dict
+    sources: dict
+    learner: str
+    learner_params: dict
+    mentors: tuple[str, ...]
+    mentor_params: dict
+
+    @property
+    def given(self) -> dict:
+        """The settings that are not the registry's defaults, e.g. `{"epsilon": 0.01}`."""
+        return {k: v for k, v in self.settings.items() if self.sources[k] != "registry"}
+
+    def learner_domain(self) -> domains.Domain:
+        return domains.make_domain(self.learner, **self.learner_params)
+
+    def build(self) -> tuple[agents.Agent, domains.Domain, list[domains.Domain]]:
+        """The agent, its learner domain and the mentors' domains."""
+        learner = self.learner_domain()
+        mentors = [domains.make_domain(m, **self.mentor_params) for m in self.mentors]
+        return agents.make_agent(self.agent, learner, **self.settings), learner, mentors
+
+
+def resolve(experiment: Experiment, label: str, overrides: dict | None = None) -> ResolvedAgent:
+    """The experiment's agent `label` resolved: its registry agent's defaults, then the
+    variant's settings, the experiment's, `overrides`, and the tuned ε of an ε-greedy agent
+    that has none by then. ValueError naming the missing entry when `tuned_epsilons.json`
+    has no ε for it."""
+    agent = registry_agent(experiment, label)
+    variant = experiment.variants.get(label, Variant(agent, {}))
+    layers = (
+        ("registry", agents.default_settings(agent)),
+        ("variant", variant.settings),
+        ("experiment", experiment.settings.get(label, {})),
+        ("given", overrides or {}),
+    )
+    settings, sources = {}, {}
+    for source, values in layers:
+        settings |= values
+        sources |= dict.fromkeys(values, source)
+    if agent in EPSILON_GREEDY_AGENTS and sources.get("epsilon", "registry") == "registry":
         tuned = tuned_epsilons().get(experiment.name, {})
-        if agent not in tuned:
+        if label not in tuned:
             raise ValueError(
-                f"epsilon: no tuned ε of {agent} on {experiment.name!r} in "
+                f"epsilon: no tuned ε of {label} on {experiment.name!r} in "
                 f"{TUNED_EPSILONS_PATH.name}; tune it (`ppl-imitation tune {experiment.name} "
-                f"--agents {agent}`) and adopt it (`ppl-imitation use-epsilons FILE`)"
+                f"--agents {label}`) and adopt it (`ppl-imitation use-epsilons FILE`)"
             )
-        settings["epsilon"] = tuned[agent]
-    return settings
+        settings["epsilon"], sources["epsilon"] = tuned[label], "tuned"
+    return ResolvedAgent(
+        experiment=experiment.name,
+        label=label,
+        agent=agent,
+        settings=settings,
+        sources=sources,
+        learner=experiment.domain,
+        learner_params=dict(experiment.domain_params)
+        | dict(variant.domain_params if variant else {}),
+        mentors=mentor_domains(experiment),
+        mentor_params=dict(experiment.domain_params),
+    )
 
 
 def evaluation_key(seed: int) -> jax.Array:

@@ -26,15 +26,15 @@ import numpy as np
 import tqdm
 import xarray as xr
 
-from ppl_imitation import agents, domains, harness, results
+from ppl_imitation import agents, harness, results
 from ppl_imitation.experiments import (
     Experiment,
-    agent_settings,
+    ResolvedAgent,
     evaluation_key,
     get_setting,
-    learner_params,
     mentor_domains,
     registry_agent,
+    resolve,
 )
 from ppl_imitation.none_map import NONE_MAP_RECORD, NONE_MAP_SUFFIX, none_map_writer
 from ppl_imitation.outputs import folder_lock, output_writers, prepare_folder, write_files
@@ -166,28 +166,9 @@ def experiment_id(experiment: Experiment) -> str:
     return f"{experiment.name}@{experiment.setting}" if experiment.setting else experiment.name
 
 
-def build(experiment: Experiment, name: str, settings: dict):
-    """The experiment's agent `name` (a registry agent or a variant) with `settings`, its
-    learner domain (with the variant's parameters) and the mentors' domains."""
-    learner = domains.make_domain(experiment.domain, **learner_params(experiment, name))
-    mentor = [
-        domains.make_domain(m, **experiment.domain_params) for m in mentor_domains(experiment)
-    ]
-    agent = agents.make_agent(registry_agent(experiment, name), learner, **settings)
-    return agent, learner, mentor
-
-
-def resolved_settings(experiment: Experiment, name: str) -> dict:
-    """Every setting of the experiment's agent `name`: the registry defaults, then the
-    experiment's, variant's and tuned values."""
-    return agents.default_settings(registry_agent(experiment, name)) | agent_settings(
-        experiment, name
-    )
-
-
-def none_enabled(experiment: Experiment, name: str) -> bool:
-    """Whether the experiment's agent `name` has the ⊥ option (and so a ⊥ map)."""
-    return bool(resolved_settings(experiment, name).get("none_of_the_above"))
+def none_enabled(agent: ResolvedAgent) -> bool:
+    """Whether the agent has the ⊥ option (and so a ⊥ map)."""
+    return bool(agent.settings.get("none_of_the_above"))
 
 
 def available_bytes() -> tuple[int, int]:
@@ -206,15 +187,14 @@ def available_bytes() -> tuple[int, int]:
     return host, host
 
 
-def check_memory(
-    experiment: Experiment, names: tuple[str, ...], runs: range, steps: int, *, num_runs: int
-) -> None:
+def check_memory(resolved: list[ResolvedAgent], runs: range, steps: int, *, num_runs: int) -> None:
     """ValueError with the estimate when a run of any agent, or the results of all of them,
     will not fit in memory; computed before anything is allocated."""
     device_free, host_free = available_bytes()
-    results_bytes = len(names) * len(runs) * steps * 16  # reward, windowed; float64 transient
-    for name in names:
-        agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
+    results_bytes = len(resolved) * len(runs) * steps * 16  # reward, windowed; float64 transient
+    for spec in resolved:
+        name = spec.label
+        agent, learner, mentor = spec.build()
         need = harness.estimate_bytes(agent, learner, mentor, num_runs=len(runs), num_steps=steps)
         if device_free == host_free:
             need += results_bytes
@@ -226,34 +206,31 @@ def check_memory(
             )
     if results_bytes > host_free:
         raise ValueError(
-            f"runs: the results of {len(names)} agents need about {results_bytes / 2**30:.1f} "
+            f"runs: the results of {len(resolved)} agents need about {results_bytes / 2**30:.1f} "
             f"GiB, more than the {host_free / 2**30:.1f} GiB free; run fewer runs or agents"
         )
 
 
 def run_agent(
-    experiment: Experiment,
+    resolved: ResolvedAgent,
     key: jax.Array,
-    name: str,
     *,
     runs: int,
     steps: int,
     selected: range | None = None,
-    settings: dict | None = None,
     shard: bool = True,
     progress: Progress | None = None,
     label: str = "",
     on_end: Callable[[dict[str, np.ndarray]], None] | None = None,
 ) -> np.ndarray:
-    """Rewards `[len(selected), steps]` of agent `name` (its experiment settings, updated
-    with `settings`) on runs `selected` (default all `runs`) keyed `run_keys(key, runs)`.
-    `on_end(internals)`: given the agent's record after the last step (`agent.internals`,
-    arrays `[len(selected), ...]`)."""
+    """Rewards `[len(selected), steps]` of the resolved agent on runs `selected` (default all
+    `runs`) keyed `run_keys(key, runs)`. `on_end(internals)`: given the agent's record after
+    the last step (`agent.internals`, arrays `[len(selected), ...]`)."""
     progress = progress or Progress()
     selected = range(runs) if selected is None else selected
-    settings = agent_settings(experiment, name, settings)
-    agent, learner, mentor = build(experiment, name, settings)
-    shown = ", ".join(f"{k}={v}" for k, v in settings.items())
+    name = resolved.label
+    agent, learner, mentor = resolved.build()
+    shown = ", ".join(f"{k}={v}" for k, v in resolved.given.items())
     what = f"{label}{name} {len(selected)} runs x {steps} steps" + (f" ({shown})" if shown else "")
     if progress.interactive:
         progress.line(what)
@@ -281,9 +258,8 @@ def run_agent(
 
 
 def compile_in_background(
-    experiment: Experiment,
+    resolved: list[ResolvedAgent],
     key: jax.Array,
-    names: list[str],
     *,
     runs: int,
     steps: int,
@@ -294,20 +270,20 @@ def compile_in_background(
     core, while the first ones run: one Event per agent, set when its compile has ended (its
     run must wait for it, or it would compile the same programs again). A compile that fails
     is left to the agent's run, which compiles again and reports the error."""
-    if not names:
+    if not resolved:
         return {}
-    ended = {name: threading.Event() for name in names}
-    queue = iter(list(names))
+    ended = {spec.label: threading.Event() for spec in resolved}
+    queue = iter(list(resolved))
     lock = threading.Lock()
 
     def compile_next() -> None:
         while True:
             with lock:
-                name = next(queue, None)
-            if name is None:
+                spec = next(queue, None)
+            if spec is None:
                 return
             try:
-                agent, learner, mentor = build(experiment, name, agent_settings(experiment, name))
+                agent, learner, mentor = spec.build()
                 harness.compile_ahead(
                     key, agent, learner, mentor, num_runs=runs, num_steps=steps, runs=selected,
                     shard=shard,
@@ -315,9 +291,9 @@ def compile_in_background(
             except Exception:  # the agent's own run compiles again and reports it
                 pass
             finally:
-                ended[name].set()
+                ended[spec.label].set()
 
-    for _ in range(min(len(names), os.cpu_count() or 1)):
+    for _ in range(min(len(resolved), os.cpu_count() or 1)):
         threading.Thread(target=compile_next, name="ppl-imitation-compile", daemon=True).start()
     return ended
 
@@ -338,12 +314,10 @@ def run_agents(
         raise ValueError(f"runs, steps: expected positive integers, got {runs}, {steps}")
     return {
         name: run_agent(
-            experiment,
+            resolve(experiment, name, (overrides or {}).get(name)),
             key,
-            name,
             runs=runs,
             steps=steps,
-            settings=(overrides or {}).get(name),
             progress=progress,
             label=f"[{i}/{len(agent_names)}] ",
         )
@@ -353,10 +327,10 @@ def run_agents(
 
 def experiment_config(
     experiment: Experiment,
+    resolved: list[ResolvedAgent],
     *,
     runs: int,
     steps: int,
-    agent_names: tuple[str, ...],
     shard: bool = True,
 ) -> dict:
     """The configuration a results file records: sizes, domains, the setting, whether the runs
@@ -371,9 +345,9 @@ def experiment_config(
         "runs": runs,
         "steps": steps,
         "shard": shard,
-        "agents": {name: resolved_settings(experiment, name) for name in agent_names},
-        "registry_agents": {name: registry_agent(experiment, name) for name in agent_names},
-        "learner_params": {name: learner_params(experiment, name) for name in agent_names},
+        "agents": {spec.label: spec.settings for spec in resolved},
+        "registry_agents": {spec.label: spec.agent for spec in resolved},
+        "learner_params": {spec.label: spec.learner_params for spec in resolved},
     }
 
 
@@ -480,11 +454,12 @@ def reproduce(
     progress = progress or Progress()
     check_agents(agent_names, experiment)
     selected = (run_slice or RunSlice(1, 1)).runs(runs)
-    check_memory(experiment, agent_names, selected, steps, num_runs=runs)
+    resolved = {name: resolve(experiment, name) for name in agent_names}
+    check_memory(list(resolved.values()), selected, steps, num_runs=runs)
     with folder_lock(output_folder(out, experiment_id(experiment), run_slice)) as folder:
         parts = folder / PARTS
         config = experiment_config(
-            experiment, runs=runs, steps=steps, agent_names=agent_names, shard=shard
+            experiment, list(resolved.values()), runs=runs, steps=steps, shard=shard
         )
 
         def dataset(name: str, rewards: np.ndarray) -> xr.Dataset:
@@ -498,7 +473,7 @@ def reproduce(
             )
 
         expected = {name: part_attrs(experiment, name, config, seed) for name in agent_names}
-        none_agents = [n for n in agent_names if none_enabled(experiment, n)]
+        none_agents = [n for n in agent_names if none_enabled(resolved[n])]
         kept = _load_parts(parts, expected, selected, resume)
         for name in set(kept) & set(none_agents):
             if not (parts / f"{name}{NONE_MAP_SUFFIX}").is_file():
@@ -509,9 +484,8 @@ def reproduce(
         prepare_folder(parts)
         key = evaluation_key(seed)
         compiled = compile_in_background(
-            experiment,
+            [resolved[name] for name in agent_names if name not in kept],
             key,
-            [name for name in agent_names if name not in kept],
             runs=runs,
             steps=steps,
             selected=selected,
@@ -535,9 +509,8 @@ def reproduce(
                 while name in compiled and not compiled[name].wait(0.1):  # Ctrl-C between
                     pass
                 rewards = run_agent(
-                    experiment,
+                    resolved[name],
                     key,
-                    name,
                     runs=runs,
                     steps=steps,
                     selected=selected,
@@ -563,7 +536,7 @@ def reproduce(
         writers = output_writers(merged, progress=progress)
         for name in none_agents:
             writers[f"none_map_{name}.png"] = none_map_writer(
-                experiment, name, parts / f"{name}{NONE_MAP_SUFFIX}", run=selected[0], steps=steps
+                resolved[name], parts / f"{name}{NONE_MAP_SUFFIX}", run=selected[0], steps=steps
             )
         try:
             paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")

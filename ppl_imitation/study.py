@@ -30,7 +30,13 @@ import tqdm
 import xarray as xr
 
 from ppl_imitation import agents, domains, experiments, findings, results, sensitivity
-from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS, SETTINGS, Experiment
+from ppl_imitation.experiments import (
+    EXPERIMENTS,
+    PAPER_EXPERIMENTS,
+    SETTINGS,
+    Experiment,
+    ResolvedAgent,
+)
 from ppl_imitation.none_map import NONE_MAP_RECORD, NONE_MAP_SUFFIX, none_map_writer
 from ppl_imitation.outputs import folder_lock, one_line, output_writers, prepare_folder, write_files
 from ppl_imitation.reproduce import (
@@ -55,12 +61,14 @@ RETRIES = 2  # reruns of a task that raised on its worker (a lost worker is resc
 
 
 class Job(NamedTuple):
-    """One experiment (maybe under a setting) of a study: its agents on `runs` x `steps`."""
+    """One experiment (maybe under a setting) of a study: its agents on `runs` x `steps`,
+    each resolved once (`resolved`, in the order of `agents`)."""
 
     experiment: Experiment
     agents: tuple[str, ...]
     runs: int
     steps: int
+    resolved: tuple[ResolvedAgent, ...]
 
     @property
     def id(self) -> str:
@@ -74,6 +82,10 @@ class Task(NamedTuple):
     agent: str
     start: int
     stop: int
+
+    @property
+    def resolved(self) -> ResolvedAgent:
+        return self.job.resolved[self.job.agents.index(self.agent)]
 
     @property
     def part(self) -> str:
@@ -140,7 +152,10 @@ def plan(
         names = tuple(a for a in experiment.agents if not agent_names or a in agent_names)
         if names:
             check_agents(names, experiment)
-            jobs.append(Job(experiment, names, runs or preset.runs, steps or preset.steps))
+            resolved = tuple(experiments.resolve(experiment, n) for n in names)
+            jobs.append(
+                Job(experiment, names, runs or preset.runs, steps or preset.steps, resolved)
+            )
     if not jobs:
         raise ValueError(
             f"study: nothing to run: no experiment of {work!r} matches the experiments, "
@@ -173,9 +188,8 @@ def run_task(task: Task, seed: int) -> tuple[np.ndarray, dict | None]:
     runtime.enable_compile_cache()
     job, none, final = task.job, _none_agent(task), {}
     rewards = run_agent(
-        job.experiment,
+        task.resolved,
         experiments.evaluation_key(seed),
-        task.agent,
         runs=job.runs,
         steps=job.steps,
         selected=range(task.start, task.stop),
@@ -201,12 +215,9 @@ class Study(NamedTuple):
     parts: Path
 
     def expected(self, task: Task) -> dict:
+        job = task.job
         config = experiment_config(
-            task.job.experiment,
-            runs=task.job.runs,
-            steps=task.job.steps,
-            agent_names=task.job.agents,
-            shard=False,
+            job.experiment, list(job.resolved), runs=job.runs, steps=job.steps, shard=False
         )
         return part_attrs(task.job.experiment, task.agent, config, self.seed)
 
@@ -258,7 +269,7 @@ def _cost(task: Task) -> int:
 
 
 def _none_agent(task: Task) -> bool:
-    return none_enabled(task.job.experiment, task.agent)
+    return none_enabled(task.resolved)
 
 
 def _none_path(part: Path) -> Path:
@@ -449,9 +460,8 @@ def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, P
         for task in study.tasks:
             if task.job == job and task.start == 0 and _none_agent(task):
                 writers[f"none_map_{task.agent}.png"] = none_map_writer(
-                    job.experiment, task.agent, _none_path(study.parts / task.part), run=0,
-                    steps=job.steps,
-                )  # fmt: skip
+                    task.resolved, _none_path(study.parts / task.part), run=0, steps=job.steps
+                )
         out = prepare_folder(folder / job.id)
         written = write_files(out, writers, progress=progress, replaces="none_map_*.png")
         paths |= {f"{job.id}/{name}": path for name, path in written.items()}

@@ -13,6 +13,7 @@ from ppl_imitation.experiments import (
     EXPERIMENTS,
     Experiment,
     registry_agent,
+    resolve,
     tuning_key,
 )
 from ppl_imitation.outputs import write_files
@@ -43,11 +44,11 @@ def tune(
     grid = check_grid(grid)
     key = tuning_key(seed)
     run = functools.partial(  # every agent and ε on the same runs
-        run_agent, experiment, key, runs=runs, steps=steps, shard=shard, progress=progress
+        run_agent, key=key, runs=runs, steps=steps, shard=shard, progress=progress
     )
     chosen = {}
     for name in agent_names:
-        scores = {e: float(run(name, settings={"epsilon": e}).mean()) for e in grid}
+        scores = {e: float(run(resolve(experiment, name, {"epsilon": e})).mean()) for e in grid}
         chosen[name] = max(scores, key=scores.get)
         progress.line(
             f"{name}: ε = {chosen[name]} (mean reward per step "

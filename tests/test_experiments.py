@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 
-from ppl_imitation import experiments, reproduce
+from ppl_imitation import agents, experiments, reproduce
 from ppl_imitation.agents import AGENT_NAMES
 from ppl_imitation.domains import DOMAIN_NAMES, check_mentor
 from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
@@ -38,9 +38,9 @@ def test_every_experiment_builds_its_agents_domains_and_mentors(experiment):
     assert 1 <= experiment.testing.runs <= experiment.default.runs
     assert 1 <= experiment.testing.steps <= experiment.default.steps
     for label in experiment.agents:
-        settings = experiments.agent_settings(experiment, label)
-        agent, learner, mentor_domains = reproduce.build(experiment, label, settings)
-        assert agent.name == experiments.registry_agent(experiment, label)
+        resolved = experiments.resolve(experiment, label)
+        agent, learner, mentor_domains = resolved.build()
+        assert agent.name == resolved.agent == experiments.registry_agent(experiment, label)
         assert learner.name == experiment.domain
         assert [m.name for m in mentor_domains] == list(mentors)
         for mentor in mentor_domains:
@@ -61,9 +61,9 @@ def test_every_setting_is_run_on_registered_experiments_with_registered_agents(s
         assert (under.agents, under.setting) == (setting.agents, setting.name)
         assert reproduce.experiment_id(under) == f"{name}@{setting.name}"
         for label in under.agents:
-            settings = experiments.agent_settings(under, label)
-            assert settings.items() >= setting.settings.items(), label
-            agent, learner, _ = reproduce.build(under, label, settings)
+            resolved = experiments.resolve(under, label)
+            assert resolved.settings.items() >= setting.settings.items(), label
+            agent, learner, _ = resolved.build()
             assert agent.name == label and learner.name == EXPERIMENTS[name].domain
 
 
@@ -72,26 +72,54 @@ def test_a_setting_changes_only_its_agents_and_parameters():
     prior = under_setting(flagworld, "prior-0.1")
     assert prior.agents == ("EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")  # not the Oracle
     assert prior.setting == "prior-0.1" and reproduce.experiment_id(prior) == "flagworld@prior-0.1"
-    _, learner, (mentor,) = reproduce.build(prior, "BE", {})
+    _, learner, (mentor,) = experiments.resolve(prior, "BE").build()
     supported = learner.prior > 0
     assert np.all(learner.prior[supported] == 0.1)
-    _, default, _ = reproduce.build(flagworld, "BE", {})
+    _, default, _ = experiments.resolve(flagworld, "BE").build()
     assert np.all(default.prior[default.prior > 0] == 1.0)
     epsilon = under_setting(flagworld, "epsilon-0.1")
-    assert experiments.agent_settings(epsilon, "EGBI") == {"epsilon": 0.1}
+    assert experiments.resolve(epsilon, "EGBI").given == {"epsilon": 0.1}
     tuned = experiments.tuned_epsilons()["flagworld"]["EGBI"]
-    assert experiments.agent_settings(flagworld, "EGBI") == {"epsilon": tuned}
+    assert experiments.resolve(flagworld, "EGBI").given == {"epsilon": tuned}
     # The reward on arrival is the learner's and the mentor's (the mentor's moves must be
     # moves between the learner's slots).
     arrival = under_setting(flagworld, "reward-on-arrival")
-    _, learner, (mentor,) = reproduce.build(arrival, "Oracle", {})
+    _, learner, (mentor,) = experiments.resolve(arrival, "Oracle").build()
     np.testing.assert_array_equal(learner.succ, mentor.succ)
     assert not np.array_equal(learner.succ, default.succ)
     redraw = under_setting(flagworld, "redraw-1")
     assert redraw.agents == ("PSRL", "PSBI")
-    assert reproduce.resolved_settings(redraw, "PSBI")["resample_every"] == 1
-    config = reproduce.experiment_config(redraw, runs=2, steps=10, agent_names=redraw.agents)
+    assert experiments.resolve(redraw, "PSBI").settings["resample_every"] == 1
+    resolved = [experiments.resolve(redraw, a) for a in redraw.agents]
+    config = reproduce.experiment_config(redraw, resolved, runs=2, steps=10)
     assert config["setting"] == "redraw-1" and config["agents"]["PSRL"]["resample_every"] == 1
+
+
+def test_a_label_resolves_to_its_settings_and_where_each_came_from():
+    """Registry defaults, then the variant's, the experiment's, the caller's and the tuned ε,
+    each recorded with its source; the variant's learner parameters on top of the
+    experiment's, and the mentors' parameters the experiment's alone."""
+    two = EXPERIMENTS["flagworld-two-mentors"]
+    one = experiments.resolve(two, "BEBI-1-mentor")
+    assert (one.agent, one.label, one.experiment) == ("BEBI", "BEBI-1-mentor", two.name)
+    assert one.settings == agents.default_settings("BEBI") | {"num_mentors": 1,
+        "mentor_likelihood": "exact"}  # fmt: skip
+    assert one.sources["num_mentors"] == "variant" and one.sources["num_mdps"] == "registry"
+    assert one.given == {"num_mentors": 1, "mentor_likelihood": "exact"}
+    assert one.mentors == ("flagworld", "flagworld-moved-goal")
+    given = experiments.resolve(two, "BEBI-1-mentor", {"num_mdps": 3})
+    assert given.settings["num_mdps"] == 3 and given.sources["num_mdps"] == "given"
+    egbi = experiments.resolve(EXPERIMENTS["flagworld"], "EGBI")
+    assert egbi.sources["epsilon"] == "tuned"
+    assert egbi.settings["epsilon"] == experiments.tuned_epsilons()["flagworld"]["EGBI"]
+    ablation = EXPERIMENTS["flagworld-ablation-prior"]
+    variant = experiments.resolve(ablation, "BE-prior-0.1")
+    assert variant.learner_params == {"prior_strength": 0.1} and variant.mentor_params == {}
+    arrival = under_setting(EXPERIMENTS["flagworld"], "reward-on-arrival")
+    be = experiments.resolve(arrival, "BE")
+    assert be.learner_params == be.mentor_params == arrival.domain_params != {}
+    with pytest.raises(ValueError, match="unknown setting 'nope' for agent 'BE'"):
+        experiments.resolve(EXPERIMENTS["flagworld"], "BE", {"nope": 1}).build()
 
 
 def test_epsilon_from_0_reads_its_own_table(monkeypatch, tmp_path):
@@ -101,7 +129,7 @@ def test_epsilon_from_0_reads_its_own_table(monkeypatch, tmp_path):
     monkeypatch.setitem(SETTINGS, "epsilon-from-0", SETTINGS["epsilon-from-0"]._replace(
         epsilons=table))  # fmt: skip
     loop = under_setting(EXPERIMENTS["loop"], "epsilon-from-0")
-    assert {a: experiments.agent_settings(loop, a)["epsilon"] for a in chosen} == chosen
+    assert {a: experiments.resolve(loop, a).settings["epsilon"] for a in chosen} == chosen
     with pytest.raises(ValueError, match="has no ε of EGPS, EGBI, EGNBI on 'chain'"):
         under_setting(EXPERIMENTS["chain"], "epsilon-from-0")
 

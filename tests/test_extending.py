@@ -349,8 +349,8 @@ def test_an_epsilon_greedy_agent_on_a_new_experiment_needs_its_tuned_epsilon(toy
     agent's tuned ε in `tuned_epsilons.json` (`ppl-imitation tune`, then `use-epsilons`)."""
     greedy = TOY_EXPERIMENT._replace(agents=("Oracle", "EGBS"))
     with pytest.raises(ValueError, match="no tuned ε of EGBS on 'toy-ring'.*ppl-imitation tune"):
-        experiments.agent_settings(greedy, "EGBS")
-    assert experiments.agent_settings(greedy, "EGBS", {"epsilon": 0.1}) == {"epsilon": 0.1}
+        experiments.resolve(greedy, "EGBS")
+    assert experiments.resolve(greedy, "EGBS", {"epsilon": 0.1}).given == {"epsilon": 0.1}
 
 
 def test_a_study_of_the_settings_runs_the_defaults_a_new_setting_is_judged_against(toys):

@@ -374,12 +374,10 @@ def test_resume_names_an_agent_setting_that_differs(tmp_path, no_compute, monkey
     from ppl_imitation import experiments
 
     parts = _interrupted(tmp_path, "EGPS", monkeypatch=monkeypatch)
-    tuned = experiments.agent_settings(experiments.EXPERIMENTS["chain"], "EGPS")["epsilon"]
+    tuned = experiments.resolve(experiments.EXPERIMENTS["chain"], "EGPS").settings["epsilon"]
     assert tuned != 0.5
-    shipped = reproduce.agent_settings
-    monkeypatch.setattr(
-        reproduce, "agent_settings", lambda e, name: shipped(e, name) | {"epsilon": 0.5}
-    )
+    shipped = reproduce.resolve
+    monkeypatch.setattr(reproduce, "resolve", lambda e, name: shipped(e, name, {"epsilon": 0.5}))
     capsys.readouterr()
     assert cli.main(REPRODUCE + ["--agents", "EGPS", "--out", str(tmp_path), "--resume"]) == 2
     err = capsys.readouterr().err

@@ -12,7 +12,7 @@ from ppl_imitation.experiments import EXPERIMENTS
 def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, tmp_path, capsys):
     """`tune` picks the argmax of the scores (recomputed here with `run_agent`); its output
     file, passed to `use-epsilons`, is merged into the table (other entries kept) and
-    `agent_settings` then uses it."""
+    `experiments.resolve` then uses it."""
     table = tmp_path / "tuned_epsilons.json"
     table.write_text('{"epsilons": {"chain": {"EGBS": 0.05}}, "commands": {"chain": {}}}')
     monkeypatch.setattr(experiments, "TUNED_EPSILONS_PATH", table)
@@ -23,12 +23,10 @@ def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, 
     )
     scores = {
         e: reproduce.run_agent(
-            experiment,
+            experiments.resolve(experiment, "EGBS", {"epsilon": e}),
             experiments.tuning_key(3),
-            "EGBS",
             runs=2,
             steps=60,
-            settings={"epsilon": e},
             progress=quiet,
         ).mean()
         for e in experiments.EPSILON_GRID
@@ -41,7 +39,7 @@ def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, 
     assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}}  # not before use-epsilons
     # Untuned: an error naming the missing entry (no silent default), one line from the CLI.
     with pytest.raises(ValueError, match="no tuned ε of EGBS on 'loop' in tuned_epsilons.json"):
-        experiments.agent_settings(experiment, "EGBS")
+        experiments.resolve(experiment, "EGBS")
     out = tmp_path / "out"
     argv = ["reproduce", "loop", "--agents", "EGBS", "--testing", "--out", str(out)]
     assert cli.main(argv) == 2 and not out.exists()
@@ -49,7 +47,7 @@ def test_tune_choice_and_use_epsilons_update_the_table_agents_read(monkeypatch, 
     assert len(err) == 1 and "epsilon: no tuned ε of EGBS on 'loop'" in err[0]
     assert cli.main(["use-epsilons", str(record)]) == 0
     assert experiments.tuned_epsilons() == {"chain": {"EGBS": 0.05}, "loop": chosen}
-    assert experiments.agent_settings(experiment, "EGBS") == {"epsilon": chosen["EGBS"]}
+    assert experiments.resolve(experiment, "EGBS").given == {"epsilon": chosen["EGBS"]}
     command = json.loads(table.read_text())["commands"]["loop"]["EGBS"]
     assert command == "ppl-imitation tune loop --agents EGBS --runs 2 --steps 60 --seed 3"
     record.write_text('{"epsilons": {"loop": {"BE": 0.1}}, "commands": {"loop": {"BE": ""}}}')

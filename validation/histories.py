@@ -20,8 +20,7 @@ import numpy as np
 
 from ppl_imitation import harness
 from ppl_imitation.agents import make_knowledge
-from ppl_imitation.experiments import EXPERIMENTS, agent_settings
-from ppl_imitation.reproduce import build
+from ppl_imitation.experiments import EXPERIMENTS, resolve
 
 # How far the replayed weights may be from the agent's (float32 weights in [0, 1]; a few
 # ulps of rounding where XLA compiles the replay's Gamma draws differently).
@@ -129,7 +128,7 @@ def make_history(key, case):
         agent's final state.
     """
     experiment = EXPERIMENTS[case.experiment]
-    agent, domain, mentors = build(experiment, case.agent, agent_settings(experiment, case.agent))
+    agent, domain, mentors = resolve(experiment, case.agent).build()
     dynamics = agent.posterior
     if dynamics.num_mentors == 0:
         raise ValueError(f"case: {case.label} is not an imitation agent")

@@ -70,7 +70,7 @@ import numpy as np
 from ppl_imitation import model, posterior
 from ppl_imitation import validation_metrics as metrics
 from ppl_imitation import validation_reports as reports
-from ppl_imitation.experiments import EXPERIMENTS, agent_settings
+from ppl_imitation.experiments import EXPERIMENTS, resolve
 from ppl_imitation.problem import CheckedProblem
 from validation.histories import Case, make_history
 
@@ -558,7 +558,7 @@ def main(args):
                 c.label: dict(
                     experiment=c.experiment,
                     agent=c.agent,
-                    settings=agent_settings(EXPERIMENTS[c.experiment], c.agent),
+                    settings=resolve(EXPERIMENTS[c.experiment], c.agent).given,
                     steps=list(c.steps),
                 )
                 for c in settings.cases
