@@ -7,6 +7,8 @@ not change any result.
 """
 
 import os
+import signal
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -33,3 +35,15 @@ def no_compute(monkeypatch):
 
     monkeypatch.setattr(harness, "run_many", fake_run_many)
     return seen
+
+
+def popen_interruptible(command, **kwargs) -> subprocess.Popen:
+    """`subprocess.Popen(command, **kwargs)` with SIGINT at its default in the child, as a
+    command started from a terminal has it. An ignored SIGINT is inherited (Python then
+    installs no KeyboardInterrupt handler, as in a background job), and a test process can
+    have it ignored (pytest-xdist workers, or code a test ran in this process)."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_DFL)
+    try:
+        return subprocess.Popen(command, **kwargs)
+    finally:
+        signal.signal(signal.SIGINT, previous)

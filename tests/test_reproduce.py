@@ -18,6 +18,7 @@ import pytest
 import xarray as xr
 
 from ppl_imitation import cli, outputs, plots, reproduce, results
+from tests.conftest import popen_interruptible
 
 NAMES = ("Oracle", "EGPS", "BEBI")
 
@@ -82,20 +83,14 @@ def test_sigint_keeps_finished_agents_and_resume_completes_the_same_outputs(
     folder = tmp_path / "chain"
     before = _previous_outputs(folder)
     # No compile cache, so that the agents after Oracle are still compiling when the signal
-    # comes (with a warm cache the whole testing preset can end before it). SIGINT at its
-    # default while the child starts: pytest-xdist's workers ignore it, and an ignored SIGINT
-    # is inherited (Python then installs no KeyboardInterrupt handler, as under `nohup`).
-    previous = signal.signal(signal.SIGINT, signal.SIG_DFL)
-    try:
-        process = subprocess.Popen(
-            _command("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=dict(os.environ, PPL_IMITATION_CACHE=""),
-        )
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    # comes (with a warm cache the whole testing preset can end before it).
+    process = popen_interruptible(
+        _command("reproduce", "chain", "--testing", "--agents", *NAMES, "--out", tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PPL_IMITATION_CACHE=""),
+    )
     part = folder / reproduce.PARTS / "Oracle.nc"
     deadline = time.monotonic() + 300
     while not part.exists() and process.poll() is None and time.monotonic() < deadline:

@@ -17,6 +17,7 @@ import pytest
 
 from ppl_imitation import experiments, findings, results, study
 from ppl_imitation.experiments import EXPERIMENTS, PAPER_EXPERIMENTS, SETTINGS
+from tests.conftest import popen_interruptible
 
 # A small study: two cheap agents of one experiment, testing preset (4 runs x 400 steps), in
 # tasks of 2 runs (4 tasks).
@@ -191,7 +192,7 @@ def _workers(process):
 
 
 def _start(args, tmp_path):
-    return subprocess.Popen(
+    return popen_interruptible(
         _command("study", *args, "--out", str(tmp_path)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
