@@ -436,8 +436,7 @@ def resolve(experiment: Experiment, label: str, overrides: dict | None = None) -
         settings=settings,
         sources=sources,
         learner=experiment.domain,
-        learner_params=dict(experiment.domain_params)
-        | dict(variant.domain_params if variant else {}),
+        learner_params=dict(experiment.domain_params) | dict(variant.domain_params),
         mentors=mentor_domains(experiment),
         mentor_params=dict(experiment.domain_params),
     )

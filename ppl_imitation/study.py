@@ -61,14 +61,17 @@ RETRIES = 2  # reruns of a task that raised on its worker (a lost worker is resc
 
 
 class Job(NamedTuple):
-    """One experiment (maybe under a setting) of a study: its agents on `runs` x `steps`,
-    each resolved once (`resolved`, in the order of `agents`)."""
+    """One experiment (maybe under a setting) of a study: its agents, each resolved once, on
+    `runs` x `steps`."""
 
     experiment: Experiment
-    agents: tuple[str, ...]
+    resolved: tuple[ResolvedAgent, ...]
     runs: int
     steps: int
-    resolved: tuple[ResolvedAgent, ...]
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        return tuple(agent.label for agent in self.resolved)
 
     @property
     def id(self) -> str:
@@ -85,7 +88,7 @@ class Task(NamedTuple):
 
     @property
     def resolved(self) -> ResolvedAgent:
-        return self.job.resolved[self.job.agents.index(self.agent)]
+        return next(agent for agent in self.job.resolved if agent.label == self.agent)
 
     @property
     def part(self) -> str:
@@ -153,9 +156,7 @@ def plan(
         if names:
             check_agents(names, experiment)
             resolved = tuple(experiments.resolve(experiment, n) for n in names)
-            jobs.append(
-                Job(experiment, names, runs or preset.runs, steps or preset.steps, resolved)
-            )
+            jobs.append(Job(experiment, resolved, runs or preset.runs, steps or preset.steps))
     if not jobs:
         raise ValueError(
             f"study: nothing to run: no experiment of {work!r} matches the experiments, "
