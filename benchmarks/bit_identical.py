@@ -6,10 +6,13 @@ checked) runs `ppl-imitation reproduce NAME` for each experiment, then this tree
 each in a fresh process with the compile cache off; then, per experiment, every agent's
 rewards and the recorded config (settings, registry agents, learner parameters) must be
 equal. Prints one line per experiment and exits 1 when any differs. The testing presets by
-default; `--runs` and `--steps` for other sizes (the paper's 50 x its horizon is hours).
+default; `--runs` and `--steps` for other sizes (the paper's 50 x its horizon is hours);
+`--setting NAME` runs each experiment under that setting. Ctrl-C stops with one line (exit
+130) and removes the worktree.
 
     .venv/bin/python -m benchmarks.bit_identical                       # against HEAD
     .venv/bin/python -m benchmarks.bit_identical --base 6aadf17 --experiments loop chain
+    .venv/bin/python -m benchmarks.bit_identical --setting prior-0.1 --experiments chain
 """
 
 import argparse
@@ -32,6 +35,7 @@ def _reproduce(tree: Path, name: str, out: Path, args) -> Path:
     command = [sys.executable, "-m", "ppl_imitation.cli", "reproduce", name, "--out", str(out)]
     command += ["--quiet"] + (["--testing"] if args.runs is None else ["--runs", str(args.runs)])
     command += ["--steps", str(args.steps)] if args.steps else []
+    command += ["--setting", args.setting] if args.setting else []
     env = os.environ | {"PPL_IMITATION_CACHE": ""}
     run = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True)
     if run.returncode:
@@ -59,6 +63,7 @@ def main() -> int:
     parser.add_argument("--experiments", nargs="+", default=list(EXPERIMENTS), metavar="NAME")
     parser.add_argument("--runs", type=int, help="runs per agent (default: the testing preset)")
     parser.add_argument("--steps", type=int, help="steps per run (default: the preset's)")
+    parser.add_argument("--setting", help="run each experiment under this setting (see `list`)")
     args = parser.parse_args()
     unknown = [n for n in args.experiments if n not in EXPERIMENTS]
     if unknown:
@@ -80,6 +85,9 @@ def main() -> int:
                 differ = compare(old, new)
                 failed += bool(differ)
                 print(f"{name}: " + ("DIFFERS: " + ", ".join(differ) if differ else "identical"))
+        except KeyboardInterrupt:
+            print(f"bit-identical: interrupted during {name}; nothing kept", file=sys.stderr)
+            return 130
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT)
     print(f"{len(args.experiments) - failed} of {len(args.experiments)} experiments identical")

@@ -39,14 +39,11 @@ class Variant(NamedTuple):
 
     Fields:
       agent: the registry name (`agents.AGENT_NAMES`).
-      settings: keyword settings for `agents.make_agent`.
-      domain_params: keyword parameters of the learner's domain for this agent only
-        (`domains.make_domain`, e.g. `{"prior_strength": 10.0}`).
+      settings: keyword settings for `agents.make_agent` (e.g. `{"prior_strength": 10.0}`).
     """
 
     agent: str
     settings: dict
-    domain_params: dict = {}
 
 
 class Experiment(NamedTuple):
@@ -62,9 +59,9 @@ class Experiment(NamedTuple):
       finding: what the seed reports, to compare against (or, beyond the paper, the question).
       mentors: the mentors' domains, one mentor each (None: `domains.mentor_domain(domain)`).
       variants: label -> `Variant`: agents of this experiment that are a registry agent with
-        fixed settings (`settings[label]` is added on top) and learner-domain parameters.
-      domain_params: keyword parameters of the learner's and the mentors' domains for every
-        agent (a `Setting`'s; a variant's own parameters are added on top).
+        fixed settings (`settings[label]` is added on top).
+      domain_params: keyword parameters of the learner's and the mentors' domains, the
+        world's (a `Setting`'s), the same for every agent.
       setting: the name of the `Setting` this experiment is run under ("" for the defaults).
     """
 
@@ -189,7 +186,7 @@ _ABLATIONS = {
     },
     "num-mdps": {f"BEBI-M{m}": Variant("BEBI", {"num_mdps": m}) for m in (1, 5, 20)},
     "prior": {
-        f"{agent}-prior-{strength:g}": Variant(agent, {}, {"prior_strength": strength})
+        f"{agent}-prior-{strength:g}": Variant(agent, {"prior_strength": strength})
         for agent in ("BE", "BEBI")
         for strength in (0.1, 1.0, 10.0)
     },
@@ -218,28 +215,43 @@ class Setting(NamedTuple):
       choice: what is changed, in a few words.
       experiments: the experiments it is run on.
       agents: the registry agents a run under it runs by default, in plotting order.
-      changes: every registry agent whose results it changes (`agents` and more: the prior's
-        strength changes PSRL and PSBI too); a finding about one of them is judged under the
-        setting only where it was run.
-      domain_params: parameters of the learner's and the mentors' domains.
-      settings: keyword settings of every agent in `changes` (`agents.make_agent`).
+      domain_params: parameters of the learner's and the mentors' domains (the world's):
+        they change every agent.
+      settings: keyword settings (`agents.make_agent`) of every agent that takes them all
+        (`{"prior_strength": 0.1}`: every agent with a prior), or of `only`'s agents.
       epsilons: a table of tuned ε in the format of `tuned_epsilons.json` that replaces the
-        shipped one.
+        shipped one (for the agents that take an ε).
+      only: the agents `settings` is for, where not every agent that takes them (PSRL and
+        PSBI's `resample_every`, which BE and BEBI take too); None: all of those.
     """
 
     name: str
     choice: str
     experiments: tuple[str, ...]
     agents: tuple[str, ...]
-    changes: tuple[str, ...]
     domain_params: dict = {}
     settings: dict = {}
     epsilons: Path | None = None
+    only: tuple[str, ...] | None = None
+
+    @property
+    def changes(self) -> tuple[str, ...]:
+        """Every registry agent whose results it changes, in registry order (more than
+        `agents`: the prior's strength changes PSRL and PSBI too); a finding about one of
+        them is judged under the setting only where it was run."""
+        if self.domain_params:
+            return agents.AGENT_NAMES
+        keys = set(self.settings) | ({"epsilon"} if self.epsilons is not None else set())
+        return tuple(
+            name
+            for name in self.only or agents.AGENT_NAMES
+            if keys <= set(agents.default_settings(name))
+        )
 
 
 PAPER_EXPERIMENTS = ("loop", "chain", "flagworld", "flagworld-moved-goal", "tutoring", "nosouth")
 SAMPLING_AGENTS = ("PSRL", "PSBI")
-_LEARNERS = tuple(a for a in PAPER_AGENTS if a != "Oracle")  # all but the one that knows D
+_WITH_PRIOR = tuple(a for a in PAPER_AGENTS if "prior_strength" in agents.default_settings(a))
 SETTINGS: dict[str, Setting] = {
     s.name: s
     for s in (
@@ -248,7 +260,6 @@ SETTINGS: dict[str, Setting] = {
             f"ε = {EPSILON['epsilon']}, untuned",
             PAPER_EXPERIMENTS,
             EPSILON_GREEDY_AGENTS,
-            EPSILON_GREEDY_AGENTS,
             settings=EPSILON,
         ),
         Setting(
@@ -256,16 +267,14 @@ SETTINGS: dict[str, Setting] = {
             "ε tuned on a grid from 0 (0, 0.005, 0.01, ..., 0.2)",
             PAPER_EXPERIMENTS,
             EPSILON_GREEDY_AGENTS,
-            EPSILON_GREEDY_AGENTS,
             epsilons=TUNED_EPSILONS_FROM_0_PATH,
         ),
         Setting(
             "prior-0.1",
             "prior strength 0.1 (default 1)",
             PAPER_EXPERIMENTS,
-            _LEARNERS,
-            _LEARNERS + SAMPLING_AGENTS,
-            domain_params={"prior_strength": 0.1},
+            _WITH_PRIOR,
+            settings={"prior_strength": 0.1},
         ),
         *(
             Setting(
@@ -273,8 +282,8 @@ SETTINGS: dict[str, Setting] = {
                 f"PSRL and PSBI redraw every {'step' if k == 1 else f'{k} steps'} (default 10)",
                 ("flagworld", "tutoring"),
                 SAMPLING_AGENTS,
-                SAMPLING_AGENTS,
                 settings={"resample_every": k},
+                only=SAMPLING_AGENTS,
             )
             for k in (1, 50)
         ),
@@ -283,7 +292,6 @@ SETTINGS: dict[str, Setting] = {
             "FlagWorld's reward on entering the goal (default: for the action taken in it)",
             ("flagworld",),
             PAPER_AGENTS,
-            PAPER_AGENTS + SAMPLING_AGENTS,
             domain_params={"reward_on_arrival": True},
         ),
     )
@@ -373,9 +381,10 @@ class ResolvedAgent(NamedTuple):
       sources: setting -> where its value came from: "registry" (the agent's default),
         "variant", "experiment" (the experiment's or its setting's), "given" (the caller's
         override) or "tuned" (`tuned_epsilons.json`).
-      learner: the learner's domain; learner_params: its parameters (the experiment's,
-        then the variant's).
-      mentors: the mentors' domains, one per mentor; mentor_params: their parameters.
+      learner: the learner's domain.
+      mentors: the mentors' domains, one per mentor.
+      domain_params: the parameters of the learner's and the mentors' domains (the
+        experiment's, under its setting).
     """
 
     experiment: str
@@ -384,9 +393,8 @@ class ResolvedAgent(NamedTuple):
     settings: dict
     sources: dict
     learner: str
-    learner_params: dict
     mentors: tuple[str, ...]
-    mentor_params: dict
+    domain_params: dict
 
     @property
     def given(self) -> dict:
@@ -394,12 +402,12 @@ class ResolvedAgent(NamedTuple):
         return {k: v for k, v in self.settings.items() if self.sources[k] != "registry"}
 
     def learner_domain(self) -> domains.Domain:
-        return domains.make_domain(self.learner, **self.learner_params)
+        return domains.make_domain(self.learner, **self.domain_params)
 
     def build(self) -> tuple[agents.Agent, domains.Domain, list[domains.Domain]]:
         """The agent, its learner domain and the mentors' domains."""
         learner = self.learner_domain()
-        mentors = [domains.make_domain(m, **self.mentor_params) for m in self.mentors]
+        mentors = [domains.make_domain(m, **self.domain_params) for m in self.mentors]
         return agents.make_agent(self.agent, learner, **self.settings), learner, mentors
 
 
@@ -436,9 +444,8 @@ def resolve(experiment: Experiment, label: str, overrides: dict | None = None) -
         settings=settings,
         sources=sources,
         learner=experiment.domain,
-        learner_params=dict(experiment.domain_params) | dict(variant.domain_params),
         mentors=mentor_domains(experiment),
-        mentor_params=dict(experiment.domain_params),
+        domain_params=dict(experiment.domain_params),
     )
 
 

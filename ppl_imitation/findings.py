@@ -161,12 +161,12 @@ def epsilon_oracle(
     ds: xr.Dataset, agent: str, what: str, early: float = EARLY
 ) -> tuple[float, float, float]:
     """The exact expected measure `what` of the Oracle acting ε-greedily at `agent`'s ε
-    (`agent_epsilon`) in `agent`'s learner domain of `ds`, the same of the Oracle itself
+    (`agent_epsilon`) in the learner domain of `ds`, the same of the Oracle itself
     (ε = 0), and that ε."""
     from ppl_imitation import results
 
     config = json.loads(ds.attrs["config"])
-    params = config.get("domain_params", {}) | config.get("learner_params", {}).get(agent, {})
+    params = config.get("domain_params", {})
     epsilon = agent_epsilon(ds, agent)
     steps, window = int(ds.sizes["step"]), int(ds.attrs["window"])
     values = []

@@ -334,8 +334,8 @@ def experiment_config(
     shard: bool = True,
 ) -> dict:
     """The configuration a results file records: sizes, domains, the setting, whether the runs
-    were sharded over the devices (`shard`) and, per agent, its full resolved settings,
-    registry name and learner-domain parameters."""
+    were sharded over the devices (`shard`) and, per agent, its full resolved settings and
+    registry name."""
     return {
         "experiment": experiment.name,
         "domain": experiment.domain,
@@ -347,7 +347,6 @@ def experiment_config(
         "shard": shard,
         "agents": {spec.label: spec.settings for spec in resolved},
         "registry_agents": {spec.label: spec.agent for spec in resolved},
-        "learner_params": {spec.label: spec.learner_params for spec in resolved},
     }
 
 

@@ -194,7 +194,7 @@ def load(path: str | Path) -> xr.Dataset:
     return ds
 
 
-MERGED_CONFIG_KEYS = ("agents", "registry_agents", "learner_params")  # per-agent dicts
+MERGED_CONFIG_KEYS = ("agents", "registry_agents")  # per-agent dicts
 MATCHING_ATTRS = ("experiment", "domain", "seed", "window", "versions", "commit")
 
 

@@ -212,17 +212,19 @@ def test_sigterm_stops_as_ctrl_c_does_with_status_143(tmp_path):
     assert part.exists() and not (tmp_path / "chain" / "results.nc").exists()
 
 
-def test_reproduce_runs_variants_with_their_settings_and_domain_parameters(tmp_path):
+def test_reproduce_runs_variants_with_their_settings(tmp_path):
     """Variant labels are agents of their experiment: `--agents` accepts them, their
-    learner-domain parameters and settings are recorded, and other experiments reject them."""
+    settings (the prior's strength is the agent's) are recorded, and other experiments reject
+    them."""
     name, names = "nosouth-ablation-prior", ("Oracle", "BEBI-prior-10", "PSRL")
     result = _cli("reproduce", name, "--testing", "--agents", *names, "--out", str(tmp_path))
     _check_outputs(result, tmp_path / name, EXPERIMENTS[name], names)
     with xr.open_dataset(tmp_path / name / "results.nc", engine="h5netcdf") as ds:
         config = json.loads(ds.attrs["config"])
-    assert config["learner_params"]["BEBI-prior-10"] == {"prior_strength": 10.0}
+    assert config["agents"]["BEBI-prior-10"]["prior_strength"] == 10.0
     assert config["registry_agents"]["BEBI-prior-10"] == "BEBI"
-    assert config["learner_params"]["PSRL"] == {}
+    assert config["agents"]["PSRL"]["prior_strength"] == 1.0
+    assert config["domain_params"] == {} and "learner_params" not in config
     assert cli.main(["reproduce", "nosouth", "--agents", "BEBI-prior-10"]) == 2
 
 

@@ -16,7 +16,7 @@ import pytest
 from ppl_imitation import agents, experiments, reproduce
 from ppl_imitation.agents import AGENT_NAMES
 from ppl_imitation.domains import DOMAIN_NAMES, check_mentor
-from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, under_setting
+from ppl_imitation.experiments import EXPERIMENTS, SETTINGS, get_setting, under_setting
 
 
 @pytest.mark.parametrize("experiment", EXPERIMENTS.values(), ids=list(EXPERIMENTS))
@@ -72,11 +72,18 @@ def test_a_setting_changes_only_its_agents_and_parameters():
     prior = under_setting(flagworld, "prior-0.1")
     assert prior.agents == ("EGBS", "EGPS", "BE", "BEBI", "EGBI", "EGNBI")  # not the Oracle
     assert prior.setting == "prior-0.1" and reproduce.experiment_id(prior) == "flagworld@prior-0.1"
-    _, learner, (mentor,) = experiments.resolve(prior, "BE").build()
-    supported = learner.prior > 0
-    assert np.all(learner.prior[supported] == 0.1)
+    # The prior is the agent's: it changes every agent with a prior (PSRL and PSBI too), by
+    # their settings, and leaves the domains alone.
+    assert get_setting("prior-0.1").changes == tuple(
+        a for a in AGENT_NAMES if "prior_strength" in agents.default_settings(a)
+    )
+    assert {"PSRL", "PSBI"} < set(get_setting("prior-0.1").changes)
+    be, learner, (mentor,) = experiments.resolve(prior, "BE").build()
+    assert be.posterior.prior_strength == 0.1 and prior.domain_params == {}
     _, default, _ = experiments.resolve(flagworld, "BE").build()
-    assert np.all(default.prior[default.prior > 0] == 1.0)
+    np.testing.assert_array_equal(learner.prior, default.prior)
+    assert get_setting("redraw-1").changes == ("PSRL", "PSBI")  # not BE's resample_every
+    assert get_setting("reward-on-arrival").changes == AGENT_NAMES
     epsilon = under_setting(flagworld, "epsilon-0.1")
     assert experiments.resolve(epsilon, "EGBI").given == {"epsilon": 0.1}
     tuned = experiments.tuned_epsilons()["flagworld"]["EGBI"]
@@ -97,8 +104,8 @@ def test_a_setting_changes_only_its_agents_and_parameters():
 
 def test_a_label_resolves_to_its_settings_and_where_each_came_from():
     """Registry defaults, then the variant's, the experiment's, the caller's and the tuned ε,
-    each recorded with its source; the variant's learner parameters on top of the
-    experiment's, and the mentors' parameters the experiment's alone."""
+    each recorded with its source; the learner's and the mentors' domain parameters the
+    experiment's (a variant's prior strength is a setting)."""
     two = EXPERIMENTS["flagworld-two-mentors"]
     one = experiments.resolve(two, "BEBI-1-mentor")
     assert (one.agent, one.label, one.experiment) == ("BEBI", "BEBI-1-mentor", two.name)
@@ -114,10 +121,15 @@ def test_a_label_resolves_to_its_settings_and_where_each_came_from():
     assert egbi.settings["epsilon"] == experiments.tuned_epsilons()["flagworld"]["EGBI"]
     ablation = EXPERIMENTS["flagworld-ablation-prior"]
     variant = experiments.resolve(ablation, "BE-prior-0.1")
-    assert variant.learner_params == {"prior_strength": 0.1} and variant.mentor_params == {}
+    assert variant.settings["prior_strength"] == 0.1 and variant.domain_params == {}
+    assert variant.sources["prior_strength"] == "variant"
     arrival = under_setting(EXPERIMENTS["flagworld"], "reward-on-arrival")
     be = experiments.resolve(arrival, "BE")
-    assert be.learner_params == be.mentor_params == arrival.domain_params != {}
+    assert be.domain_params == arrival.domain_params == {"reward_on_arrival": True}
+    prior = experiments.resolve(under_setting(EXPERIMENTS["flagworld"], "prior-0.1"), "EGNBI")
+    assert prior.settings["prior_strength"] == 0.1 and prior.sources["prior_strength"] == (
+        "experiment"
+    )
     with pytest.raises(ValueError, match="unknown setting 'nope' for agent 'BE'"):
         experiments.resolve(EXPERIMENTS["flagworld"], "BE", {"nope": 1}).build()
 

@@ -61,7 +61,7 @@ RING = 4  # states 0 → 1 → 2 → 3; 3 is a reset state
 WAIT, STEP = 0, 1
 
 
-def make_toy_ring(*, slip: float = 0.2, gamma: float = 0.9, prior_strength: float = 1.0) -> Domain:
+def make_toy_ring(*, slip: float = 0.2, gamma: float = 0.9) -> Domain:
     """A ring of four states, start 0: `STEP` moves to the next state w.p. `1 − slip` (stays
     otherwise), `WAIT` stays; state 3 resets to 0 with reward 1. The prior of a state supports
     itself and the next. S = 4, A = 2, T = 2."""
@@ -81,7 +81,6 @@ def make_toy_ring(*, slip: float = 0.2, gamma: float = 0.9, prior_strength: floa
         reset=s == RING - 1,
         start=0,
         gamma=gamma,
-        prior_strength=prior_strength,
     )
 
 
@@ -182,7 +181,6 @@ TOY_SETTING = Setting(
     f"{TOY_DOMAIN}-careful",
     "TOY steps with probability 0.9 (default 0.5)",
     (TOY_DOMAIN,),
-    (TOY_AGENT,),
     (TOY_AGENT,),
     settings={"p_step": 0.9},
 )

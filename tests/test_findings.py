@@ -435,16 +435,15 @@ def test_agent_epsilon_from_the_config():
 
 
 def test_epsilon_oracle_of_the_learners_own_domain_and_window():
-    """The exact Oracle at ε of the agent's learner domain: the experiment's domain
-    parameters, then the agent's own (`learner_params`), over the results' own window."""
+    """The exact Oracle at each agent's ε in the learner domain with the experiment's domain
+    parameters, over the results' own window."""
     config = {
         "agents": {"EGBI": {"epsilon": 0.1}, "EGBS": {"epsilon": 0.01}},
         "domain_params": {"slip": 0.1},
-        "learner_params": {"EGBI": {"slip": 0.3}},
     }
     rewards = {a: np.zeros((2, STEPS)) for a in ("EGBI", "EGBS")}
     ds = results.make_dataset(rewards, experiment="chain", domain="chain", seed=0, config=config)
-    for agent, slip, epsilon in (("EGBI", 0.3, 0.1), ("EGBS", 0.1, 0.01)):
+    for agent, slip, epsilon in (("EGBI", 0.1, 0.1), ("EGBS", 0.1, 0.01)):
         curves = [oracle_rewards(make_domain("chain", slip=slip), e, STEPS) for e in (epsilon, 0)]
         value, greedy, e = findings.epsilon_oracle(ds, agent, "final")
         assert e == epsilon

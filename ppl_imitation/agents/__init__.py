@@ -4,6 +4,8 @@
 `AGENT_NAMES` lists the names, `default_settings(name)` the settings with their defaults.
 """
 
+import dataclasses
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -37,6 +39,7 @@ __all__ = [
     "AGENT_NAMES",
     "EPSILON",
     "EPSILON_GREEDY_AGENTS",
+    "PRIOR",
     "AgentSpec",
     "Agent",
     "BayesianExploration",
@@ -71,6 +74,12 @@ def _check_epsilon(epsilon: float) -> float:
     return float(epsilon)
 
 
+def _check_positive(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 < value < math.inf:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
 def _check_int(name: str, value: int, smallest: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < smallest:
         raise ValueError(f"{name} must be an integer >= {smallest}, got {value!r}")
@@ -87,6 +96,9 @@ def _check_flag(name: str, value: bool) -> bool:
 # classes take them from here (**reconstructed** where the paper is silent: docs/agents.md
 # §3.3, §3.4, §3.7).
 EPSILON = {"epsilon": 0.1}
+# The learner's belief in the domain's locally uniform prior: pseudo-counts per supported slot
+# (**reconstructed**: docs/agents.md §3).
+PRIOR = {"prior_strength": 1.0}
 PRIORITIZED_SWEEPING = {"ps_backups": 10, "ps_threshold": 1e-3}
 EXPLORATION = {"num_mdps": 5, "resample_every": 200, "redraw_sweeps": 1}
 # A fresh sample every 10 steps (**reconstructed**: Strens 2000 redraws each episode or every
@@ -112,6 +124,13 @@ def _prioritized_sweep(settings: dict) -> PrioritizedSweep:
     )
 
 
+def _observer_posterior(settings: dict) -> DynamicsPosterior:
+    """The observer-only posterior with the agent's prior."""
+    return DynamicsPosterior(
+        prior_strength=_check_positive("prior_strength", settings["prior_strength"])
+    )
+
+
 def _imitation_posterior(settings: dict) -> DynamicsPosterior:
     likelihood, num_mentors = settings["mentor_likelihood"], settings["num_mentors"]
     if likelihood not in METHODS:
@@ -123,7 +142,8 @@ def _imitation_posterior(settings: dict) -> DynamicsPosterior:
             f"mentor_likelihood must be 'exact' with num_mentors = {num_mentors} (the joint "
             f"posterior of several mentors is exact only), got {likelihood!r}"
         )
-    return DynamicsPosterior(
+    return dataclasses.replace(
+        _observer_posterior(settings),
         num_mentors=num_mentors,
         mentor_likelihood=likelihood,
         num_likelihood_samples=_check_int(
@@ -158,10 +178,9 @@ def _posterior_sampling(name: str, posterior: DynamicsPosterior, settings: dict)
     return PosteriorSampling(name=name, posterior=posterior, **_sampled_mdps(settings))
 
 
-def _epsilon_greedy(name: str, planner, settings: dict, posterior=None) -> EpsilonGreedy:
-    extra = {} if posterior is None else {"posterior": posterior}
+def _epsilon_greedy(name: str, planner, settings: dict, posterior) -> EpsilonGreedy:
     return EpsilonGreedy(
-        name=name, planner=planner, epsilon=_check_epsilon(settings["epsilon"]), **extra
+        name=name, planner=planner, epsilon=_check_epsilon(settings["epsilon"]), posterior=posterior
     )
 
 
@@ -172,6 +191,7 @@ def _implicit_imitation(settings: dict) -> ImplicitImitation:
         planner=_prioritized_sweep(settings),
         epsilon=_check_epsilon(settings["epsilon"]),
         confidence_z=float(settings["confidence_z"]),
+        observer=_observer_posterior(settings),
     )
 
 
@@ -197,42 +217,42 @@ AGENTS: dict[str, AgentSpec] = {
     ),
     "EGBS": AgentSpec(
         "Posterior mean, one full Bellman sweep every step, ε-greedy.",
-        EPSILON,
-        lambda _, s: _epsilon_greedy("EGBS", FullSweep(), s),
+        EPSILON | PRIOR,
+        lambda _, s: _epsilon_greedy("EGBS", FullSweep(), s, _observer_posterior(s)),
     ),
     "EGPS": AgentSpec(
         "Posterior mean, prioritized sweeping, ε-greedy.",
-        EPSILON | PRIORITIZED_SWEEPING,
-        lambda _, s: _epsilon_greedy("EGPS", _prioritized_sweep(s), s),
+        EPSILON | PRIORITIZED_SWEEPING | PRIOR,
+        lambda _, s: _epsilon_greedy("EGPS", _prioritized_sweep(s), s, _observer_posterior(s)),
     ),
     "BE": AgentSpec(
         "Sampled MDPs with prioritized sweeping each, argmax E[Q] + myopic VPI (Dearden 1999).",
-        EXPLORATION | PRIORITIZED_SWEEPING,
-        lambda _, s: _bayesian_exploration("BE", DynamicsPosterior(), s),
+        EXPLORATION | PRIORITIZED_SWEEPING | PRIOR,
+        lambda _, s: _bayesian_exploration("BE", _observer_posterior(s), s),
     ),
     "BEBI": AgentSpec(
         "BE on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
-        EXPLORATION | PRIORITIZED_SWEEPING | IMITATION,
+        EXPLORATION | PRIORITIZED_SWEEPING | PRIOR | IMITATION,
         lambda _, s: _bayesian_exploration("BEBI", _imitation_posterior(s), s),
     ),
     "EGBI": AgentSpec(
         "Imitation-posterior mean (Eq. 3), prioritized sweeping, ε-greedy.",
-        EPSILON | PRIORITIZED_SWEEPING | IMITATION,
+        EPSILON | PRIORITIZED_SWEEPING | PRIOR | IMITATION,
         lambda _, s: _epsilon_greedy("EGBI", _prioritized_sweep(s), s, _imitation_posterior(s)),
     ),
     "EGNBI": AgentSpec(
         "Implicit imitation: augmented backup with confidence test (Price & Boutilier 1999).",
-        EPSILON | PRIORITIZED_SWEEPING | {"confidence_z": 1.96},
+        EPSILON | PRIORITIZED_SWEEPING | PRIOR | {"confidence_z": 1.96},
         lambda _, s: _implicit_imitation(s),
     ),
     "PSRL": AgentSpec(
         "One sampled MDP, held and solved between redraws, greedy (Strens 2000).",
-        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING,
-        lambda _, s: _posterior_sampling("PSRL", DynamicsPosterior(), s),
+        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | PRIOR,
+        lambda _, s: _posterior_sampling("PSRL", _observer_posterior(s), s),
     ),
     "PSBI": AgentSpec(
         "PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
-        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | IMITATION,
+        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | PRIOR | IMITATION,
         lambda _, s: _posterior_sampling("PSBI", _imitation_posterior(s), s),
     ),
 }

@@ -14,7 +14,10 @@ A']` with one axis per mentor: `[S]` (all 1) for `J = 0`, Eq. 4's `[S, A']` for 
 (sampled, Eq. 5, or exact), the exact joint assignment posterior for `J >= 2`
 (`joint_mentor_posterior`). `none_of_the_above` adds ⊥ (docs/model.md §1.3) as the last
 candidate, `A' = A + 1`, with the prior `Dir(n_⊥^s)`, `n_⊥^s = max_a n^{s,a}` (the locally
-uniform prior of the state: every successor some action may reach, at `prior_strength`).
+uniform prior of the state: every successor some action may reach).
+
+The prior is the agent's belief: the domain's locally uniform prior (`Knowledge.prior`, unit
+strength) times the agent's `prior_strength` (docs/agents.md §3).
 """
 
 import dataclasses
@@ -56,6 +59,7 @@ class DynamicsPosterior:
         num_likelihood_samples: `K` of Eq. 5 (the paper: 10).
         coupled: draws from the exact joint (one mentor action per state) or factored.
         none_of_the_above: add ⊥ to the mentors' candidate actions (docs/model.md §1.3).
+        prior_strength: the pseudo-count of the prior on every supported slot (`prior`).
     """
 
     num_mentors: int = static(0)
@@ -63,6 +67,12 @@ class DynamicsPosterior:
     num_likelihood_samples: int = static(10)
     coupled: bool = static(True)
     none_of_the_above: bool = static(False)
+    prior_strength: float = static(1.0)
+
+    def prior(self, knowledge: Knowledge, states=slice(None)) -> jax.Array:
+        """The agent's Dirichlet prior at `states` (default all): `prior_strength` times the
+        domain's unit-strength `knowledge.prior`."""
+        return knowledge.prior[states] * self.prior_strength
 
     def init(self, knowledge: Knowledge) -> PosteriorState:
         """No counts; uniform weights."""
@@ -103,7 +113,7 @@ class DynamicsPosterior:
         )
         mentor_counts = state.mentor_counts.at[jnp.arange(num_mentors), m, slot].add(m_valid)
         states = jnp.concatenate([obs.s[None], m])
-        prior, counts = knowledge.prior[states], observer_counts[states]
+        prior, counts = self.prior(knowledge, states), observer_counts[states]
         none_prior = self._none_prior(knowledge, states)
         if num_mentors == 1:  # Eq. 4, sampled (Eq. 5) or exact
             weights = closed_form.mentor_action_posterior(
@@ -132,7 +142,7 @@ class DynamicsPosterior:
         """The posterior mean rows [C, A, T] of `states [C]` (Eq. 3's mixture mean; the
         Dirichlet mean for `J = 0`)."""
         mean, _ = closed_form.posterior_moments(
-            knowledge.prior[states],
+            self.prior(knowledge, states),
             state.observer_counts[states],
             state.mentor_counts[:, states],
             state.weights[states],
@@ -155,7 +165,7 @@ class DynamicsPosterior:
         def draw(key, s):
             return closed_form.sample_dynamics(
                 key,
-                knowledge.prior[s],
+                self.prior(knowledge, s),
                 state.observer_counts[s],
                 state.mentor_counts[:, s],
                 state.weights[s],
@@ -171,7 +181,7 @@ class DynamicsPosterior:
         """`num_samples` MDPs [N, S, A, T] drawn from the posterior."""
         return closed_form.sample_dynamics(
             key,
-            knowledge.prior,
+            self.prior(knowledge),
             state.observer_counts,
             state.mentor_counts,
             state.weights,
@@ -184,4 +194,4 @@ class DynamicsPosterior:
         """⊥'s Dirichlet prior `[C, T]` at `states` (`max_a n^{s,a}`), None without ⊥."""
         if not self.none_of_the_above:
             return None
-        return closed_form.state_prior(knowledge.prior[states])
+        return closed_form.state_prior(self.prior(knowledge, states))

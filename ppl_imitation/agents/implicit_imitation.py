@@ -42,8 +42,6 @@ from ppl_imitation.agents.base import (
 from ppl_imitation.agents.dynamics import DynamicsPosterior, PosteriorState
 from ppl_imitation.posterior import state_prior
 
-OBSERVER = DynamicsPosterior()
-
 
 class ImplicitImitationState(NamedTuple):
     """Fields:
@@ -91,19 +89,21 @@ class ImplicitImitation:
         planner: prioritized sweeping (with the augmented backup).
         epsilon: probability of a uniformly random action.
         confidence_z: `z` of the confidence test.
+        observer: the observer-only posterior, with the agent's prior (`DynamicsPosterior`).
         name: "EGNBI" (for display).
     """
 
     planner: PrioritizedSweep
     epsilon: float
     confidence_z: float
+    observer: DynamicsPosterior = DynamicsPosterior()
     name: str = static("EGNBI")
 
     def init(self, key: jax.Array, knowledge: Knowledge) -> ImplicitImitationState:
         num_states, _, num_slots = knowledge.prior.shape
-        observer_model = dirichlet_mean(knowledge.prior)
+        observer_model = dirichlet_mean(self.observer.prior(knowledge))
         return ImplicitImitationState(
-            posterior=OBSERVER.init(knowledge),
+            posterior=self.observer.init(knowledge),
             mentor_counts=jnp.zeros((num_states, num_slots), knowledge.prior.dtype),
             observer_model=observer_model,
             mentor_model=jnp.zeros((num_states, num_slots), knowledge.prior.dtype),
@@ -119,9 +119,10 @@ class ImplicitImitation:
     ) -> tuple[jax.Array, jax.Array, jax.Array]:
         """`Q_o(s, ·) [A]`, `Q_m(s) []` at the values `values [S]`, and whether `Q_m` counts."""
         x = knowledge.reward[s] + knowledge.gamma * values[knowledge.succ[s]]
-        alpha_o = knowledge.prior[s] + state.posterior.observer_counts[s]
+        prior = self.observer.prior(knowledge, s)
+        alpha_o = prior + state.posterior.observer_counts[s]
         q_o, var_o = dirichlet_linear_moments(alpha_o, x)
-        alpha_m = state_prior(knowledge.prior[s]) + state.mentor_counts[s]
+        alpha_m = state_prior(prior) + state.mentor_counts[s]
         q_m, var_m = dirichlet_linear_moments(alpha_m, x)
         lower_o = jnp.max(q_o - self.confidence_z * jnp.sqrt(var_o))
         upper_m = q_m + self.confidence_z * jnp.sqrt(var_m)
@@ -148,13 +149,14 @@ class ImplicitImitation:
     def update(
         self, key: jax.Array, state: ImplicitImitationState, knowledge: Knowledge, obs: Observation
     ) -> ImplicitImitationState:
-        posterior, states, refresh = OBSERVER.observe(key, state.posterior, knowledge, obs)
-        observer_row = OBSERVER.mean(posterior, knowledge, states)[0]
+        posterior, states, refresh = self.observer.observe(key, state.posterior, knowledge, obs)
+        observer_row = self.observer.mean(posterior, knowledge, states)[0]
         observer_model = state.observer_model.at[obs.s].set(observer_row)
         check_single_mentor(obs, self.name)
         m, seen = obs.mentor_s, obs.mentor_valid  # [J], no mentor or one
         mentor_counts = state.mentor_counts.at[m, obs.mentor_slot].add(seen)
-        mentor_rows = dirichlet_mean(state_prior(knowledge.prior[m]) + mentor_counts[m])
+        mentor_prior = state_prior(self.observer.prior(knowledge, m))
+        mentor_rows = dirichlet_mean(mentor_prior + mentor_counts[m])
         mentor_model = set_rows(state.mentor_model, m, seen, mentor_rows)
         states, refresh = jnp.concatenate([states, m]), jnp.concatenate([refresh, seen])
         state = ImplicitImitationState(

@@ -55,7 +55,7 @@ def make_domain(name: str, **params) -> Domain:
         >>> loop = make_domain("loop")
         >>> loop.probs.shape, loop.succ.shape, loop.start, loop.gamma
         ((9, 2, 9), (9, 9), 0, 0.95)
-        >>> make_domain("flagworld", prior_strength=10.0).prior.shape
+        >>> make_domain("flagworld", slip=0.1).prior.shape
         (264, 4, 9)
         >>> mentor_domain("flagworld-moved-goal")
         'flagworld'

@@ -40,10 +40,13 @@ class Domain(NamedTuple):
         succ: int32 [S, T], the state of each successor slot.
         probs: float64 [S, A, T], the true dynamics over slots (rows sum to 1).
         reward: float64 [S, T], the known reward `r(s, succ[s, j])`.
-        prior: float64 [S, A, T], Dirichlet concentration (0 = unsupported slot).
+        prior: float64 [S, A, T], the locally uniform Dirichlet prior at unit strength: 1
+            on every supported slot, 0 on an unsupported one. It is the structure every
+            learner is told; how strongly a learner believes it is the learner's own
+            (its `prior_strength` setting scales it, docs/agents.md §3).
         reset: bool [S]. Acting in a reset state moves to `start` with probability 1 for
             every action, with the reward of the start slot. Its prior row is a point mass
-            (`prior_strength` on the start slot), since resets are known to the agent.
+            on the start slot, since resets are known to the agent.
         start: the start state.
         gamma: the discount.
         grid: the layout of a grid domain, None otherwise.
@@ -74,13 +77,6 @@ def check_probability(name: str, value: float, *, upper: float = 1.0) -> float:
     return float(value)
 
 
-def check_positive(name: str, value: float) -> float:
-    """Return `value` as a float, or raise ValueError naming `name` unless value > 0."""
-    if not value > 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return float(value)
-
-
 def slot_domain(
     name: str,
     support: Sequence[Sequence[int]],
@@ -89,7 +85,6 @@ def slot_domain(
     reset: np.ndarray,
     start: int,
     gamma: float,
-    prior_strength: float,
     grid: GridLayout | None = None,
 ) -> Domain:
     """Build a `Domain` from dense dynamics and the prior support of each state.
@@ -105,7 +100,6 @@ def slot_domain(
         reset: bool [S] the reset states.
     """
     gamma = check_open_unit("gamma", gamma)
-    prior_strength = check_positive("prior_strength", prior_strength)
     reset = np.asarray(reset, dtype=bool)
     num_states, num_actions, _ = dense_probs.shape
     rows = [[start] if reset[s] else sorted(support[s]) for s in range(num_states)]
@@ -123,7 +117,7 @@ def slot_domain(
     if np.abs(missing).max(initial=0.0) > 1e-12:
         raise ValueError(f"{name}: a true successor lies outside the prior support")
     reward = np.where(supported, dense_reward[s[:, :, 0], succ], 0.0)
-    prior = np.where(supported[:, None, :], prior_strength, 0.0) * np.ones((1, num_actions, 1))
+    prior = np.where(supported[:, None, :], 1.0, 0.0) * np.ones((1, num_actions, 1))
     return Domain(
         name=name,
         succ=succ,

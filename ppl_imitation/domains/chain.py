@@ -14,7 +14,7 @@ from ppl_imitation.domains.base import Domain, check_probability, slot_domain
 NUM_STATES = 5
 
 
-def make_chain(*, slip: float = 0.2, gamma: float = 0.95, prior_strength: float = 1.0) -> Domain:
+def make_chain(*, slip: float = 0.2, gamma: float = 0.95) -> Domain:
     """The Chain domain: S = 5, A = 2, T = 5."""
     slip = check_probability("slip", slip)
     s = np.arange(NUM_STATES)
@@ -40,5 +40,4 @@ def make_chain(*, slip: float = 0.2, gamma: float = 0.95, prior_strength: float 
         reset=np.zeros(NUM_STATES, dtype=bool),
         start=0,
         gamma=gamma,
-        prior_strength=prior_strength,
     )

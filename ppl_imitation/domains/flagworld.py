@@ -54,7 +54,6 @@ def make_flagworld(
     goal: tuple[int, int] = GOAL,
     slip: float = 0.05,
     gamma: float = 0.99,
-    prior_strength: float = 1.0,
     reward_on_arrival: bool = False,
 ) -> Domain:
     """FlagWorld: S = 264, A = 4, T = 9.
@@ -65,7 +64,7 @@ def make_flagworld(
         reward_on_arrival: reward the move into the goal, which lands on the start (default:
             reward the action taken in the goal, which resets).
     """
-    return _flagworld("flagworld", goal, slip, gamma, prior_strength, reward_on_arrival)
+    return _flagworld("flagworld", goal, slip, gamma, reward_on_arrival)
 
 
 def make_flagworld_moved_goal(
@@ -73,11 +72,10 @@ def make_flagworld_moved_goal(
     goal: tuple[int, int] = MOVED_GOAL,
     slip: float = 0.05,
     gamma: float = 0.99,
-    prior_strength: float = 1.0,
     reward_on_arrival: bool = False,
 ) -> Domain:
     """FlagWorld with the learner's goal moved to G2 (the mentor acts in `flagworld`)."""
-    return _flagworld("flagworld-moved-goal", goal, slip, gamma, prior_strength, reward_on_arrival)
+    return _flagworld("flagworld-moved-goal", goal, slip, gamma, reward_on_arrival)
 
 
 def make_flagworld_diagonal(
@@ -85,15 +83,12 @@ def make_flagworld_diagonal(
     goal: tuple[int, int] = GOAL,
     slip: float = 0.05,
     gamma: float = 0.99,
-    prior_strength: float = 1.0,
 ) -> Domain:
     """FlagWorld with eight actions, N, E, S, W, NE, SE, SW, NW (`grid.diagonal_dynamics`)."""
-    return _flagworld("flagworld-diagonal", goal, slip, gamma, prior_strength, diagonal=True)
+    return _flagworld("flagworld-diagonal", goal, slip, gamma, diagonal=True)
 
 
-def _flagworld(
-    name, goal, slip, gamma, prior_strength, reward_on_arrival=False, diagonal=False
-) -> Domain:
+def _flagworld(name, goal, slip, gamma, reward_on_arrival=False, diagonal=False) -> Domain:
     """FlagWorld on `MAP` with its goal at `goal`, named `name` (`diagonal`: A = 8)."""
     walls = np.array([[ch == "#" for ch in row] for row in MAP])
     cells = free_cells(walls)
@@ -151,6 +146,5 @@ def _flagworld(
         reset=reset,
         start=start,
         gamma=gamma,
-        prior_strength=prior_strength,
         grid=grid,
     )

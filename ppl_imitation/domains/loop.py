@@ -12,7 +12,7 @@ from ppl_imitation.domains.base import Domain, slot_domain
 NUM_STATES = 9
 
 
-def make_loop(*, gamma: float = 0.95, prior_strength: float = 1.0) -> Domain:
+def make_loop(*, gamma: float = 0.95) -> Domain:
     """The Loop domain: S = 9, A = 2, T = 9."""
     next_state = np.array(
         [  # [S, A]
@@ -41,5 +41,4 @@ def make_loop(*, gamma: float = 0.95, prior_strength: float = 1.0) -> Domain:
         reset=np.zeros(NUM_STATES, dtype=bool),
         start=0,
         gamma=gamma,
-        prior_strength=prior_strength,
     )

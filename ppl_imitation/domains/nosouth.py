@@ -15,9 +15,7 @@ from ppl_imitation.domains.grid import block_neighbours, cell_moves, free_cells,
 SOUTH = 2
 
 
-def make_nosouth(
-    *, size: int = 8, slip: float = 0.05, gamma: float = 0.99, prior_strength: float = 1.0
-) -> Domain:
+def make_nosouth(*, size: int = 8, slip: float = 0.05, gamma: float = 0.99) -> Domain:
     """No-South: S = size², A = 4, T = 9.
 
     Args:
@@ -52,6 +50,5 @@ def make_nosouth(
         reset=reset,
         start=0,
         gamma=gamma,
-        prior_strength=prior_strength,
         grid=grid,
     )

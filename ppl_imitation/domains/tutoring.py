@@ -20,7 +20,6 @@ def make_tutoring(
     learn: float = 0.8,
     forget: tuple[float, ...] = (0.10, 0.05),
     gamma: float = 0.99,
-    prior_strength: float = 1.0,
 ) -> Domain:
     """Tutoring: S = 243, A = 5, T = 243 (defaults).
 
@@ -67,5 +66,4 @@ def make_tutoring(
         reset=reset,
         start=0,
         gamma=gamma,
-        prior_strength=prior_strength,
     )

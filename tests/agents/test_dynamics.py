@@ -135,3 +135,27 @@ def test_imitation_posterior_rejects_bad_mentor_settings():
     bebi = agents.make_agent("BEBI", chain, mentor_likelihood="exact", num_mentors=2)
     with pytest.raises(ValueError, match="num_mentors: the posterior models 2 mentors"):
         harness.run(jax.random.key(0), bebi, chain, chain, 5)
+
+
+@pytest.mark.parametrize("name", ["BEBI", "EGBI", "PSBI"])
+def test_the_prior_is_the_agents_own_strength_times_the_domains_unit_prior(name):
+    """An agent's `prior_strength` is its prior: on Chain (its unit prior is 1 on every
+    slot) its weights after one mentor step at a state with counts are the NumPy Eq. 4 of
+    `strength x prior`, and its observer-only mean is `(strength + c) / (k strength + n)`."""
+    chain, s, strength = domains.make_domain("chain"), 3, 2.5
+    posterior = agents.make_agent(
+        name, chain, prior_strength=strength, mentor_likelihood="exact"
+    ).posterior
+    observer = np.zeros(chain.prior.shape[1:])
+    observer[:, :2] = [[3.0, 1.0], [0.0, 4.0]]
+    mentor = np.array([2.0, 5.0] + [0.0] * (chain.prior.shape[2] - 2))
+    state, knowledge = _one_state_posterior(posterior, chain, s, observer, mentor)
+    expected = np_weights(strength * chain.prior[s], observer, mentor + np.eye(len(mentor))[1])
+    np.testing.assert_allclose(state.weights[s], expected, rtol=1e-5, atol=1e-7)
+    observer_only = agents.make_agent("BE", chain, prior_strength=strength).posterior
+    alone = observer_only.init(knowledge)
+    alone = alone._replace(observer_counts=alone.observer_counts.at[s].set(observer))
+    mean = observer_only.mean(alone, knowledge, np.array([s]))[0]
+    alpha = strength * chain.prior[s] + observer
+    np.testing.assert_allclose(mean, alpha / alpha.sum(-1, keepdims=True), rtol=1e-6)
+    assert np.all(chain.prior == 1.0)  # the domain's prior: unit strength, every slot

@@ -16,12 +16,15 @@ def test_registry_builds_every_agent_with_its_default_settings():
     assert agents.EPSILON_GREEDY_AGENTS == tuple(
         name for name in agents.AGENT_NAMES if "epsilon" in agents.default_settings(name)
     )
-    assert agents.default_settings("EGBS") == {"epsilon": 0.1}
+    assert agents.default_settings("EGBS") == {"epsilon": 0.1, "prior_strength": 1.0}
     assert agents.default_settings("EGPS") == {
         "epsilon": 0.1,
         "ps_backups": 10,
         "ps_threshold": 1e-3,
+        "prior_strength": 1.0,
     }
+    # every agent of the paper but the Oracle (which knows D) has a prior, its own
+    assert [n for n in named if "prior_strength" not in agents.default_settings(n)] == ["Oracle"]
     egps = agents.make_agent("EGPS", learner, epsilon=0.05, ps_backups=3)
     assert egps.epsilon == 0.05 and egps.planner == agents.PrioritizedSweep(3, 1e-3)
     for name in agents.AGENT_NAMES:
@@ -33,7 +36,11 @@ def test_registry_builds_every_agent_with_its_default_settings():
     "name, settings, message",
     [
         ("Nobody", {}, f"valid choices: {', '.join(agents.AGENT_NAMES)}$"),
-        ("EGBS", {"ps_backups": 3}, "valid choices: epsilon"),
+        ("EGBS", {"ps_backups": 3}, "valid choices: epsilon, prior_strength$"),
+        ("Oracle", {"prior_strength": 1.0}, "valid choices: none"),
+        ("BE", {"prior_strength": 0.0}, "prior_strength must be a finite number > 0"),
+        ("EGNBI", {"prior_strength": float("inf")}, "prior_strength must be a finite number"),
+        ("PSRL", {"prior_strength": True}, "prior_strength must be a finite number"),
         ("Oracle", {"epsilon": 0.1}, "valid choices: none"),
         ("EGPS", {"epsilon": 1.5}, "epsilon must lie in [0, 1]"),
         ("EGPS", {"ps_backups": 2.5}, "ps_backups must be an integer"),

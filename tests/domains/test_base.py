@@ -63,8 +63,6 @@ def test_prior_is_locally_uniform(domain):
     np.testing.assert_array_equal(
         domain.prior, np.broadcast_to(domain.prior[:, :1], domain.prior.shape)
     )
-    strong = make_domain(domain.name, prior_strength=2.5).prior
-    np.testing.assert_array_equal(strong, 2.5 * domain.prior)
 
 
 def test_slot_layout(domain):

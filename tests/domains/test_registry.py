@@ -11,8 +11,8 @@ from tests import reference as ref
     ("name", "params", "message"),
     [
         ("maze", {}, f"unknown domain 'maze'; valid choices: {', '.join(DOMAIN_NAMES)}$"),
-        ("loop", {"slip": 0.1}, "unknown parameter 'slip'.*valid choices: gamma, prior_strength"),
-        ("loop", {"prior_strength": 0.0}, "prior_strength must be > 0"),
+        ("loop", {"slip": 0.1}, "unknown parameter 'slip'.*valid choices: gamma$"),
+        ("loop", {"prior_strength": 2.0}, "unknown parameter 'prior_strength'"),
         ("chain", {"gamma": 1.0}, r"gamma must lie in \(0, 1\)"),
         ("tutoring", {"gamma": 0.0}, r"gamma must lie in \(0, 1\)"),
         ("chain", {"slip": 1.5}, r"slip must lie in \[0, 1\]"),
