@@ -49,30 +49,34 @@ nav:
       - validation/posterior_validation.ipynb
       - validation/on_history_check.ipynb
   - API reference:
-      - problem: api/problem.md
-      - posterior: api/posterior.md
-      - likelihood: api/likelihood.md
-      - gamma: api/gamma.md
-      - model: api/model.md
-      - sparse_dirichlet: api/sparse_dirichlet.md
-      - validation_metrics: api/validation_metrics.md
-      - validation_reports: api/validation_reports.md
-      - domains: api/domains.md
-      - planning: api/planning.md
-      - agents: api/agents.md
-      - world: api/world.md
-      - harness: api/harness.md
-      - environment: api/environment.md
-      - gym: api/gym.md
-      - experiments: api/experiments.md
-      - results: api/results.md
-      - plots: api/plots.md
-      - gridplot: api/gridplot.md
-      - testing: api/testing.md
-      - findings: api/findings.md
-      - sensitivity: api/sensitivity.md
-      - runtime: api/runtime.md
-      - study: api/study.md
+      - inference:
+          - problem: api/inference/problem.md
+          - posterior: api/inference/posterior.md
+          - likelihood: api/inference/likelihood.md
+          - gamma: api/inference/gamma.md
+          - model: api/inference/model.md
+          - sparse_dirichlet: api/inference/sparse_dirichlet.md
+          - testing: api/inference/testing.md
+          - exact: api/inference/exact.md
+          - validation_metrics: api/inference/validation_metrics.md
+      - learning:
+          - domains: api/learning/domains.md
+          - planning: api/learning/planning.md
+          - agents: api/learning/agents.md
+          - world: api/learning/world.md
+          - harness: api/learning/harness.md
+          - environment: api/learning/environment.md
+          - gym: api/learning/gym.md
+      - study:
+          - experiments: api/study/experiments.md
+          - results: api/study/results.md
+          - plots: api/study/plots.md
+          - gridplot: api/study/gridplot.md
+          - findings: api/study/findings.md
+          - sensitivity: api/study/sensitivity.md
+          - validation_reports: api/study/validation_reports.md
+          - runtime: api/study/runtime.md
+          - study: api/study/study.md
 
 exclude_docs: |
   *.py

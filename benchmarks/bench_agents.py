@@ -49,8 +49,8 @@ def _measure(experiment_name: str, agent_name: str, runs: int, steps: int, overr
     import jax
     import numpy as np
 
-    from ppl_imitation import harness
-    from ppl_imitation.experiments import evaluation_key, get_experiment, resolve
+    from ppl_imitation.learning import harness
+    from ppl_imitation.study.experiments import evaluation_key, get_experiment, resolve
 
     experiment = get_experiment(experiment_name)
     agent, learner, mentor = resolve(experiment, agent_name, overrides).build()
@@ -97,7 +97,7 @@ def _child(args, name: str, overrides: dict) -> dict:
 
 
 def _table(args) -> None:
-    from ppl_imitation.experiments import get_experiment
+    from ppl_imitation.study.experiments import get_experiment
 
     names = args.agents or list(get_experiment(args.experiment).agents)
     print(
@@ -123,7 +123,7 @@ def _table(args) -> None:
 
 def _profile(args) -> None:
     """Run time of `args.profile` with each part of its step switched off (PROFILE_VARIANTS)."""
-    from ppl_imitation.agents import default_settings
+    from ppl_imitation.learning.agents import default_settings
 
     name = args.profile
     valid = default_settings(name)  # ValueError naming the valid agents

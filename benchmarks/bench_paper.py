@@ -29,7 +29,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, help="default: the study's (one per core)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
-        command = [sys.executable, "-m", "ppl_imitation.cli", "study", "paper", "--out", out]
+        command = [sys.executable, "-m", "ppl_imitation.study.cli", "study", "paper", "--out", out]
         command += ["--testing"] * args.testing
         command += ["--workers", str(args.workers)] if args.workers else []
         env = os.environ | {"PPL_IMITATION_CACHE": cache}

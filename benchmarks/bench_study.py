@@ -21,7 +21,7 @@ import time
 
 
 def _study(args, size: int, out: str) -> float:
-    command = [sys.executable, "-m", "ppl_imitation.cli", "study"]
+    command = [sys.executable, "-m", "ppl_imitation.study.cli", "study"]
     command += ["--experiments", args.experiment, "--agents", args.agent]
     command += ["--runs", str(args.runs), "--steps", str(args.steps), "--quiet"]
     command += ["--runs-per-task", str(size), "--workers", str(args.workers), "--out", out]

@@ -25,14 +25,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ppl_imitation import results
-from ppl_imitation.experiments import EXPERIMENTS
+from ppl_imitation.study import results
+from ppl_imitation.study.experiments import EXPERIMENTS
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _reproduce(tree: Path, name: str, out: Path, args) -> Path:
-    command = [sys.executable, "-m", "ppl_imitation.cli", "reproduce", name, "--out", str(out)]
+    command = [
+        sys.executable,
+        "-m",
+        "ppl_imitation.study.cli",
+        "reproduce",
+        name,
+        "--out",
+        str(out),
+    ]
     command += ["--quiet"] + (["--testing"] if args.runs is None else ["--runs", str(args.runs)])
     command += ["--steps", str(args.steps)] if args.steps else []
     command += ["--setting", args.setting] if args.setting else []

@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from ppl_imitation import results
+from ppl_imitation.study import results
 
 
 def _per_run(ds, agent):

@@ -8,9 +8,10 @@ and the median over the runs of each run's largest count. NumPy, seconds.
 
 import numpy as np
 
-from ppl_imitation import experiments, planning
-from ppl_imitation.agents.base import epsilon_greedy_probabilities
-from ppl_imitation.domains import make_domain
+from ppl_imitation.learning import planning
+from ppl_imitation.learning.agents.base import epsilon_greedy_probabilities
+from ppl_imitation.learning.domains import make_domain
+from ppl_imitation.study import experiments
 
 PAPER = ("loop", "chain", "flagworld", "flagworld-moved-goal", "tutoring", "nosouth")
 

@@ -1,4 +1,4 @@
-"""Mutation testing of the verdict machinery: mutmut over `ppl_imitation/findings.py`.
+"""Mutation testing of the verdict machinery: mutmut over `ppl_imitation/study/findings.py`.
 
 Copies the git-tracked files (as they are in the work tree, so uncommitted edits count) to a
 temporary folder, runs `mutmut run` there with the `[tool.mutmut]` table of pyproject.toml

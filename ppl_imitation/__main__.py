@@ -2,7 +2,7 @@
 
 import sys
 
-from ppl_imitation.cli import main
+from ppl_imitation.study.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

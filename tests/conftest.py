@@ -25,7 +25,7 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 def no_compute(monkeypatch):
     """`harness.run_many` as rewards 0 (nothing compiled or run); returns the `shard` of each
     call."""
-    from ppl_imitation import harness
+    from ppl_imitation.learning import harness
 
     seen = []
 

@@ -4,7 +4,8 @@ One run is a plain Python loop over steps, in float64, on the slot form of the d
 Its random numbers are the JAX run's: the same `jax.random` keys, split as `harness.py` and
 the agents document, drawn with `jax.random.uniform` on the same shapes, and the Bayesian
 agents' Dirichlet draws (sampled MDP rows, Eq. 5's samples) made by the public functions of
-`ppl_imitation.posterior` on the same keys and shapes; everything else (counts, weights for
+`ppl_imitation.inference.posterior` on the same keys and shapes; everything else (counts, weights
+for
 `mentor_likelihood="exact"`, Eq. 3's mean, VPI, the augmented backup, planning, action
 choice, environment steps) is NumPy. So a reference run and a JAX run from the same key take
 the same actions until float rounding decides something (ties are decided with the same
@@ -18,8 +19,8 @@ import jax
 import numpy as np
 from scipy.special import gammaln
 
-from ppl_imitation import posterior
-from ppl_imitation.agents import (
+from ppl_imitation.inference import posterior
+from ppl_imitation.learning.agents import (
     BayesianExploration,
     DynamicsPosterior,
     EpsilonGreedy,
@@ -29,8 +30,8 @@ from ppl_imitation.agents import (
     PosteriorSampling,
     PrioritizedSweep,
 )
-from ppl_imitation.agents.base import TIE_RTOL
-from ppl_imitation.domains import Domain, dense_transitions
+from ppl_imitation.learning.agents.base import TIE_RTOL
+from ppl_imitation.learning.domains import Domain, dense_transitions
 from tests import reference
 
 
@@ -398,7 +399,7 @@ def _reference_posterior(dynamics: DynamicsPosterior, learner: Domain) -> Refere
 
 
 def reference_agent(agent, learner: Domain, key_init):
-    """The reference of a JAX agent of `ppl_imitation.agents`, with its settings.
+    """The reference of a JAX agent of `ppl_imitation.learning.agents`, with its settings.
 
     `key_init` is the key the harness gives `agent.init`.
     """

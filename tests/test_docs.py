@@ -32,7 +32,8 @@ def _doctests():
     tests = []
     for name in names:
         module = importlib.import_module(name)
-        tests += [test for test in finder.find(module, name) if test.examples]
+        if module.__name__ == name:  # not an alias (`ppl_imitation.posterior`) a second time
+            tests += [test for test in finder.find(module, name) if test.examples]
     return tests
 
 
@@ -41,8 +42,8 @@ DOCTESTS = _doctests()
 
 def test_the_examples_are_found():
     names = {test.name for test in DOCTESTS}
-    assert "ppl_imitation.posterior.mentor_action_posterior" in names
-    assert "ppl_imitation.domains.make_domain" in names
+    assert "ppl_imitation.inference.posterior.mentor_action_posterior" in names
+    assert "ppl_imitation.learning.domains.make_domain" in names
 
 
 @pytest.mark.parametrize("test", DOCTESTS, ids=[test.name for test in DOCTESTS])
@@ -128,7 +129,7 @@ def test_the_findings_command_on_the_shipped_results_prints_the_pages_table():
     the paper's findings of the README and of the experiments page, verdicts and Holm's column
     included."""
     printed = subprocess.run(
-        [sys.executable, "-m", "ppl_imitation.cli", "findings"]
+        [sys.executable, "-m", "ppl_imitation.study.cli", "findings"]
         + sorted(str(p) for p in (ROOT / "docs" / "results").glob("*.nc")),
         capture_output=True,
         text=True,

@@ -21,6 +21,7 @@ toy agent against its exact expected reward, and a `reproduce` of the toy experi
 findings and its setting through the command line.
 """
 
+import ast
 import dataclasses
 import os
 import subprocess
@@ -35,21 +36,12 @@ import numpy as np
 import pytest
 
 import ppl_imitation
-from ppl_imitation import (
-    agents,
-    cli,
-    domains,
-    experiments,
-    findings,
-    harness,
-    results,
-    sensitivity,
-    study,
-)
-from ppl_imitation.agents.base import Knowledge, Observation, static
-from ppl_imitation.domains.base import Domain, check_probability, slot_domain
-from ppl_imitation.experiments import Experiment, Preset, Setting
-from ppl_imitation.findings import EPSILON_ORACLE, MARGIN, MISSES, Comparison, Finding
+from ppl_imitation.learning import agents, domains, harness
+from ppl_imitation.learning.agents.base import Knowledge, Observation, static
+from ppl_imitation.learning.domains.base import Domain, check_probability, slot_domain
+from ppl_imitation.study import cli, experiments, findings, results, sensitivity, study
+from ppl_imitation.study.experiments import Experiment, Preset, Setting
+from ppl_imitation.study.findings import EPSILON_ORACLE, MARGIN, MISSES, Comparison, Finding
 from tests import reference as ref
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -233,7 +225,7 @@ def test_the_generic_tests_pick_up_the_toys(tmp_path):
         sys.executable, "-m", "pytest", "tests", "-p", "tests.test_extending", "-p", "no:xdist",
         "-p", "no:cacheprovider", "-q", "-k", TOY_DOMAIN, f"--junitxml={report}",
         "--ignore=tests/test_extending.py", "--continue-on-collection-errors",
-        f"--deselect=tests/test_cli.py::test_reproduce_testing_preset_writes_all_outputs[{TOY_DOMAIN}]",
+        f"--deselect=tests/study/test_cli.py::test_reproduce_testing_preset_writes_all_outputs[{TOY_DOMAIN}]",
     ]  # fmt: skip
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
     result = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
@@ -247,12 +239,12 @@ def test_the_generic_tests_pick_up_the_toys(tmp_path):
     assert not wrong, result.stdout[-5000:]
     ran = {name.split("[")[0] for name, outcome in toy.items() if outcome == "passed"}
     for module in (
-        "tests.domains.test_base",
-        "tests.test_planning",
-        "tests.test_environment",
-        "tests.test_gym",
-        "tests.test_experiments",
-        "tests.test_findings",
+        "tests.learning.domains.test_base",
+        "tests.learning.test_planning",
+        "tests.learning.test_environment",
+        "tests.learning.test_gym",
+        "tests.study.test_experiments",
+        "tests.study.test_findings",
     ):
         assert any(name.startswith(module + ".") for name in ran), (module, sorted(toy))
     names = {name.rsplit(".", 1)[1] for name in ran}
@@ -270,8 +262,8 @@ def test_the_generic_tests_pick_up_the_toys(tmp_path):
 def test_the_toy_agent_is_built_listed_and_checked_through_the_registry(toys, capsys):
     """What loops over the registries inside a test (the agents' registry test, `list`), and
     the registry's checks of the toy's settings."""
-    from tests import test_cli
-    from tests.agents import test_registry
+    from tests.study import test_cli
+    from tests.learning.agents import test_registry
 
     test_registry.test_registry_builds_every_agent_with_its_default_settings()
     test_cli.test_list_names_every_experiment(capsys)
@@ -366,7 +358,11 @@ def _modules():
     that holds its tests."""
     package = ROOT / "ppl_imitation"
     for path in sorted(package.rglob("*.py")):
-        folder = path.parent.relative_to(package)
+        folder, body = path.parent.relative_to(package), ast.parse(path.read_text()).body
+        if "sys.modules[__name__]" in path.read_text() or (
+            path.name == "__init__.py" and len(body) == 1  # a wing's: its docstring alone
+        ):
+            continue  # an alias of a stable import path (`test_the_short_paths_are_aliases`)
         if path.name == "__init__.py" and folder != Path("."):
             yield path, ROOT / "tests" / folder / "test_registry.py"
         elif path.name not in ("__init__.py", "__main__.py"):
@@ -376,12 +372,36 @@ def _modules():
             yield path, ROOT / "tests" / "validation" / f"test_{path.stem}.py"
 
 
+def test_the_short_paths_are_aliases_and_the_wings_import_downward():
+    """`ppl_imitation.posterior` and `ppl_imitation.testing`, the documented import paths, are
+    the inference wing's modules themselves; no module of a wing imports a higher wing
+    (inference, then learning, then study)."""
+    import ppl_imitation.posterior
+    import ppl_imitation.testing
+    from ppl_imitation.inference import posterior, testing
+
+    assert ppl_imitation.posterior is posterior and ppl_imitation.testing is testing
+    order = {"inference": 0, "learning": 1, "study": 2}
+    upward = []
+    for path in (ROOT / "ppl_imitation").rglob("*.py"):
+        wing = path.relative_to(ROOT / "ppl_imitation").parts[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            names += [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "ppl_imitation" and len(parts) > 1 and parts[1] in order:
+                    if wing in order and order[parts[1]] > order[wing]:
+                        upward.append(f"{path.relative_to(ROOT)}:{node.lineno} {name}")
+    assert len(list((ROOT / "ppl_imitation").rglob("*.py"))) > 30 and not upward, upward
+
+
 def test_every_module_has_its_own_test_file():
-    """The tests mirror the package (docs/ARCHITECTURE.md, "Tests"): `ppl_imitation/X.py` in
-    `tests/test_X.py`, `ppl_imitation/agents/X.py` and `domains/X.py` in `tests/agents/` and
-    `tests/domains/`, each subpackage's registry in its `test_registry.py`, the scripts of
-    `validation/` in `tests/validation/` (the package's `__init__` and `__main__` are tested
-    through `test_gym.py` and `test_reproduce.py`)."""
+    """The tests mirror the package (docs/ARCHITECTURE.md, "Tests"): `ppl_imitation/WING/X.py`
+    in `tests/WING/test_X.py`, `ppl_imitation/learning/agents/X.py` and `domains/X.py` in
+    `tests/learning/agents/` and `tests/learning/domains/`, each subpackage's registry in its
+    `test_registry.py`, the scripts of `validation/` in `tests/validation/` (the package's
+    `__init__` and `__main__` are tested through `test_gym.py` and `test_reproduce.py`)."""
     modules = list(_modules())
     assert len(modules) > 30
     missing = [

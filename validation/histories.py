@@ -18,9 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ppl_imitation import harness
-from ppl_imitation.agents import make_knowledge
-from ppl_imitation.experiments import EXPERIMENTS, resolve
+from ppl_imitation.learning import harness
+from ppl_imitation.learning.agents import make_knowledge
+from ppl_imitation.study.experiments import EXPERIMENTS, resolve
 
 # How far the replayed weights may be from the agent's (float32 weights in [0, 1]; a few
 # ulps of rounding where XLA compiles the replay's Gamma draws differently).

@@ -39,10 +39,10 @@ import numpyro.distributions as dist
 from numpyro.distributions.transforms import StickBreakingTransform
 from numpyro.infer import MCMC, NUTS
 
-from ppl_imitation import model
-from ppl_imitation import validation_metrics as metrics
-from ppl_imitation import validation_reports as reports
-from ppl_imitation.sparse_dirichlet import SparseStickBreakingTransform
+from ppl_imitation.inference import model
+from ppl_imitation.inference import validation_metrics as metrics
+from ppl_imitation.inference.sparse_dirichlet import SparseStickBreakingTransform
+from ppl_imitation.study import validation_reports as reports
 from validation import validate_on_history as voh
 from validation.histories import make_history
 

@@ -16,8 +16,8 @@ import numpy as np
 import xarray as xr
 from arviz_stats.ecdf_utils import ecdf_pit
 
-from ppl_imitation import posterior
-from ppl_imitation import validation_reports as reports
+from ppl_imitation.inference import posterior
+from ppl_imitation.study import validation_reports as reports
 
 matplotlib.use("Agg")
 

@@ -67,11 +67,11 @@ import jax
 import matplotlib
 import numpy as np
 
-from ppl_imitation import model, posterior
-from ppl_imitation import validation_metrics as metrics
-from ppl_imitation import validation_reports as reports
-from ppl_imitation.experiments import EXPERIMENTS, resolve
-from ppl_imitation.problem import CheckedProblem
+from ppl_imitation.inference import model, posterior
+from ppl_imitation.inference import validation_metrics as metrics
+from ppl_imitation.inference.problem import CheckedProblem
+from ppl_imitation.study import validation_reports as reports
+from ppl_imitation.study.experiments import EXPERIMENTS, resolve
 from validation.histories import Case, make_history
 
 matplotlib.use("Agg")
@@ -113,7 +113,8 @@ QUICK = Settings(  # about a minute of CPU, for the tests: FlagWorld, short hist
     ),
     max_states=6,
     max_observer_only=2,
-    nuts=dict(num_warmup=300, num_samples=1000, num_chains=2),  # tests/test_model.py's draws
+    # the draws of tests/inference/test_model.py
+    nuts=dict(num_warmup=300, num_samples=1000, num_chains=2),
     nuts_replicates=2,
 )
 

@@ -8,7 +8,7 @@ Writes to `--out`:
   closed form in Monte Carlo standard errors (means and variances of `D` and `D_⊥`, `π_m`
   frequencies, joint frequencies of two mentors; per quantity the largest |error|, the most
   negative and most positive ones, their mean), the ArviZ diagnostics (R-hat, bulk ESS,
-  divergences) against the limits of `tests/test_model.py`, the simulation-based
+  divergences) against the limits of `tests/inference/test_model.py`, the simulation-based
   calibration (SBC) summary, the yardstick's own calibration and the sampled-vs-exact
   mentor-weight errors (Eq. 5 against Eq. 4).
 * `oracle_errors.png`: the error table in MCSE units.
@@ -53,9 +53,9 @@ import numpy as np
 from scipy.special import logsumexp
 from scipy.stats import norm
 
-from ppl_imitation import model, posterior
-from ppl_imitation import validation_metrics as metrics
-from ppl_imitation import validation_reports as reports
+from ppl_imitation.inference import model, posterior
+from ppl_imitation.inference import validation_metrics as metrics
+from ppl_imitation.study import validation_reports as reports
 from validation.sbc import (
     SBC_ALPHA,
     SBC_FIGURES,
@@ -106,7 +106,7 @@ DEFAULT = Settings(
 )
 QUICK = Settings(  # about 2 minutes of CPU, for the tests: NUTS only on the SBC datasets
     kinds=(),
-    nuts=dict(num_warmup=300, num_samples=1000),  # tests/test_model.py's draws
+    nuts=dict(num_warmup=300, num_samples=1000),  # tests/inference/test_model.py's draws
     sbc_closed_form=100,
     sbc_nuts=12,
     sbc_posterior_draws=99,

@@ -22,8 +22,8 @@ import re
 import sys
 from pathlib import Path
 
-from ppl_imitation import findings, outputs, results
-from ppl_imitation.experiments import PAPER_EXPERIMENTS
+from ppl_imitation.study import findings, outputs, results
+from ppl_imitation.study.experiments import PAPER_EXPERIMENTS
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"

@@ -5,7 +5,7 @@ watching the diagonal mentor, and BEBI watching two mentors (step 120). NUTS on 
 each history must match the closed form within the threshold of each run: the Bonferroni
 bound of a 5% family-wise test over the run's entries under the tail measured on NUTS
 replicates of each case's last check, at least the normal's and 4 MCSE
-(`validation_metrics.threshold`), with the diagnostic limits of `tests/test_model.py`
+(`validation_metrics.threshold`), with the diagnostic limits of `tests/inference/test_model.py`
 (R-hat < 1.01, bulk ESS > 400 of 2,000 draws, no divergences). The report's history checks
 (counts, replay) raise inside the script, so a zero exit status means they passed.
 
@@ -17,7 +17,7 @@ import math
 
 import pytest
 
-from ppl_imitation.validation_metrics import Tail, threshold
+from ppl_imitation.inference.validation_metrics import Tail, threshold
 from tests.reports import run_quick_report
 
 MAX_MCSE = 4.0
@@ -70,7 +70,8 @@ def test_quick_report_on_a_bebi_history(tmp_path):
         assert record["threshold"] >= MAX_MCSE
         assert record["max_error"] < record["threshold"], record["errors"]
         assert record["within_threshold"]
-        # The diagnostic limits of tests/test_model.py (2 chains x 1,000 draws there and here).
+        # The diagnostic limits of tests/inference/test_model.py (2 chains x 1,000 draws there and
+        # here).
         diagnostics = record["diagnostics"]
         assert (
             report["config"]["nuts"]["num_chains"] * report["config"]["nuts"]["num_samples"] == 2000

@@ -2,7 +2,7 @@
 
 from scipy.stats import norm
 
-from ppl_imitation.validation_metrics import Tail, threshold
+from ppl_imitation.inference.validation_metrics import Tail, threshold
 from tests.reports import run_quick_report
 
 
@@ -37,7 +37,7 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
         for q, signed in record["signed_errors"].items():  # signed errors, |max| reported
             assert signed["max_abs"] == max(-signed["min"], signed["max"]) == record["errors"][q]
         # The report's claims: NUTS within the threshold of the run (the Bonferroni bound
-        # under the measured tail), diagnostics within the limits of tests/test_model.py.
+        # under the measured tail), diagnostics within the limits of tests/inference/test_model.py.
         assert record["max_error"] < record["threshold"], record["errors"]
         diagnostics = record["diagnostics"]
         assert diagnostics["max_rhat"] < 1.01 and diagnostics["min_ess_bulk"] > 400
@@ -57,7 +57,7 @@ def test_quick_report_is_written_and_well_formed(tmp_path):
     # (the report's); the sample sd of the squares gives the variance a heavy left tail
     # (more than twice the normal's P(z < -3); the quick report's draws are too few for its
     # tail test to reject the normal at its tolerance every time, so that test is made on
-    # 20,000 replicates in tests/test_validation_metrics.py).
+    # 20,000 replicates in tests/inference/test_validation_metrics.py).
     yardstick = report["yardstick"]["errors"]
     assert yardstick["mean, exact+skew"]["normal_tails"]
     assert yardstick["var, exact+skew"]["normal_tails"]

@@ -1,1 +1,0 @@
-"""Tests of `ppl_imitation.domains`, one file per module."""

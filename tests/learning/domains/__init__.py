@@ -1,0 +1,1 @@
+"""Tests of `ppl_imitation.learning.domains`, one file per module."""
