@@ -262,8 +262,8 @@ def test_the_generic_tests_pick_up_the_toys(tmp_path):
 def test_the_toy_agent_is_built_listed_and_checked_through_the_registry(toys, capsys):
     """What loops over the registries inside a test (the agents' registry test, `list`), and
     the registry's checks of the toy's settings."""
-    from tests.study import test_cli
     from tests.learning.agents import test_registry
+    from tests.study import test_cli
 
     test_registry.test_registry_builds_every_agent_with_its_default_settings()
     test_cli.test_list_names_every_experiment(capsys)

@@ -1,6 +1,7 @@
 """Where the ⊥ weight goes (docs/model.md §1.3): for a ⊥-enabled imitator, the final
 `w_s(⊥)` of its first run drawn on the map (`none_map_<agent>.png`), from the record a run
-keeps beside the agent's part (`<agent>.none.npz`, written by `reproduce` and `study`).
+keeps beside the agent's part (`<agent>.none.npz`): the pieces of `parts.NONE_MAP`, an
+artefact of `reproduce` and `study` (`parts.ARTEFACTS`).
 """
 
 from pathlib import Path
@@ -12,6 +13,17 @@ from ppl_imitation.study.experiments import ResolvedAgent
 
 NONE_MAP_RECORD = ("mentor_counts", "weights")  # of `agent.internals`, for the ⊥ map
 NONE_MAP_SUFFIX = ".none.npz"  # beside an agent's part: its first run's NONE_MAP_RECORD
+
+
+def none_enabled(agent: ResolvedAgent) -> bool:
+    """Whether the agent has the ⊥ option (and so a ⊥ map)."""
+    return bool(agent.settings.get("none_of_the_above"))
+
+
+def none_map_record(internals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """What a run keeps for the ⊥ map: the `NONE_MAP_RECORD` of the first of its runs
+    (`internals`: `agent.internals` after the last step, arrays `[runs, ...]`)."""
+    return {k: internals[k][0] for k in NONE_MAP_RECORD}
 
 
 def none_map_writer(resolved: ResolvedAgent, record: Path, *, steps: int, run: int):

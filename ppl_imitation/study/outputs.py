@@ -161,12 +161,12 @@ def write_files(
     writers: dict[str, Callable[[Path], object]],
     *,
     progress: Reporter | None = None,
-    replaces: str | None = None,
+    replaces: tuple[str, ...] = (),
 ) -> dict[str, Path]:
     """Write each file `name` of `writers` (`writer(path)` writes it) under `folder`: first
     all to temporary files there, then rename them into place together (under
     `COMMIT_LOCK`). On any failure, or a stop request before the renames, nothing in `folder`
-    changes. `replaces`: a glob of earlier outputs that are removed unless written now."""
+    changes. `replaces`: globs of earlier outputs that are removed unless written now."""
     temps = {}
     try:
         for name, write in writers.items():
@@ -180,7 +180,7 @@ def write_files(
                 progress.check()
             for name, temp in temps.items():
                 os.replace(temp, folder / name)
-            for old in folder.glob(replaces) if replaces else ():
+            for old in (old for glob in replaces for old in folder.glob(glob)):
                 if old.name not in writers:
                     old.unlink()
     finally:

@@ -5,14 +5,13 @@ Reruns are safe (docs/protocol.md): the names, the memory, the folder (held by t
 `outputs.folder_lock`) and the parts to resume are checked first; each agent's results are
 saved as it finishes (`parts/<agent>.nc`, the format `merge` reads, recording every option
 that can change them), so an interrupted run continues with `resume=True`; the outputs are
-written all or none (`ppl_imitation.study.outputs`); parts of agents not in this run are kept. For
-a ⊥-enabled agent, the final record of its first run (`agent.internals`: the mentor counts and
-weights, kept in `parts/<agent>.none.npz`) is drawn by `none_map.none_weight_map`: where its
-⊥ weight goes.
+written all or none (`ppl_imitation.study.outputs`); parts of agents not in this run are kept
+(`parts.Parts`). Each artefact of an agent (`parts.ARTEFACTS`; for a ⊥-enabled agent the ⊥
+map, `none_map`) is drawn from the final record of its first run (`agent.internals`), kept
+beside its part (`parts/<agent>.none.npz`): nothing is rerun.
 """
 
 import contextlib
-import json
 import os
 import sys
 import threading
@@ -37,10 +36,16 @@ from ppl_imitation.study.experiments import (
     registry_agent,
     resolve,
 )
-from ppl_imitation.study.none_map import NONE_MAP_RECORD, NONE_MAP_SUFFIX, none_map_writer
-from ppl_imitation.study.outputs import folder_lock, output_writers, prepare_folder, write_files
-
-PARTS = "parts"  # the folder of finished agents' results, inside the output folder
+from ppl_imitation.study.outputs import folder_lock, output_writers, write_files
+from ppl_imitation.study.parts import (
+    ARTEFACT_OUTPUTS,
+    PARTS,
+    Artefact,
+    Parts,
+    artefact_writers,
+    artefacts,
+    part_attrs,
+)
 
 
 class Progress:
@@ -165,11 +170,6 @@ def output_folder(out: Path, experiment: str, run_slice: RunSlice | None = None)
 def experiment_id(experiment: Experiment) -> str:
     """`name`, or `name@setting` under a `Setting` (its output folder's name)."""
     return f"{experiment.name}@{experiment.setting}" if experiment.setting else experiment.name
-
-
-def none_enabled(agent: ResolvedAgent) -> bool:
-    """Whether the agent has the ⊥ option (and so a ⊥ map)."""
-    return bool(agent.settings.get("none_of_the_above"))
 
 
 def available_bytes() -> tuple[int, int]:
@@ -351,82 +351,49 @@ def experiment_config(
     }
 
 
-def _part_config(config: dict, name: str) -> dict:
-    """`config` with the per-agent entries of agent `name` only."""
-    return config | {key: {name: config[key][name]} for key in results.MERGED_CONFIG_KEYS}
+def run_keeping(
+    resolved: ResolvedAgent, key: jax.Array, keep: tuple[Artefact, ...], **options
+) -> tuple[np.ndarray, dict[Artefact, dict[str, np.ndarray]]]:
+    """The rewards of `run_agent(resolved, key, **options)` and the record of each artefact
+    of `keep`, taken at the end of the run."""
+    final = {}
+    rewards = run_agent(resolved, key, on_end=final.update if keep else None, **options)
+    return rewards, {artefact: artefact.record(final) for artefact in keep}
 
 
-def _flat(value, key: str = "") -> dict:
-    """Nested dicts as one dict with dotted keys (`agents.EGBI.epsilon`)."""
-    if not isinstance(value, dict):
-        return {key: value}
-    return {
-        flat_key: item
-        for name, inner in value.items()
-        for flat_key, item in _flat(inner, f"{key}.{name}" if key else name).items()
-    }
-
-
-def _made_with(attrs: dict, runs) -> dict:
-    """What a part was made with (or one made now would be), flat (`_flat`): its
-    configuration, the attributes that must match (`results.MATCHING_ATTRS`, the package
-    `versions` one by one) and its run indices."""
-    made = json.loads(attrs["config"]) | {
-        what: results.plain_attr(attrs.get(what)) for what in results.MATCHING_ATTRS
-    }
-    made["versions"] = json.loads(made["versions"])
-    made["run indices"] = results.format_ranges(np.asarray(runs))
-    return _flat(made)
-
-
-def part_attrs(experiment: Experiment, name: str, config: dict, seed: int) -> dict:
-    """The attributes of a part of agent `name` (of an experiment whose configuration is
-    `config`, `experiment_config`) made now."""
-    return results.dataset_attrs(
-        experiment=experiment.name,
-        domain=experiment.domain,
-        seed=seed,
-        config=_part_config(config, name),
-    )
-
-
-def check_part(path: Path, expected: dict, runs: range) -> xr.Dataset:
-    """The part at `path`, checked against the attributes `expected` of a part made now
-    (`part_attrs`) and its runs against `runs`. ValueError if it was made with other options
-    (naming them, with both values)."""
-    part = results.load(path)
-    was = _made_with(part.attrs, part["run"].values)
-    now = _made_with(expected, runs)
-    differ = [key for key in sorted(was.keys() | now.keys()) if was.get(key) != now.get(key)]
-    if differ:
-        shown = differ[:3]
-        more = f" (and {len(differ) - 3} more)" if len(differ) > 3 else ""
-        raise ValueError(
-            f"resume: {str(path)!r} was made with "
-            + " and ".join(f"{key}={was.get(key)!r}" for key in shown)
-            + ", this run has "
-            + " and ".join(f"{key}={now.get(key)!r}" for key in shown)
-            + f"{more}; resume with the same options, or delete that file to recompute it"
+def _run_or_keep(
+    parts: Parts, kept: dict[str, xr.Dataset], key: jax.Array, progress: Progress, **sizes
+) -> list[xr.Dataset]:
+    """The part of each agent of `parts` in turn: `kept`, or run on `sizes` (`runs`, `steps`,
+    `selected`, `shard`; compiled ahead, `compile_in_background`) and saved as it finishes.
+    On Ctrl-C, raises `Interrupted` saying what was kept."""
+    names = list(parts.resolved)
+    todo = [parts.resolved[name] for name in names if name not in kept]
+    compiled = compile_in_background(todo, key, **sizes)
+    finished = []
+    for i, name in enumerate(names, 1):
+        label = f"[{i}/{len(names)}] "
+        done = [str(ds["agent"].values[0]) for ds in finished]
+        progress.on_interrupt = (
+            f"interrupted during {name}; "
+            + (f"kept {', '.join(done)} in {parts.folder}; " if done else "nothing was finished; ")
+            + "rerun the same command with --resume to continue"
         )
-    return part
-
-
-def _load_parts(
-    parts: Path, expected: dict[str, dict], runs: range, resume: bool
-) -> dict[str, xr.Dataset]:
-    """The finished parts in folder `parts` of this run's agents (the keys of `expected`)
-    that a run continues from (`resume`), each checked (`check_part`) against the attributes
-    `expected[agent]` of a part made now and `runs`; parts of other agents are left alone.
-    ValueError if parts of this run's agents are there without `resume`, or one was made with
-    other options."""
-    found = [parts / f"{name}.nc" for name in expected if (parts / f"{name}.nc").is_file()]
-    if not resume and found:
-        raise ValueError(
-            f"out: {str(parts)!r} holds finished agents of an interrupted run "
-            f"({', '.join(path.stem for path in found)}); continue it with --resume, or "
-            "delete those files to start again"
-        )
-    return {path.stem: check_part(path, expected[path.stem], runs) for path in found}
+        if name in kept:
+            progress.line(f"{label}{name}: kept from {parts.path(name)}")
+            finished.append(kept[name])
+            continue
+        resolved = parts.resolved[name]
+        try:
+            while name in compiled and not compiled[name].wait(0.1):  # Ctrl-C between
+                pass
+            outcome = run_keeping(
+                resolved, key, artefacts(resolved), progress=progress, label=label, **sizes
+            )
+        except KeyboardInterrupt:
+            raise Interrupted(progress.on_interrupt) from None
+        finished.append(parts.save(name, *outcome))
+    return finished
 
 
 def reproduce(
@@ -443,117 +410,43 @@ def reproduce(
     progress: Progress | None = None,
 ) -> dict[str, Path]:
     """Run the agents on runs `run_slice` (default all `runs`), then write `results.nc`,
-    `curves.png`, `summary.txt`, `summary.csv` (and `none_map_<agent>.png` for ⊥ agents)
-    under `output_folder(out, ...)`.
+    `curves.png`, `summary.txt`, `summary.csv` (and the outputs of the agents' artefacts,
+    `ARTEFACTS`: `none_map_<agent>.png` for ⊥ agents) under `output_folder(out, ...)`.
 
     Everything is checked before any compute (names, memory, the folder, parts to resume);
     the folder is held by this run alone (`outputs.folder_lock`) until it ends. Each agent's
-    results are saved in `parts/` as it finishes; with `resume`, agents found there are not
-    run again. Parts of agents not in this run are kept (and named). On Ctrl-C, raises
-    `Interrupted` saying what was kept."""
+    results are saved in `parts/` as it finishes (`Parts`); with `resume`, agents found there
+    are not run again. Parts of agents not in this run are kept (and named). On Ctrl-C,
+    raises `Interrupted` saying what was kept."""
     progress = progress or Progress()
     check_agents(agent_names, experiment)
     selected = (run_slice or RunSlice(1, 1)).runs(runs)
     resolved = {name: resolve(experiment, name) for name in agent_names}
     check_memory(list(resolved.values()), selected, steps, num_runs=runs)
     with folder_lock(output_folder(out, experiment_id(experiment), run_slice)) as folder:
-        parts = folder / PARTS
         config = experiment_config(
             experiment, list(resolved.values()), runs=runs, steps=steps, shard=shard
         )
-
-        def dataset(name: str, rewards: np.ndarray) -> xr.Dataset:
-            return results.make_dataset(
-                {name: rewards},
-                experiment=experiment.name,
-                domain=experiment.domain,
-                seed=seed,
-                config=_part_config(config, name),
-                runs=selected,
-            )
-
         expected = {name: part_attrs(experiment, name, config, seed) for name in agent_names}
-        none_agents = [n for n in agent_names if none_enabled(resolved[n])]
-        kept = _load_parts(parts, expected, selected, resume)
-        for name in set(kept) & set(none_agents):
-            if not (parts / f"{name}{NONE_MAP_SUFFIX}").is_file():
-                raise ValueError(
-                    f"resume: {str(parts / name)!r}.nc has no {NONE_MAP_SUFFIX} beside it; "
-                    "delete it to recompute that agent"
-                )
-        prepare_folder(parts)
-        key = evaluation_key(seed)
-        compiled = compile_in_background(
-            [resolved[name] for name in agent_names if name not in kept],
-            key,
-            runs=runs,
-            steps=steps,
-            selected=selected,
-            shard=shard,
-        )
-        finished = []
-        for i, name in enumerate(agent_names, 1):
-            label = f"[{i}/{len(agent_names)}] "
-            done = [str(ds["agent"].values[0]) for ds in finished]
-            progress.on_interrupt = (
-                f"interrupted during {name}; "
-                + (f"kept {', '.join(done)} in {parts}; " if done else "nothing was finished; ")
-                + "rerun the same command with --resume to continue"
-            )
-            if name in kept:
-                progress.line(f"{label}{name}: kept from {parts / (name + '.nc')}")
-                finished.append(kept[name])
-                continue
-            final = {}
-            try:
-                while name in compiled and not compiled[name].wait(0.1):  # Ctrl-C between
-                    pass
-                rewards = run_agent(
-                    resolved[name],
-                    key,
-                    runs=runs,
-                    steps=steps,
-                    selected=selected,
-                    shard=shard,
-                    progress=progress,
-                    label=label,
-                    on_end=final.update if name in none_agents else None,
-                )
-            except KeyboardInterrupt:
-                raise Interrupted(progress.on_interrupt) from None
-            part = dataset(name, rewards)
-            files = {f"{name}.nc": lambda p, ds=part: results.save(ds, p)}
-            if name in none_agents:
-                first = {k: final[k][0] for k in NONE_MAP_RECORD}
-                files[f"{name}{NONE_MAP_SUFFIX}"] = lambda p, first=first: save_arrays(p, first)
-            write_files(parts, files)
-            finished.append(part)
+        parts = Parts(folder / PARTS, resolved, expected, selected)
+        kept = parts.load(resume)
+        sizes = {"runs": runs, "steps": steps, "selected": selected, "shard": shard}
+        finished = _run_or_keep(parts, kept, evaluation_key(seed), progress, **sizes)
         progress.on_interrupt = (
             f"interrupted while writing the outputs; the previous ones in {folder} are intact "
-            f"and the finished agents are kept in {parts}; rerun with --resume to write them"
+            f"and the finished agents are kept in {parts.folder}; rerun with --resume to write "
+            "them"
         )
         merged = results.merge(finished, whole=False) if len(finished) > 1 else finished[0]
         writers = output_writers(merged, progress=progress)
-        for name in none_agents:
-            writers[f"none_map_{name}.png"] = none_map_writer(
-                resolved[name], parts / f"{name}{NONE_MAP_SUFFIX}", run=selected[0], steps=steps
-            )
+        for name, spec in resolved.items():
+            writers |= artefact_writers(spec, parts.path(name), run=selected[0], steps=steps)
         try:
-            paths = write_files(folder, writers, progress=progress, replaces="none_map_*.png")
+            paths = write_files(folder, writers, progress=progress, replaces=ARTEFACT_OUTPUTS)
         except KeyboardInterrupt:
             raise Interrupted(progress.on_interrupt) from None
         progress.on_interrupt = "interrupted after the outputs were written"
-        for name in agent_names:
-            (parts / f"{name}.nc").unlink(missing_ok=True)
-            (parts / f"{name}{NONE_MAP_SUFFIX}").unlink(missing_ok=True)
-        unused = sorted(path.name for path in parts.iterdir())
+        unused = parts.remove()
         if unused:
-            progress.line(f"kept {', '.join(unused)} in {parts} (agents not in this run)")
-        else:
-            parts.rmdir()
+            progress.line(f"kept {', '.join(unused)} in {parts.folder} (agents not in this run)")
         return paths
-
-
-def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    with open(path, "wb") as file:  # a file, so that NumPy adds no suffix to the name
-        np.savez(file, **arrays)

@@ -17,7 +17,6 @@ elsewhere by the scheduler.
 import contextlib
 import functools
 import importlib.util
-import json
 import logging
 import os
 import time
@@ -38,7 +37,6 @@ from ppl_imitation.study.experiments import (
     Experiment,
     ResolvedAgent,
 )
-from ppl_imitation.study.none_map import NONE_MAP_RECORD, NONE_MAP_SUFFIX, none_map_writer
 from ppl_imitation.study.outputs import (
     folder_lock,
     one_line,
@@ -46,18 +44,24 @@ from ppl_imitation.study.outputs import (
     prepare_folder,
     write_files,
 )
-from ppl_imitation.study.reproduce import (
+from ppl_imitation.study.parts import (
+    ARTEFACT_OUTPUTS,
     PARTS,
+    Artefact,
+    artefact_writers,
+    artefacts,
+    check_part,
+    part_attrs,
+    part_dataset,
+    save_part,
+)
+from ppl_imitation.study.reproduce import (
     Interrupted,
     Progress,
     check_agents,
-    check_part,
     experiment_config,
     experiment_id,
-    none_enabled,
-    part_attrs,
-    run_agent,
-    save_arrays,
+    run_keeping,
 )
 
 WORK = ("paper", "settings", "beyond", "all")  # the named sets of work, `plan`'s `work`
@@ -188,25 +192,22 @@ def tasks(jobs: list[Job], runs_per_task: int | None = None) -> list[Task]:
     return out
 
 
-def run_task(task: Task, seed: int) -> tuple[np.ndarray, dict | None]:
-    """On a worker: the rewards `[stop - start, steps]` of `task` and, for a ⊥-enabled agent
-    on a slice that starts at run 0, that run's final `NONE_MAP_RECORD`."""
+def run_task(task: Task, seed: int) -> tuple[np.ndarray, dict[Artefact, dict]]:
+    """On a worker: the rewards `[stop - start, steps]` of `task` and, on a slice that starts
+    at run 0, the records of its agent's artefacts (`reproduce.run_keeping`)."""
     from ppl_imitation.study import runtime  # the worker's JAX set up as the command's
 
     runtime.enable_compile_cache()
-    job, none, final = task.job, _none_agent(task), {}
-    rewards = run_agent(
+    return run_keeping(
         task.resolved,
         experiments.evaluation_key(seed),
-        runs=job.runs,
-        steps=job.steps,
+        _artefacts(task),
+        runs=task.job.runs,
+        steps=task.job.steps,
         selected=range(task.start, task.stop),
         shard=False,
         progress=Progress(quiet=True),
-        on_end=final.update if none else None,
     )
-    record = {k: final[k][0] for k in NONE_MAP_RECORD} if none and task.start == 0 else None
-    return rewards, record
 
 
 def identity() -> dict:
@@ -229,39 +230,29 @@ class Study(NamedTuple):
         )
         return part_attrs(task.job.experiment, task.agent, config, self.seed)
 
-    def dataset(self, task: Task, rewards: np.ndarray) -> xr.Dataset:
-        return results.make_dataset(
-            {task.agent: rewards},
-            experiment=task.job.experiment.name,
-            domain=task.job.experiment.domain,
-            seed=self.seed,
-            config=json.loads(self.expected(task)["config"]),
-            runs=range(task.start, task.stop),
-        )
-
     def done(self) -> list[Task]:
-        """The tasks whose parts are there, each checked (`reproduce.check_part`)."""
+        """The tasks whose parts are there, each checked (`parts.check_part`) and with the
+        records of its artefacts."""
         found = []
         for task in self.tasks:
             path = self.parts / task.part
             if path.is_file():
                 check_part(path, self.expected(task), range(task.start, task.stop))
-                if task.start == 0 and _none_agent(task) and not _none_path(path).is_file():
-                    raise ValueError(
-                        f"resume: {str(path)!r} has no {NONE_MAP_SUFFIX} beside it; delete it "
-                        "to recompute that task"
-                    )
+                for artefact in _artefacts(task):
+                    if not artefact.path(path).is_file():
+                        raise ValueError(
+                            f"resume: {str(path)!r} has no {artefact.suffix} beside it; delete "
+                            "it to recompute that task"
+                        )
                 found.append(task)
         return found
 
-    def save(self, task: Task, rewards: np.ndarray, record: dict | None) -> None:
-        """Write `task`'s part (and ⊥ record) atomically."""
-        folder = prepare_folder(self.parts / task.job.id)
-        path = self.parts / task.part
-        files = {path.name: lambda p: results.save(self.dataset(task, rewards), p)}
-        if record is not None:
-            files[_none_path(path).name] = lambda p: save_arrays(p, record)
-        write_files(folder, files)
+    def save(self, task: Task, rewards: np.ndarray, records: dict[Artefact, dict]) -> None:
+        """Write `task`'s part and its artefacts' `records` atomically (`parts.save_part`)."""
+        prepare_folder(self.parts / task.job.id)
+        runs = range(task.start, task.stop)
+        part = part_dataset(self.expected(task), task.agent, rewards, runs)
+        save_part(self.parts / task.part, part, records)
 
 
 @functools.cache
@@ -276,12 +267,9 @@ def _cost(task: Task) -> int:
     return (task.stop - task.start) * task.job.steps * _domain_size(task.job.experiment.domain)
 
 
-def _none_agent(task: Task) -> bool:
-    return none_enabled(task.resolved)
-
-
-def _none_path(part: Path) -> Path:
-    return part.with_name(part.name.removesuffix(".nc") + NONE_MAP_SUFFIX)
+def _artefacts(task: Task) -> tuple[Artefact, ...]:
+    """The artefacts of `task`'s agent, on the slice that starts at run 0 (their run)."""
+    return artefacts(task.resolved) if task.start == 0 else ()
 
 
 def local_gpus() -> list[str]:
@@ -466,12 +454,11 @@ def write_outputs(study: Study, folder: Path, progress: Progress) -> dict[str, P
         ds = merged[job.id] = _merged(study, job)
         writers = output_writers(ds, progress=Progress(quiet=True))
         for task in study.tasks:
-            if task.job == job and task.start == 0 and _none_agent(task):
-                writers[f"none_map_{task.agent}.png"] = none_map_writer(
-                    task.resolved, _none_path(study.parts / task.part), run=0, steps=job.steps
-                )
+            if task.job == job and task.start == 0:
+                part = study.parts / task.part
+                writers |= artefact_writers(task.resolved, part, run=0, steps=job.steps)
         out = prepare_folder(folder / job.id)
-        written = write_files(out, writers, progress=progress, replaces="none_map_*.png")
+        written = write_files(out, writers, progress=progress, replaces=ARTEFACT_OUTPUTS)
         paths |= {f"{job.id}/{name}": path for name, path in written.items()}
     defaults = [ds for ds in merged.values() if not sensitivity.setting_of(ds)]
     verdicts = findings.evaluate_table(defaults)

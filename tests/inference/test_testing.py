@@ -277,7 +277,7 @@ def assert_names_what_a_user_needs(error, name, entry):
     assert "problems fail; problem " in message and "kind=" in message and "seed=" in message
     assert entry in message and "expected " in message and ", got " in message
     assert "make it again: ppl_imitation.testing.random_problem(" in message
-    call = message.rsplit("make it again: ppl_imitation.inference.testing.", 1)[1]
+    call = message.rsplit("make it again: ppl_imitation.testing.", 1)[1]
     problem = eval(call, {"random_problem": testing.random_problem})
     assert isinstance(problem, testing.Problem)  # the line makes the problem again
 

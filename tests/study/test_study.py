@@ -342,7 +342,7 @@ def test_parts_from_another_commit_are_one_line_and_exit_2(tmp_path, serial):
     job = study.plan("paper", experiment_names=("loop",), agent_names=("Oracle",), testing=True)
     (task,) = study.tasks(job)
     work = study.Study(job, [task], 0, tmp_path / "parts")
-    work.save(task, serial["reward"].sel(agent="Oracle").values, None)
+    work.save(task, serial["reward"].sel(agent="Oracle").values, {})
     path = tmp_path / "parts" / task.part
     ds = results.load(path)
     ds.attrs["commit"] = "0123abc"
