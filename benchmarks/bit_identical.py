@@ -32,10 +32,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _reproduce(tree: Path, name: str, out: Path, args) -> Path:
+    # `python -m ppl_imitation`: the command line wherever a commit keeps its module
     command = [
         sys.executable,
         "-m",
-        "ppl_imitation.study.cli",
+        "ppl_imitation",
         "reproduce",
         name,
         "--out",
