@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from ppl_imitation.study import cli, findings, results, sensitivity
-from tests.study.test_findings import NOISE, RUNS, STEPS, _curve, _holm, _make, _verdict
+from tests.study.test_findings import NOISE, RUNS, STEPS, _curve, _holm, _make
+from tests.study.test_findings_protocol import _verdict
 
 
 def _dataset(rates, *, setting="", seed=0, runs=RUNS):
