@@ -49,7 +49,7 @@ def _reproduce(tree: Path, name: str, out: Path, args) -> Path:
     run = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True)
     if run.returncode:
         sys.exit(f"{tree.name}: reproduce {name} failed:\n{run.stderr[-2000:]}")
-    return out / name / "results.nc"
+    return out / (f"{name}@{args.setting}" if args.setting else name) / "results.nc"
 
 
 def compare(base_path: Path, new_path: Path) -> list[str]:
