@@ -60,7 +60,7 @@ def test_a_write_failure_leaves_the_previous_outputs_byte_identical(tmp_path, mo
 def _lock_holder(folder: Path) -> subprocess.Popen:
     """A child process holding `folder` (`outputs.folder_lock`) until its stdin closes."""
     child = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from ppl_imitation import outputs\n"
+        [sys.executable, "-c", "import sys; from ppl_imitation.study import outputs\n"
          f"with outputs.folder_lock({str(folder)!r}):\n"
          "    print('held', flush=True); sys.stdin.read()"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
