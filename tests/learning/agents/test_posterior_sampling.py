@@ -120,6 +120,7 @@ def test_posterior_sampling_agents_in_the_registry():
         "redraw_sweeps": 500,
         "ps_backups": 10,
         "ps_threshold": 1e-3,
+        "prior_strength": 1.0,
     }
     psbi = agents.make_agent("PSBI", chain, mentor_likelihood="exact", resample_every=7)
     assert isinstance(psbi, agents.PosteriorSampling)
@@ -128,6 +129,8 @@ def test_posterior_sampling_agents_in_the_registry():
         num_mentors=1, mentor_likelihood="exact", num_likelihood_samples=10, coupled=True
     )
     assert agents.make_agent("PSRL", chain).posterior == agents.DynamicsPosterior()
+    weak = agents.make_agent("PSRL", chain, prior_strength=0.5).posterior
+    assert weak == agents.DynamicsPosterior(prior_strength=0.5)
     with pytest.raises(ValueError, match="resample_every must be an integer >= 1"):
         agents.make_agent("PSRL", chain, resample_every=0)
     with pytest.raises(ValueError, match="valid choices: resample_every"):
