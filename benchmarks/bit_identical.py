@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ppl_imitation.study import results
-from ppl_imitation.study.experiments import EXPERIMENTS
+from ppl_imitation.study.experiments import EXPERIMENTS, under_setting
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,6 +78,13 @@ def main() -> int:
     if unknown:
         print(f"experiments: unknown {', '.join(unknown)}", file=sys.stderr)
         return 2
+    if args.setting:
+        try:
+            for name in args.experiments:
+                under_setting(EXPERIMENTS[name], args.setting)
+        except ValueError as error:
+            print(error, file=sys.stderr)
+            return 2
     with tempfile.TemporaryDirectory(prefix="bit-identical-") as scratch:
         scratch = Path(scratch)
         base_tree = scratch / "base"

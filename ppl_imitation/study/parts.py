@@ -141,6 +141,17 @@ def artefact_writers(resolved: ResolvedAgent, part: Path, *, run: int, steps: in
     }
 
 
+def check_records(part: Path, kept: tuple[Artefact, ...]) -> None:
+    """ValueError naming the first artefact of `kept` whose record is missing beside the part
+    at `part` (a part is kept on resume only with the records its outputs are drawn from)."""
+    for artefact in kept:
+        if not artefact.path(part).is_file():
+            raise ValueError(
+                f"resume: {str(part)!r} has no {artefact.suffix} beside it; delete it to "
+                "recompute it"
+            )
+
+
 def save_part(path: Path, part: xr.Dataset, records: dict[Artefact, dict]) -> None:
     """Write `part` at `path` and the artefacts' `records` beside it, all or none
     (`outputs.write_files`)."""
@@ -183,12 +194,7 @@ class Parts(NamedTuple):
             )
         kept = {path.stem: check_part(path, self.expected[path.stem], self.runs) for path in found}
         for name in kept:
-            for artefact in artefacts(self.resolved[name]):
-                if not artefact.path(self.path(name)).is_file():
-                    raise ValueError(
-                        f"resume: {str(self.folder / name)!r}.nc has no {artefact.suffix} "
-                        "beside it; delete it to recompute that agent"
-                    )
+            check_records(self.path(name), artefacts(self.resolved[name]))
         prepare_folder(self.folder)
         return kept
 

@@ -51,6 +51,7 @@ from ppl_imitation.study.parts import (
     artefact_writers,
     artefacts,
     check_part,
+    check_records,
     part_attrs,
     part_dataset,
     save_part,
@@ -238,12 +239,7 @@ class Study(NamedTuple):
             path = self.parts / task.part
             if path.is_file():
                 check_part(path, self.expected(task), range(task.start, task.stop))
-                for artefact in _artefacts(task):
-                    if not artefact.path(path).is_file():
-                        raise ValueError(
-                            f"resume: {str(path)!r} has no {artefact.suffix} beside it; delete "
-                            "it to recompute that task"
-                        )
+                check_records(path, _artefacts(task))
                 found.append(task)
         return found
 

@@ -3,6 +3,7 @@ are tested through runs in `tests/study/test_reproduce.py` and `tests/study/test
 ⊥ map, the one artefact, in `tests/study/test_none_map.py` and `tests/study/test_cli.py`)."""
 
 import numpy as np
+import pytest
 
 from ppl_imitation.learning import harness
 from ppl_imitation.study import parts, reproduce
@@ -47,3 +48,16 @@ def test_an_artefact_keeps_its_record_beside_the_part_and_writes_its_output(monk
     assert (folder / "runs_Oracle.txt").read_text() == "Oracle run 2, 10 steps: [2.5]"
     assert [name for name in paths if name.startswith("runs_")] == ["runs_Oracle.txt"]
     assert not (folder / parts.PARTS).exists()
+
+
+def test_a_part_without_its_artefacts_record_is_refused_with_one_line(tmp_path):
+    """Resume keeps a part only with the records its outputs are drawn from."""
+    part = tmp_path / "BEBI-none.nc"
+    part.write_bytes(b"")
+    parts.check_records(part, ())  # no artefact: nothing needed
+    parts.NONE_MAP.path(part).write_bytes(b"")
+    parts.check_records(part, (parts.NONE_MAP,))
+    parts.NONE_MAP.path(part).unlink()
+    with pytest.raises(ValueError, match=r"^resume: .*BEBI-none\.nc' has no .* beside it") as err:
+        parts.check_records(part, (parts.NONE_MAP,))
+    assert "\n" not in str(err.value)
