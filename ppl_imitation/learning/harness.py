@@ -259,7 +259,15 @@ def run_many(
     chunk length (not per ε or domain values).
     """
     runs, chunks, mesh, world, carry, inputs = _started(
-        key, agent, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps
+        key,
+        agent,
+        learner,
+        mentor,
+        num_runs=num_runs,
+        num_steps=num_steps,
+        runs=runs,
+        shard=shard,
+        chunk_steps=chunk_steps,
     )
 
     def internals() -> dict[str, np.ndarray]:
@@ -281,27 +289,23 @@ def compile_ahead(
     agent: Agent,
     learner: Domain,
     mentor: Domain | Sequence[Domain] | None,
-    *,
-    num_runs: int,
-    num_steps: int,
-    runs: range | None = None,
-    shard: bool = True,
-    chunk_steps: int | None = None,
+    **options,
 ) -> None:
-    """Compile the programs `run_many` with the same arguments runs, without running a step
-    (the runs' start is computed): a later `run_many` in this process then traces and compiles
-    nothing. Compile holds one core, so a caller can compile the next agents in threads while
-    one runs (`reproduce`)."""
-    _, chunks, mesh, world, carry, inputs = _started(
-        key, agent, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps
-    )
+    """Compile the programs that `run_many(key, agent, learner, mentor, **options)` runs
+    (`options`: its keyword arguments but `on_chunk`), without running a step (the runs'
+    start is computed): a later `run_many` with the same arguments in this process then traces
+    and compiles nothing. Compile holds one core, so a caller can compile the next agents in
+    threads while one runs (`reproduce`)."""
+    _, chunks, mesh, world, carry, inputs = _started(key, agent, learner, mentor, **options)
     for steps in {s.stop - s.start: s for s in chunks}.values():  # one program per length
         chunk = jax.tree.map(lambda x, steps=steps: x[:, steps], inputs)
         indices = jnp.arange(steps.start, steps.stop, dtype=jnp.int32)
         _scan_many.lower(agent, world, carry, chunk, indices, mesh).compile()
 
 
-def _started(key, agent, learner, mentor, num_runs, num_steps, runs, shard, chunk_steps):
+def _started(
+    key, agent, learner, mentor, *, num_runs, num_steps, runs=None, shard=True, chunk_steps=None
+):
     """`run_many`'s arguments checked, and its runs started: `(runs, chunks, mesh, world,
     carry, inputs)`, `chunks` the slices of steps of each compiled call."""
     runs = range(num_runs) if runs is None else runs

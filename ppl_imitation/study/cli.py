@@ -184,12 +184,11 @@ def _parser() -> argparse.ArgumentParser:
         command.add_argument(
             "--no-shard", action="store_true", help="run on one device (no sharding of runs)"
         )
-    merge = sub.add_parser(
+    merge = _reading_results(
+        sub,
         "merge",
-        help="join results.nc of one experiment run agent by agent or in run slices; "
-        "write all outputs",
+        "join results.nc of one experiment run agent by agent or in run slices; write all outputs",
     )
-    merge.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     merge.add_argument(
         "--out", type=Path, default=Path("results"), help="output folder (default results)"
     )
@@ -201,26 +200,24 @@ def _parser() -> argparse.ArgumentParser:
             "--quiet", action="store_true", help="no progress lines, bars or tables"
         )
 
-    summ = sub.add_parser("summarize", help="one summary table over several results.nc")
-    summ.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
+    summ = _reading_results(sub, "summarize", "one summary table over several results.nc")
     summ.add_argument("--csv", action="store_true", help="print CSV (as summary.csv) instead")
 
-    find = sub.add_parser(
+    find = _reading_results(
+        sub,
         "findings",
-        help="the paper's findings against results.nc files: verdicts, and each verdict "
-        "after Holm's correction over all the files' findings; CSV",
+        "the paper's findings against results.nc files: verdicts, and each verdict after Holm's "
+        "correction over all the files' findings; CSV",
     )
-    find.add_argument("results", nargs="+", type=Path, help="results.nc files of reproduce")
     find.add_argument(
         "--csv", type=Path, metavar="PATH", help="also write the verdicts as CSV to PATH"
     )
 
-    sens = sub.add_parser(
+    sens = _reading_results(
+        sub,
         "sensitivity",
-        help="the findings under the defaults and under each setting (reproduce --setting)",
-    )
-    sens.add_argument(
-        "results", nargs="+", type=Path, help="results.nc of the defaults and of settings"
+        "the findings under the defaults and under each setting (reproduce --setting)",
+        "results.nc of the defaults and of settings",
     )
     sens.add_argument(
         "--csv", type=Path, metavar="PATH", help="also write the table as CSV to PATH"
@@ -229,6 +226,15 @@ def _parser() -> argparse.ArgumentParser:
     ren = sub.add_parser("render", help="print a text map of a grid domain")
     ren.add_argument("domain", help="a grid domain (see `ppl-imitation list`)")
     return parser
+
+
+def _reading_results(
+    sub, name: str, help: str, results_help: str = "results.nc files of reproduce"
+) -> argparse.ArgumentParser:
+    """The subcommand `name`, whose positional arguments are results.nc files."""
+    command = sub.add_parser(name, help=help)
+    command.add_argument("results", nargs="+", type=Path, help=results_help)
+    return command
 
 
 def _grid_domains() -> list[str]:
@@ -435,15 +441,18 @@ def _reproduce(args: argparse.Namespace, progress) -> None:
         runs=runs,
         steps=steps,
         agent_names=agent_names,
-        seed=args.seed,
         out=args.out,
         run_slice=run_slice,
         resume=args.resume,
-        shard=not args.no_shard,
-        progress=progress,
+        **_running(args, progress),
     )
     for what, path in paths.items():
         print(f"{what}: {path}")
+
+
+def _running(args: argparse.Namespace, progress) -> dict:
+    """How `reproduce` and `tune` run their agents: `--seed`, `--no-shard` and progress."""
+    return {"seed": args.seed, "shard": not args.no_shard, "progress": progress}
 
 
 def _tune(args: argparse.Namespace, progress) -> None:
@@ -459,10 +468,8 @@ def _tune(args: argparse.Namespace, progress) -> None:
         runs=runs,
         steps=steps,
         agent_names=agent_names,
-        seed=args.seed,
         grid=grid,
-        shard=not args.no_shard,
-        progress=progress,
+        **_running(args, progress),
     )
     record = tuning.tuning_record(
         experiment, chosen, runs=runs, steps=steps, seed=args.seed, grid=grid, testing=args.testing

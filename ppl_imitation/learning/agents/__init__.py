@@ -24,19 +24,17 @@ from ppl_imitation.learning.agents.base import (
 )
 from ppl_imitation.learning.agents.bayesian_exploration import (
     BayesianExploration,
-    BayesianExplorationState,
     myopic_vpi,
 )
-from ppl_imitation.learning.agents.dynamics import DynamicsPosterior, PosteriorState
+from ppl_imitation.learning.agents.dynamics import DynamicsPosterior, ModelState, PosteriorState
 from ppl_imitation.learning.agents.implicit_imitation import (
     ImplicitImitation,
     ImplicitImitationState,
 )
 from ppl_imitation.learning.agents.oracle import Oracle, OracleState
-from ppl_imitation.learning.agents.posterior_mean import EpsilonGreedy, EpsilonGreedyState
+from ppl_imitation.learning.agents.posterior_mean import EpsilonGreedy
 from ppl_imitation.learning.agents.posterior_sampling import (
     PosteriorSampling,
-    PosteriorSamplingState,
 )
 from ppl_imitation.learning.domains import Domain
 
@@ -49,10 +47,8 @@ __all__ = [
     "AgentSpec",
     "Agent",
     "BayesianExploration",
-    "BayesianExplorationState",
     "DynamicsPosterior",
     "EpsilonGreedy",
-    "EpsilonGreedyState",
     "FullSweep",
     "ImplicitImitation",
     "ImplicitImitationState",
@@ -61,7 +57,7 @@ __all__ = [
     "Oracle",
     "OracleState",
     "PosteriorSampling",
-    "PosteriorSamplingState",
+    "ModelState",
     "PosteriorState",
     "PrioritizedSweep",
     "default_settings",
@@ -215,6 +211,23 @@ class AgentSpec(NamedTuple):
     build: Callable[[Domain, dict], Agent]
 
 
+def _observer_and_imitator(
+    names: tuple[str, str], doc: str, defaults: dict, build: Callable
+) -> dict[str, AgentSpec]:
+    """Two entries: `build(name, posterior, settings)` on the observer posterior (the first
+    name, `doc`) and the same agent on the imitation posterior, with the imitation settings too
+    (the second name)."""
+    observer, imitator = names
+    return {
+        observer: AgentSpec(doc, defaults, lambda _, s: build(observer, _observer_posterior(s), s)),
+        imitator: AgentSpec(
+            f"{observer} on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
+            defaults | IMITATION,
+            lambda _, s: build(imitator, _imitation_posterior(s), s),
+        ),
+    }
+
+
 AGENTS: dict[str, AgentSpec] = {
     "Oracle": AgentSpec(
         "Knows the true dynamics, solved exactly; greedy.",
@@ -231,15 +244,11 @@ AGENTS: dict[str, AgentSpec] = {
         EPSILON | PRIORITIZED_SWEEPING | PRIOR,
         lambda _, s: _epsilon_greedy("EGPS", _prioritized_sweep(s), s, _observer_posterior(s)),
     ),
-    "BE": AgentSpec(
+    **_observer_and_imitator(
+        ("BE", "BEBI"),
         "Sampled MDPs with prioritized sweeping each, argmax E[Q] + myopic VPI (Dearden 1999).",
         EXPLORATION | PRIORITIZED_SWEEPING | PRIOR,
-        lambda _, s: _bayesian_exploration("BE", _observer_posterior(s), s),
-    ),
-    "BEBI": AgentSpec(
-        "BE on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
-        EXPLORATION | PRIORITIZED_SWEEPING | PRIOR | IMITATION,
-        lambda _, s: _bayesian_exploration("BEBI", _imitation_posterior(s), s),
+        _bayesian_exploration,
     ),
     "EGBI": AgentSpec(
         "Imitation-posterior mean (Eq. 3), prioritized sweeping, ε-greedy.",
@@ -251,15 +260,11 @@ AGENTS: dict[str, AgentSpec] = {
         EPSILON | PRIORITIZED_SWEEPING | PRIOR | {"confidence_z": 1.96},
         lambda _, s: _implicit_imitation(s),
     ),
-    "PSRL": AgentSpec(
+    **_observer_and_imitator(
+        ("PSRL", "PSBI"),
         "One sampled MDP, held and solved between redraws, greedy (Strens 2000).",
         POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | PRIOR,
-        lambda _, s: _posterior_sampling("PSRL", _observer_posterior(s), s),
-    ),
-    "PSBI": AgentSpec(
-        "PSRL on the imitation posterior (Price & Boutilier 2003, Eq. 3-5).",
-        POSTERIOR_SAMPLING | PRIORITIZED_SWEEPING | PRIOR | IMITATION,
-        lambda _, s: _posterior_sampling("PSBI", _imitation_posterior(s), s),
+        _posterior_sampling,
     ),
 }
 

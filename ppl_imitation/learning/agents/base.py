@@ -207,12 +207,7 @@ class FullSweep:
     """Planner: one synchronous Bellman sweep of every state per step (EGBS)."""
 
     def __call__(
-        self,
-        sweep: planning.SweepState,
-        probs: jax.Array,
-        knowledge: Knowledge,
-        s: jax.Array,
-        backup: Backup,
+        self, sweep: planning.SweepState, probs, knowledge: Knowledge, s, backup: Backup
     ) -> planning.SweepState:
         """Every state backed up once from the same values; `s` and `sweep.priority` unused."""
         states = jnp.arange(knowledge.succ.shape[0])
@@ -220,12 +215,7 @@ class FullSweep:
         return sweep._replace(values=values)
 
     def queue(
-        self,
-        sweep: planning.SweepState,
-        probs: jax.Array,
-        knowledge: Knowledge,
-        s: jax.Array,
-        backup: Backup,
+        self, sweep: planning.SweepState, probs, knowledge: Knowledge, s, backup: Backup
     ) -> planning.SweepState:
         """Nothing to do: the sweep after the step backs up every state."""
         return sweep
@@ -252,23 +242,13 @@ class PrioritizedSweep:
     threshold: float
 
     def __call__(
-        self,
-        sweep: planning.SweepState,
-        probs: jax.Array,
-        knowledge: Knowledge,
-        s: jax.Array,
-        backup: Backup,
+        self, sweep: planning.SweepState, probs, knowledge: Knowledge, s, backup: Backup
     ) -> planning.SweepState:
         """Back up `s`, then `num_backups` states from the queue (`planning`)."""
         return self._sweep(sweep, probs, knowledge, s, backup, self.num_backups)
 
     def queue(
-        self,
-        sweep: planning.SweepState,
-        probs: jax.Array,
-        knowledge: Knowledge,
-        s: jax.Array,
-        backup: Backup,
+        self, sweep: planning.SweepState, probs, knowledge: Knowledge, s, backup: Backup
     ) -> planning.SweepState:
         """Back up `s` and queue its predecessors, with no queued backups."""
         return self._sweep(sweep, probs, knowledge, s, backup, 0)

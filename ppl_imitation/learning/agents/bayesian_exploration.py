@@ -20,8 +20,6 @@ without a mentor (BEBI without mentor observations is BE, step for step).
 """
 
 import dataclasses
-import functools
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -30,15 +28,13 @@ from ppl_imitation.learning import planning
 from ppl_imitation.learning.agents.base import (
     Knowledge,
     Observation,
-    PrioritizedSweep,
-    every,
     initial_sweep,
     plan,
     random_argmax,
     set_rows,
     static,
 )
-from ppl_imitation.learning.agents.dynamics import DynamicsPosterior, PosteriorState
+from ppl_imitation.learning.agents.dynamics import ModelState, SampledMDPs
 
 # Row keys split from `key_rows`: at least 2 (the observer's state and one mentor's), so the
 # observer's key is the same with or without one mentor; one per state with more mentors.
@@ -62,67 +58,36 @@ def myopic_vpi(q: jax.Array) -> jax.Array:
     return jnp.mean(gain, axis=0)
 
 
-class BayesianExplorationState(NamedTuple):
-    """Fields:
-    posterior: the counts (and the mentor's, with the weights, for BEBI).
-    models: [M, S, A, T] the sampled MDPs.
-    sweeps: values [M, S] and prioritized-sweeping queues [M, S], one per MDP.
-    """
-
-    posterior: PosteriorState
-    models: jax.Array
-    sweeps: planning.SweepState
-
-
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class BayesianExploration:
-    """Myopic-VPI action choice on `num_mdps` MDPs sampled from `posterior`.
+class BayesianExploration(SampledMDPs):
+    """Myopic-VPI action choice on `num_mdps` MDPs sampled from `posterior`, the rows of each
+    changed state redrawn after every step (fields: `SampledMDPs`'s, and `num_mdps`, `M`)."""
 
-    Fields:
-        name: "BE" or "BEBI" (for display).
-        posterior: observer only (BE) or with imitation (BEBI).
-        planner: the prioritized sweeping of each sampled MDP.
-        num_mdps: `M`, the sampled MDPs.
-        resample_every: steps between full redraws.
-        redraw_sweeps: Bellman sweeps of each MDP's values after a full redraw.
-    """
-
-    name: str = static()
-    posterior: DynamicsPosterior
-    planner: PrioritizedSweep
     num_mdps: int = static()
-    resample_every: int
-    redraw_sweeps: int = static()
 
-    def init(self, key: jax.Array, knowledge: Knowledge) -> BayesianExplorationState:
+    def init(self, key: jax.Array, knowledge: Knowledge) -> ModelState:
         """MDPs drawn from the prior with `key`; values 0 (`base.initial_sweep`)."""
         posterior = self.posterior.init(knowledge)
         models = self.posterior.sample_all(key, posterior, knowledge, self.num_mdps)
         sweeps = jax.vmap(initial_sweep, in_axes=(None, 0))(knowledge, models)
-        return BayesianExplorationState(posterior=posterior, models=models, sweeps=sweeps)
+        return ModelState(posterior, models, sweeps)
 
-    def q_samples(
-        self, state: BayesianExplorationState, knowledge: Knowledge, s: jax.Array
-    ) -> jax.Array:
+    def q_samples(self, state: ModelState, knowledge: Knowledge, s: jax.Array) -> jax.Array:
         """`Q_i(s, ·)` of every sampled MDP, [M, A]."""
         return jax.vmap(planning.state_q_values, in_axes=(0, None, None, 0, None, None))(
-            state.models, knowledge.reward, knowledge.succ, state.sweeps.values, knowledge.gamma, s
+            state.model, knowledge.reward, knowledge.succ, state.sweep.values, knowledge.gamma, s
         )
 
     def act(
-        self, key: jax.Array, state: BayesianExplorationState, knowledge: Knowledge, s: jax.Array
+        self, key: jax.Array, state: ModelState, knowledge: Knowledge, s: jax.Array
     ) -> jax.Array:
         q = self.q_samples(state, knowledge, s)
         return random_argmax(key, jnp.mean(q, axis=0) + myopic_vpi(q))
 
     def update(
-        self,
-        key: jax.Array,
-        state: BayesianExplorationState,
-        knowledge: Knowledge,
-        obs: Observation,
-    ) -> BayesianExplorationState:
+        self, key: jax.Array, state: ModelState, knowledge: Knowledge, obs: Observation
+    ) -> ModelState:
         key_posterior, key_rows, key_redraw = jax.random.split(key, 3)
         posterior, states, refresh = self.posterior.observe(
             key_posterior, state.posterior, knowledge, obs
@@ -130,28 +95,15 @@ class BayesianExploration:
         num_keys = max(MIN_ROW_KEYS, states.shape[0])
         keys = jax.random.split(key_rows, num_keys)[: states.shape[0]]
         rows = self.posterior.sample(keys, posterior, knowledge, states, self.num_mdps)
-        models = jax.vmap(set_rows, in_axes=(0, None, None, 1))(state.models, states, refresh, rows)
+        models = jax.vmap(set_rows, in_axes=(0, None, None, 1))(state.model, states, refresh, rows)
         sweeps = jax.vmap(plan, in_axes=(None, 0, 0, None, None, None))(
-            self.planner, state.sweeps, models, knowledge, states, refresh
+            self.planner, state.sweep, models, knowledge, states, refresh
         )
-        state = BayesianExplorationState(posterior, models, sweeps)
-        redraw = functools.partial(self._redraw, key_redraw, knowledge=knowledge)
-        return every(self.resample_every, obs.step, redraw, state)
+        state = ModelState(posterior, models, sweeps)
+        return self._redraw_every(key_redraw, state, knowledge, obs)
 
-    def internals(self, state: BayesianExplorationState) -> dict[str, jax.Array]:
-        """The posterior's (`DynamicsPosterior.internals`) and `values [M, S]`."""
-        return self.posterior.internals(state.posterior) | {"values": state.sweeps.values}
-
-    def _redraw(
-        self, key: jax.Array, state: BayesianExplorationState, knowledge: Knowledge
-    ) -> BayesianExplorationState:
+    def _redraw(self, key: jax.Array, state: ModelState, knowledge: Knowledge) -> ModelState:
         """Every row of every MDP redrawn; each MDP's values swept `redraw_sweeps` times."""
         models = self.posterior.sample_all(key, state.posterior, knowledge, self.num_mdps)
-
-        def sweeps(model, values):
-            return planning.bellman_sweeps(
-                model, knowledge.reward, knowledge.succ, values, knowledge.gamma, self.redraw_sweeps
-            )
-
-        values = jax.vmap(sweeps)(models, state.sweeps.values)
-        return state._replace(models=models, sweeps=state.sweeps._replace(values=values))
+        values = jax.vmap(self._solve, in_axes=(0, None, 0))(models, knowledge, state.sweep.values)
+        return state._replace(model=models, sweep=state.sweep._replace(values=values))

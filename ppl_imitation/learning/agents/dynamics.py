@@ -18,9 +18,14 @@ uniform prior of the state: every successor some action may reach).
 
 The prior is the agent's belief: the domain's locally uniform prior (`Knowledge.prior`, unit
 strength) times the agent's `prior_strength` (docs/agents.md §3).
+
+`ModelState` is what an agent that plans in models of this posterior holds; `SampledMDPs`
+is the part BE and BEBI share with PSRL and PSBI: MDPs drawn from it, redrawn every
+`resample_every` steps.
 """
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -28,7 +33,15 @@ import jax
 import jax.numpy as jnp
 
 from ppl_imitation.inference import posterior as closed_form
-from ppl_imitation.learning.agents.base import Knowledge, Observation, set_rows, static
+from ppl_imitation.learning import planning
+from ppl_imitation.learning.agents.base import (
+    Knowledge,
+    Observation,
+    PrioritizedSweep,
+    every,
+    set_rows,
+    static,
+)
 
 
 class PosteriorState(NamedTuple):
@@ -43,6 +56,23 @@ class PosteriorState(NamedTuple):
     observer_counts: jax.Array
     mentor_counts: jax.Array
     weights: jax.Array
+
+
+class ModelState(NamedTuple):
+    """What an agent that plans in models of its `DynamicsPosterior` holds (EGBS, EGPS, EGBI;
+    BE, BEBI; PSRL, PSBI).
+
+    Fields:
+        posterior: the counts (and the mentor's, with the weights, for the imitators).
+        model: [S, A, T] the model planned in: the posterior mean, kept row by row (EGBS,
+            EGPS, EGBI), or the held sample (PSRL, PSBI); [M, S, A, T] the sampled MDPs (BE,
+            BEBI).
+        sweep: values and prioritized-sweeping queues, [S] each ([M, S]: one per sampled MDP).
+    """
+
+    posterior: PosteriorState
+    model: jax.Array
+    sweep: planning.SweepState
 
 
 @jax.tree_util.register_dataclass
@@ -195,3 +225,46 @@ class DynamicsPosterior:
         if not self.none_of_the_above:
             return None
         return closed_form.state_prior(self.prior(knowledge, states))
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledMDPs:
+    """What BE, BEBI (`BayesianExploration`) and PSRL, PSBI (`PosteriorSampling`) share: the
+    MDPs they hold are drawn from `posterior`, planned in by `planner` after each step, and
+    all redrawn every `resample_every` steps (`_redraw`, each agent's own), each redrawn MDP's
+    values then swept `redraw_sweeps` times from the previous ones (`_solve`).
+
+    Fields:
+        name: for display ("BE", "BEBI", "PSRL", "PSBI").
+        posterior: observer only (BE, PSRL) or with imitation (BEBI, PSBI).
+        planner: the prioritized sweeping of each held MDP after a step.
+        resample_every: steps between full redraws.
+        redraw_sweeps: Bellman sweeps of each MDP's values after a full redraw.
+    """
+
+    name: str = static()
+    posterior: DynamicsPosterior
+    planner: PrioritizedSweep
+    resample_every: int
+    redraw_sweeps: int = static()
+
+    def internals(self, state: ModelState) -> dict[str, jax.Array]:
+        """The posterior's (`DynamicsPosterior.internals`) and the held MDPs' `values`."""
+        return self.posterior.internals(state.posterior) | {"values": state.sweep.values}
+
+    def _redraw_every(
+        self, key: jax.Array, state: ModelState, knowledge: Knowledge, obs: Observation
+    ) -> ModelState:
+        """`state`, or after every `resample_every`-th step its MDPs redrawn with `key`."""
+        redraw = functools.partial(self._redraw, key, knowledge=knowledge)
+        return every(self.resample_every, obs.step, redraw, state)
+
+    def _redraw(self, key: jax.Array, state: ModelState, knowledge: Knowledge) -> ModelState:
+        """Every held MDP redrawn with `key`, and solved (each agent's own)."""
+        raise NotImplementedError
+
+    def _solve(self, model: jax.Array, knowledge: Knowledge, values: jax.Array) -> jax.Array:
+        """The values `[S]` of `model [S, A, T]` after `redraw_sweeps` Bellman sweeps."""
+        return planning.bellman_sweeps(
+            model, knowledge.reward, knowledge.succ, values, knowledge.gamma, self.redraw_sweeps
+        )

@@ -9,7 +9,6 @@ sweep (EGBS) or prioritized sweeping (EGPS, EGBI). It acts ε-greedily on `Q(s, 
 """
 
 import dataclasses
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -26,19 +25,7 @@ from ppl_imitation.learning.agents.base import (
     set_rows,
     static,
 )
-from ppl_imitation.learning.agents.dynamics import DynamicsPosterior, PosteriorState
-
-
-class EpsilonGreedyState(NamedTuple):
-    """Fields:
-    posterior: the counts (and the mentor's, with the weights, for EGBI).
-    model: [S, A, T] the posterior mean of the dynamics (kept row by row).
-    sweep: values [S] and the prioritized-sweeping queue [S].
-    """
-
-    posterior: PosteriorState
-    model: jax.Array
-    sweep: planning.SweepState
+from ppl_imitation.learning.agents.dynamics import DynamicsPosterior, ModelState
 
 
 @jax.tree_util.register_dataclass
@@ -58,13 +45,13 @@ class EpsilonGreedy:
     epsilon: float
     posterior: DynamicsPosterior = DynamicsPosterior()
 
-    def init(self, key: jax.Array, knowledge: Knowledge) -> EpsilonGreedyState:
+    def init(self, key: jax.Array, knowledge: Knowledge) -> ModelState:
         posterior = self.posterior.init(knowledge)
         model = self.posterior.mean(posterior, knowledge, jnp.arange(knowledge.prior.shape[0]))
-        return EpsilonGreedyState(posterior, model, initial_sweep(knowledge, model))
+        return ModelState(posterior, model, initial_sweep(knowledge, model))
 
     def act(
-        self, key: jax.Array, state: EpsilonGreedyState, knowledge: Knowledge, s: jax.Array
+        self, key: jax.Array, state: ModelState, knowledge: Knowledge, s: jax.Array
     ) -> jax.Array:
         q_s = planning.state_q_values(
             state.model, knowledge.reward, knowledge.succ, state.sweep.values, knowledge.gamma, s
@@ -72,15 +59,15 @@ class EpsilonGreedy:
         return epsilon_greedy(key, q_s, self.epsilon)
 
     def update(
-        self, key: jax.Array, state: EpsilonGreedyState, knowledge: Knowledge, obs: Observation
-    ) -> EpsilonGreedyState:
+        self, key: jax.Array, state: ModelState, knowledge: Knowledge, obs: Observation
+    ) -> ModelState:
         """`key` goes to the posterior (EGBI's sampled `w`)."""
         posterior, states, refresh = self.posterior.observe(key, state.posterior, knowledge, obs)
         rows = self.posterior.mean(posterior, knowledge, states)
         model = set_rows(state.model, states, refresh, rows)
         sweep = plan(self.planner, state.sweep, model, knowledge, states, refresh)
-        return EpsilonGreedyState(posterior=posterior, model=model, sweep=sweep)
+        return ModelState(posterior, model, sweep)
 
-    def internals(self, state: EpsilonGreedyState) -> dict[str, jax.Array]:
+    def internals(self, state: ModelState) -> dict[str, jax.Array]:
         """The posterior's (`DynamicsPosterior.internals`) and `values [S]`."""
         return self.posterior.internals(state.posterior) | {"values": state.sweep.values}

@@ -118,16 +118,18 @@ def slot_domain(
         raise ValueError(f"{name}: a true successor lies outside the prior support")
     reward = np.where(supported, dense_reward[s[:, :, 0], succ], 0.0)
     prior = np.where(supported[:, None, :], 1.0, 0.0) * np.ones((1, num_actions, 1))
-    return Domain(
-        name=name,
-        succ=succ,
-        probs=probs,
-        reward=reward,
-        prior=prior,
-        reset=reset,
-        start=int(start),
-        gamma=gamma,
-        grid=grid,
+    return Domain(name, succ, probs, reward, prior, reset, int(start), gamma, grid)  # field order
+
+
+def dense_domain(
+    name: str, dense_probs: np.ndarray, dense_reward: np.ndarray, gamma: float
+) -> Domain:
+    """A `slot_domain` whose prior supports every state at every state, with no reset
+    states and the start at state 0 (Chain, Loop)."""
+    num_states = dense_probs.shape[0]
+    no_reset = np.zeros(num_states, dtype=bool)
+    return slot_domain(
+        name, [range(num_states)] * num_states, dense_probs, dense_reward, no_reset, 0, gamma
     )
 
 

@@ -9,7 +9,7 @@ every state.
 
 import numpy as np
 
-from ppl_imitation.learning.domains.base import Domain, check_probability, slot_domain
+from ppl_imitation.learning.domains.base import Domain, check_probability, dense_domain
 
 NUM_STATES = 5
 
@@ -32,12 +32,4 @@ def make_chain(*, slip: float = 0.2, gamma: float = 0.95) -> Domain:
     dense_reward = np.zeros((NUM_STATES, NUM_STATES))
     dense_reward[:, 0] = 2.0
     dense_reward[NUM_STATES - 1, NUM_STATES - 1] = 10.0
-    return slot_domain(
-        "chain",
-        support=[range(NUM_STATES)] * NUM_STATES,
-        dense_probs=dense_probs,
-        dense_reward=dense_reward,
-        reset=np.zeros(NUM_STATES, dtype=bool),
-        start=0,
-        gamma=gamma,
-    )
+    return dense_domain("chain", dense_probs, dense_reward, gamma)

@@ -138,13 +138,4 @@ def _flagworld(name, goal, slip, gamma, reward_on_arrival=False, diagonal=False)
         flags=f.astype(np.int32),
         marks=marks,
     )
-    return slot_domain(
-        name,
-        support=support,
-        dense_probs=dense_probs,
-        dense_reward=dense_reward,
-        reset=reset,
-        start=start,
-        gamma=gamma,
-        grid=grid,
-    )
+    return slot_domain(name, support, dense_probs, dense_reward, reset, start, gamma, grid)

@@ -7,7 +7,7 @@ a -> 0; 8: any action -> 0 with reward 2. The prior supports every state.
 
 import numpy as np
 
-from ppl_imitation.learning.domains.base import Domain, slot_domain
+from ppl_imitation.learning.domains.base import Domain, dense_domain
 
 NUM_STATES = 9
 
@@ -33,12 +33,4 @@ def make_loop(*, gamma: float = 0.95) -> Domain:
     dense_reward = np.zeros((NUM_STATES, NUM_STATES))
     dense_reward[4, 0] = 1.0
     dense_reward[8, 0] = 2.0
-    return slot_domain(
-        "loop",
-        support=[range(NUM_STATES)] * NUM_STATES,
-        dense_probs=dense_probs,
-        dense_reward=dense_reward,
-        reset=np.zeros(NUM_STATES, dtype=bool),
-        start=0,
-        gamma=gamma,
-    )
+    return dense_domain("loop", dense_probs, dense_reward, gamma)

@@ -19,7 +19,7 @@ def values(state) -> np.ndarray:
     """The values the agent acts on: [S], or [M, S] for the sampled MDPs of BE and BEBI."""
     if isinstance(state, agents.OracleState):
         return np.asarray(state.values)
-    return np.asarray(state.sweeps.values if hasattr(state, "sweeps") else state.sweep.values)
+    return np.asarray(state.sweep.values)
 
 
 def mentor_counts(agent_or_state) -> np.ndarray:

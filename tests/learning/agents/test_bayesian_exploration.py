@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ppl_imitation.learning import agents, domains, harness, planning
-from ppl_imitation.learning.agents.bayesian_exploration import BayesianExplorationState
+from ppl_imitation.learning.agents.dynamics import ModelState
 from ppl_imitation.study import results
 from tests import reference_agents
 from tests.learning.agents.lockstep import LOCKSTEP_STEPS, check_lockstep, values
@@ -55,15 +55,15 @@ def _one_state_knowledge(num_actions: int) -> agents.Knowledge:
     )
 
 
-def _state_with_q(q: np.ndarray) -> BayesianExplorationState:
+def _state_with_q(q: np.ndarray) -> ModelState:
     """A BE state on `_one_state_knowledge` whose sampled MDPs give the Q samples `q [M, A]`."""
     p = q / 8.0  # exact in binary for these integers
     models = np.stack([1 - p, p, np.zeros_like(p)], axis=-1)[:, None]  # [M, 1, A, 3]
     zeros = jnp.zeros((q.shape[0], 1))
-    return BayesianExplorationState(
+    return ModelState(
         posterior=None,
-        models=jnp.asarray(models, jnp.float32),
-        sweeps=planning.SweepState(values=zeros, priority=zeros),
+        model=jnp.asarray(models, jnp.float32),
+        sweep=planning.SweepState(values=zeros, priority=zeros),
     )
 
 
@@ -115,7 +115,7 @@ def test_bebi_without_mentor_observations_is_be():
     assert not np.asarray(runs["BEBI, mentor never valid"][1].obs.mentor_valid).any()
     for carry, trajectory in others:
         np.testing.assert_array_equal(trajectory.obs.a, be_trajectory.obs.a)
-        np.testing.assert_array_equal(carry.agent_state.models, be_carry.agent_state.models)
+        np.testing.assert_array_equal(carry.agent_state.model, be_carry.agent_state.model)
         np.testing.assert_array_equal(values(carry.agent_state), values(be_carry.agent_state))
     assert len(set(np.asarray(be_trajectory.obs.a))) == 2  # both actions tried
 
