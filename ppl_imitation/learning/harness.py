@@ -241,8 +241,10 @@ def run_many(
 ) -> np.ndarray:
     """Rewards [len(runs), num_steps] of runs, run `i` keyed `run_keys(key, num_runs)[i]`.
 
-    Agents given the same `key` are compared on paired seeds. The result is the same, bit for
-    bit, whatever `runs`, `shard` and `chunk_steps`: a run depends on its key alone.
+    Agents given the same `key` are compared on paired seeds. A run depends on its key alone:
+    the result is the same whatever `chunk_steps`, and whatever `runs` and `shard` in
+    distribution; bit for bit only where each device holds as many runs, since XLA's CPU code
+    can round a run's sums differently beside another number of runs (docs/protocol.md §4.9).
 
     Args:
         runs: the run indices to compute, a range within `[0, num_runs)` (default: all), so
