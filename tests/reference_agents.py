@@ -39,11 +39,27 @@ def _uniform(key, shape=()) -> np.ndarray:
     return np.asarray(jax.random.uniform(key, shape), dtype=np.float32)
 
 
-def argmax_among_ties(scores: np.ndarray, noise: np.ndarray) -> int:
+# How near the tie threshold (`best − TIE_RTOL·|best|`) a score below the best must be for
+# float32 and float64 to be able to decide its tie either way: about 8 float32 ulps of `best`.
+CLOSE_CALL_RTOL = 1e-6
+
+
+class Decision(NamedTuple):
+    """An action, and whether its choice was a close call: some score below the best lies
+    within `CLOSE_CALL_RTOL · |best|` of the tie threshold, so that the JAX agent's float32
+    scores may count it as tied where these float64 ones do not, or the other way round."""
+
+    action: int
+    close_call: bool
+
+
+def argmax_among_ties(scores: np.ndarray, noise: np.ndarray) -> Decision:
     """The tied-best action (within TIE_RTOL of the best) with the largest noise."""
     best = scores.max()
-    tied = [a for a in range(len(scores)) if scores[a] >= best - TIE_RTOL * abs(best)]
-    return max(tied, key=lambda a: noise[a])
+    threshold = best - TIE_RTOL * abs(best)
+    tied = [a for a in range(len(scores)) if scores[a] >= threshold]
+    near = (scores < best) & (np.abs(scores - threshold) <= CLOSE_CALL_RTOL * abs(best))
+    return Decision(max(tied, key=lambda a: noise[a]), bool(near.any()))
 
 
 def q_values(probs, reward, succ, values, gamma) -> np.ndarray:
@@ -77,7 +93,7 @@ class ReferenceOracle:
         self.q = exact_q(domain)
         self.values = self.q.max(axis=1)
 
-    def act(self, key, s: int) -> int:
+    def act(self, key, s: int) -> Decision:
         return argmax_among_ties(self.q[s], _uniform(key, self.q[s].shape))
 
     def update(self, key, s, a, slot, observer_valid, mentor_transitions) -> None:
@@ -213,7 +229,7 @@ class ReferenceEpsilonGreedy:
     def counts(self) -> np.ndarray:
         return self.posterior.counts
 
-    def act(self, key, s: int) -> int:
+    def act(self, key, s: int) -> Decision:
         d = self.domain
         q_s = q_values(self.posterior.mean(), d.reward, d.succ, self.values, d.gamma)[s]
         u = _uniform(key, (len(q_s) + 1,))
@@ -282,7 +298,7 @@ class ReferenceBayesianExploration:
     def counts(self) -> np.ndarray:
         return self.posterior.counts
 
-    def act(self, key, s: int) -> int:
+    def act(self, key, s: int) -> Decision:
         d = self.domain
         q = np.array([
             q_values(model[s : s + 1], d.reward[s : s + 1], d.succ[s : s + 1], values, d.gamma)[0]
@@ -360,7 +376,7 @@ class ReferenceImplicitImitation:
         q_o, q_m, counts = self.terms(values, s)
         return max(q_o.max(), q_m) if counts else q_o.max()
 
-    def act(self, key, s: int) -> int:
+    def act(self, key, s: int) -> Decision:
         q_o, q_m, counts = self.terms(self.values, s)
         scores = q_o
         if counts and q_m > q_o.max():
@@ -449,11 +465,13 @@ def step_environment(u, domain: Domain, s: int, a: int) -> int:
 
 
 class ReferenceRun(NamedTuple):
-    """What a reference run saw, per step [N]: states, actions, slots, rewards, each
-    mentor's states [N, J]; and the agent at the end (with its `values`)."""
+    """What a reference run saw, per step [N]: states, actions, whether each action was a
+    close call (`Decision`), slots, rewards, each mentor's states [N, J]; and the agent at the
+    end (with its `values`)."""
 
     s: np.ndarray
     a: np.ndarray
+    close_call: np.ndarray
     slot: np.ndarray
     r: np.ndarray
     mentor_s: np.ndarray
@@ -476,13 +494,13 @@ def run_reference(key, agent, learner: Domain, mentor, *, num_steps: int) -> Ref
     learner_agent = reference_agent(agent, learner, key_init)
     mentors = [ReferenceOracle(m) for m in mentor_domains]
     s, mentor_s = learner.start, [m.start for m in mentor_domains]
-    trace = {"s": [], "a": [], "slot": [], "r": [], "mentor_s": []}
+    trace = {"s": [], "a": [], "close_call": [], "slot": [], "r": [], "mentor_s": []}
     for i in range(num_steps):
-        a = learner_agent.act(act_keys[i], s)
+        a, close_call = learner_agent.act(act_keys[i], s)
         slot = step_environment(u[i], learner, s, a)
         mentor_transitions = []  # (s, slot in the learner's succ, valid) of each mentor
         for j, (m, domain) in enumerate(zip(mentors, mentor_domains, strict=True)):
-            m_a = m.act(mentor_act_keys[j][i], mentor_s[j])
+            m_a = m.act(mentor_act_keys[j][i], mentor_s[j]).action
             m_t = domain.succ[
                 mentor_s[j], step_environment(mentor_u[j][i], domain, mentor_s[j], m_a)
             ]
@@ -492,12 +510,20 @@ def run_reference(key, agent, learner: Domain, mentor, *, num_steps: int) -> Ref
             trace["mentor_s"].append(mentor_s[j])
             mentor_s[j] = int(m_t)
         learner_agent.update(update_keys[i], s, a, slot, not learner.reset[s], mentor_transitions)
-        for name, value in (("s", s), ("a", a), ("slot", slot), ("r", learner.reward[s, slot])):
+        step = {
+            "s": s,
+            "a": a,
+            "close_call": close_call,
+            "slot": slot,
+            "r": learner.reward[s, slot],
+        }
+        for name, value in step.items():
             trace[name].append(value)
         s = int(learner.succ[s, slot])
     return ReferenceRun(
         s=np.array(trace["s"]),
         a=np.array(trace["a"]),
+        close_call=np.array(trace["close_call"], dtype=bool),
         slot=np.array(trace["slot"]),
         r=np.array(trace["r"]),
         mentor_s=np.array(trace["mentor_s"], dtype=int).reshape(num_steps, len(mentors)),
