@@ -233,18 +233,16 @@ def prioritized_sweeping(backup, probs, succ, values, priority, s, num_backups, 
     """Prioritized sweeping by loops; returns (values, priority, queued backups done)."""
     values = np.array(values, dtype=np.float64)
     priority = np.array(priority, dtype=np.float64)
-    num_states, num_actions, num_slots = probs.shape
 
     def back_up(s):
         new = backup(values, s)
         delta = abs(new - values[s])
         values[s] = new
         priority[s] = 0.0
-        for p in range(num_states):
-            slots = [j for j in range(num_slots) if succ[p, j] == s]
-            if slots:
-                to_s = max(sum(probs[p, a, j] for j in slots) for a in range(num_actions))
-                priority[p] = max(priority[p], to_s * delta)
+        into_s = succ == s  # [S, T]: the slots that lead to s
+        to_s = (probs * into_s[:, None, :]).sum(axis=2).max(axis=1)  # [S], most likely action
+        predecessors = into_s.any(axis=1)
+        priority[predecessors] = np.maximum(priority[predecessors], to_s[predecessors] * delta)
 
     back_up(s)
     done = 0
