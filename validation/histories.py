@@ -5,9 +5,10 @@ compared, and the weights the agent held there.
 The histories are checked: the counts from the trajectory's observations equal the agent's
 counts in the final carry, and a replay of the agent's posterior updates over the
 observations (the harness's and `BayesianExploration`'s key splits) reproduces its final
-weights to float rounding (`REPLAY_ATOL`: the replay is another compiled program, and XLA
-may round the Gamma sampler's float operations differently there, by an ulp or so); the
-replay gives the agent's weights at the earlier steps. Replaying
+weights to float rounding (`replay_tolerance`: the replay is another compiled program, and
+XLA may round the Dirichlet draws' float operations differently there, by an ulp or so, an
+error that a state's log-likelihood multiplies by its mentor count); the replay gives the
+agent's weights at the earlier steps. Replaying
 with `mentor_likelihood="exact"` checks that the agent's exact path is the closed form.
 """
 
@@ -22,9 +23,25 @@ from ppl_imitation.learning import harness
 from ppl_imitation.learning.agents import make_knowledge
 from ppl_imitation.study.experiments import EXPERIMENTS, resolve
 
-# How far the replayed weights may be from the agent's (float32 weights in [0, 1]; a few
-# ulps of rounding where XLA compiles the replay's Gamma draws differently).
-REPLAY_ATOL = 1e-6
+# Float32 ulps of a weight in [0, 1] that the replay may be off by, per mentor transition
+# seen at the state (`replay_tolerance`).
+REPLAY_ULPS = 8
+
+
+def replay_tolerance(mentor_counts: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """How far each of the agent's joint `weights [S, A', ..., A']` (one axis per mentor) a
+    replay may be off by: `REPLAY_ULPS · ε · (1 + n)`, for a state's `n` mentor transitions,
+    all mentors' (`mentor_counts [J, S, T]`).
+
+    A state's weights are a softmax of log-likelihoods `Σ_t n_t log θ_t` over Eq. 5's draws
+    of θ: rounding each `log θ_t` differently by about ε (times its magnitude, a few) moves
+    the log-likelihood by about `ε n` and a softmax weight by at most half that, so a few ε
+    per transition bound it, and 8 ε where nothing was seen (the prior's draws alone).
+    No-South's BEBI at 3,000 steps (seed 0): 1.49e-6 (12.5 ε) at a state of 29 transitions.
+    """
+    seen = np.asarray(mentor_counts).sum(axis=(0, -1))  # [S]
+    tolerance = REPLAY_ULPS * np.finfo(np.float32).eps * (1 + seen)
+    return tolerance.reshape(seen.shape + (1,) * (np.ndim(weights) - 1))
 
 
 class Case(NamedTuple):
@@ -152,7 +169,10 @@ def make_history(key, case):
     if not (
         np.array_equal(replayed["observer_counts"], final["observer_counts"])
         and np.array_equal(replayed["mentor_counts"], final["mentor_counts"])
-        and np.allclose(replayed["weights"], final["weights"], rtol=0, atol=REPLAY_ATOL)
+        and np.all(
+            np.abs(replayed["weights"] - final["weights"])
+            <= replay_tolerance(final["mentor_counts"], final["weights"])
+        )
         and np.array_equal(np.asarray(snapshots.observer_counts), observer_counts)
     ):
         raise RuntimeError(f"{case.label}: the replay does not reproduce the agent's posterior")
