@@ -169,9 +169,11 @@ def make_history(key, case):
     if not (
         np.array_equal(replayed["observer_counts"], final["observer_counts"])
         and np.array_equal(replayed["mentor_counts"], final["mentor_counts"])
-        and np.all(
-            np.abs(replayed["weights"] - final["weights"])
-            <= replay_tolerance(final["mentor_counts"], final["weights"])
+        and np.allclose(
+            replayed["weights"],
+            final["weights"],
+            rtol=0,
+            atol=replay_tolerance(final["mentor_counts"], final["weights"]),
         )
         and np.array_equal(np.asarray(snapshots.observer_counts), observer_counts)
     ):
